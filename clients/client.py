@@ -24,9 +24,11 @@ from typing import Any
 
 import zenoh
 
+from seagrip.controllers.vocabulary import GraspRequest, TransitionRequest
+
 from . import protocol
 from .errors import ConfigError, NotConnected, RequestRejected, RequestTimeout, SeagripError
-from .protocol import EventKind, F, Key, Verb
+from .protocol import Code, EventKind, F, Key, Verb
 
 StateCallback = Callable[[dict[str, Any]], None]
 
@@ -257,7 +259,7 @@ class Gripper:
         for reply in replies:
             if reply.ok is not None:
                 return protocol.decode(reply.ok.payload.to_bytes())
-            raise RequestRejected("zenoh_error", reply.err.payload.to_string())
+            raise RequestRejected(Code.TRANSPORT, reply.err.payload.to_string())
         raise RequestTimeout(f"no reply from {key} within {timeout} s")
 
     def request(
@@ -267,7 +269,9 @@ class Gripper:
         reply = self._query(protocol.cmd_key(self.id, verb), protocol.encode(fields or {}), timeout)
         if not reply.get(F.OK):
             error = reply.get(F.ERROR) or {}
-            raise RequestRejected(error.get(F.CODE, "unknown"), error.get(F.MESSAGE, ""))
+            raise RequestRejected(
+                error.get(F.CODE, Code.MALFORMED), error.get(F.MESSAGE, "reply without an error")
+            )
         return reply
 
     def request_raw(
@@ -295,16 +299,12 @@ class Gripper:
         distal_angle: float = 0.0,
         timeout: float | None = None,
     ) -> GraspHandle:
-        """Start a grasp; ``torque`` [N*m] or None, ``distal_angle`` [rad]. Returns a handle."""
-        fields = {
-            F.TYPE.value: type,
-            F.CONTROLLER.value: controller,
-            F.RATIO.value: ratio,
-            F.DISTAL_ANGLE.value: distal_angle,
-        }
-        if torque is not None:
-            fields[F.TORQUE.value] = torque
-        reply = self.request(Verb.GRASP, fields, timeout)
+        """Start a grasp; ``torque`` [N*m] or None, ``distal_angle`` [rad]. Returns a handle.
+
+        The request is checked here first, by the validators the daemon uses, so a bad field
+        raises :class:`RequestRejected` without a round trip."""
+        request = GraspRequest(type, controller, ratio, torque, distal_angle)
+        reply = self.request(Verb.GRASP, request.to_fields(), timeout)
         return self._handle(reply, skip=0)
 
     def _handle(self, reply: dict[str, Any], skip: int) -> GraspHandle:
@@ -333,7 +333,8 @@ class Gripper:
         """
         state = self._state or {}
         before = self._outcomes_seen(state.get(F.REQUEST))
-        reply = self.request(Verb.TRANSITION, {F.RATIO.value: ratio}, timeout)
+        request = TransitionRequest(ratio)
+        reply = self.request(Verb.TRANSITION, request.to_fields(), timeout)
         if reply.get(F.REQUEST) != state.get(F.REQUEST):
             before = self._outcomes_seen(reply.get(F.REQUEST))
         return self._handle(reply, skip=before)

@@ -13,6 +13,16 @@ import sys
 import threading
 from typing import Any
 
+from seagrip.controllers.vocabulary import (
+    GRASP_CONTROLLERS,
+    RATIO,
+    TORQUE,
+    Controller,
+    GraspType,
+    Outcome,
+    SeaMode,
+)
+
 from . import protocol
 from .client import Gripper
 from .errors import RequestRejected, RequestTimeout, SeagripError
@@ -104,10 +114,15 @@ def _parser() -> argparse.ArgumentParser:
     watch.add_argument("--count", type=int, default=0, help="stop after N updates (0 = never)")
     sub.add_parser("info", parents=[common], help="daemon, driver, limits, gains")
     grasp = sub.add_parser("grasp", parents=[common], help="start a grasp")
-    grasp.add_argument("--type", default="fingertip", choices=protocol.GRASP_TYPES)
-    grasp.add_argument("--controller", default="mimo", choices=protocol.GRASP_CONTROLLERS)
-    grasp.add_argument("--ratio", type=float, default=0.5, help="distal/proximal torque ratio")
-    grasp.add_argument("--torque", type=float, help="grasp torque [N*m]")
+    grasp.add_argument("--type", default=GraspType.FINGERTIP, choices=list(GraspType))
+    grasp.add_argument(
+        "--controller", default=Controller.MIMO, choices=[str(c) for c in GRASP_CONTROLLERS]
+    )
+    grasp.add_argument(
+        "--ratio", type=float, default=RATIO.default,
+        help=f"distal/proximal torque ratio, {RATIO.interval}",
+    )  # fmt: skip
+    grasp.add_argument("--torque", type=float, help=f"grasp torque, {TORQUE.interval}")
     grasp.add_argument(
         "--distal-angle-deg",
         type=float,
@@ -119,7 +134,10 @@ def _parser() -> argparse.ArgumentParser:
     transition = sub.add_parser(
         "transition", parents=[common], help="fingertip -> enveloping grasp"
     )
-    transition.add_argument("--ratio", type=float, default=0.5)
+    transition.add_argument(
+        "--ratio", type=float, default=RATIO.default,
+        help=f"distal/proximal torque ratio, {RATIO.interval}",
+    )  # fmt: skip
     transition.add_argument("--no-wait", action="store_true", help="return after the reply")
     transition.add_argument("--wait-timeout", type=float, default=20.0, help="outcome timeout [s]")
     sub.add_parser("release", parents=[common], help="open the gripper")
@@ -135,7 +153,7 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="JOINT=MODE",
-        help="e.g. p1=torque; modes: " + ", ".join(protocol.SEA_MODES),
+        help="e.g. p1=torque; modes: " + ", ".join(SeaMode),
     )
     sea.add_argument(
         "--set",
@@ -199,7 +217,7 @@ def _run(args: argparse.Namespace, g: Gripper) -> int:
         _print(
             args, event, f"grasp {handle.request}: {outcome}" + (f" ({reason})" if reason else "")
         )
-        return 0 if outcome == protocol.Outcome.HOLDING else 1
+        return 0 if outcome == Outcome.HOLDING else 1
     elif cmd == "transition":
         handle = g.transition(args.ratio, timeout=args.timeout)
         if args.no_wait:
@@ -212,7 +230,7 @@ def _run(args: argparse.Namespace, g: Gripper) -> int:
             handle.event or {},
             f"transition {handle.request}: {outcome}" + (f" ({reason})" if reason else ""),
         )
-        return 0 if outcome == protocol.Outcome.HOLDING else 1
+        return 0 if outcome == Outcome.HOLDING else 1
     elif cmd in ("release", "stop", "clear-fault"):
         reply = {
             "release": lambda: g.release(timeout=args.timeout),

@@ -12,9 +12,38 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from seagrip.clients.protocol import Phase  # the wire names of the hand-level phases
+__all__ = ["DriverStatus", "Event", "HandController", "Proprioception", "ReadFailure", "Reading"]
 
-__all__ = ["Event", "HandController", "Phase", "Proprioception"]
+
+class DriverStatus(NamedTuple):
+    """Health of one reading."""
+
+    ok: bool  # False when any actuator's reading is missing, stale or flagged by the device
+    faults: tuple[str, ...] = ()  # human-readable, e.g. "d1: servo overload"
+    stale: tuple[bool, bool, bool, bool] = (False, False, False, False)  # per actuator
+
+
+HEALTHY = DriverStatus(ok=True)
+
+
+class Reading(NamedTuple):
+    """One sample of the four SEAs, ordered ``[p1, d1, p2, d2]``: what a driver measures."""
+
+    t: float  # [s] monotonic time the sample was taken
+    motor: np.ndarray  # [rad] servo output shaft angles, shape (4,)
+    pulley: np.ndarray  # [rad] pulley angles, shape (4,)
+    status: DriverStatus
+
+
+class ReadFailure(NamedTuple):
+    """A read that gave no sample.
+
+    transient: a timeout after the bus driver's own retries (a bad reading: the command is held
+    and only several in a row fault); otherwise the driver failed and the supervisor faults.
+    """
+
+    message: str
+    transient: bool
 
 
 class Proprioception(NamedTuple):

@@ -26,11 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from seagrip.clients.errors import ConfigError
-
 from .base import HandController, Proprioception
-from .params import PROXIMAL
+from .errors import ConfigError
 from .sea import SeaModel
+from .vocabulary import PROXIMAL
 
 PAPER_BASELINES: tuple[float, ...] = (0.2, 0.5, 4.0, 8.0, 1.0, 1.0)
 """b1..b6 as published for the paper's hardware (its units, not ours)."""

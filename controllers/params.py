@@ -20,9 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-JOINT_NAMES: tuple[str, str, str, str] = ("p1", "d1", "p2", "d2")
-PROXIMAL = (0, 2)
-DISTAL = (1, 3)
+from .vocabulary import DISTAL
 
 
 @dataclass(frozen=True)

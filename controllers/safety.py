@@ -17,18 +17,40 @@ The result says which actuators were limited, so the daemon can publish it.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from seagrip.controllers.base import Proprioception
-from seagrip.controllers.params import JOINT_NAMES, GripperParams
-from seagrip.controllers.sea import SeaModel
+from .base import Proprioception
+from .params import DEFAULT_PARAMS, GripperParams
+from .sea import SeaModel
+from .vocabulary import JOINT_NAMES
 
 TORQUE_LIMIT_FRACTION = (
     1.2  # [-] of the stall joint torque; > 1 lets controllers saturate the servo
 )
 JOINT_MARGIN = 0.05  # [rad] beyond the upper joint limit before flexion is refused
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The supervisor's safety settings (the daemon's ``[safety]`` table).
+
+    lease_s: default validity of streamed SEA setpoints [s]; max_lease_s: the longest lease a
+    request may ask for [s]; max_motor_speed: motor command slew limit [rad/s];
+    torque_limit_fraction: joint torque cap as a fraction of the stall torque [-];
+    joint_margin: beyond the upper joint limit before flexion is refused [rad]; stale_ticks: bad
+    readings in a row that fault; open_speed: motor speed of the move to the open pose [rad/s].
+    """
+
+    lease_s: float = 0.5
+    max_lease_s: float = 5.0
+    max_motor_speed: float = DEFAULT_PARAMS.servo.max_speed
+    torque_limit_fraction: float = TORQUE_LIMIT_FRACTION
+    joint_margin: float = JOINT_MARGIN
+    stale_ticks: int = 3
+    open_speed: float = 1.5
 
 
 class Limited(NamedTuple):

@@ -71,3 +71,8 @@ class SeaModel:
     def motor_for_joint(self, q: np.ndarray, tau: np.ndarray | float = 0.0) -> np.ndarray:
         """Motor angle [rad] holding joint angle q [rad] with joint torque ``tau`` [N*m]."""
         return self.motor_for_torque(np.broadcast_to(tau, (4,)), self.pulley_angle(q))
+
+
+def open_pose_motor(params: GripperParams, slack: float = 0.005) -> np.ndarray:
+    """Motor commands [rad] of the open pose: joints at their open limits, tendons slack."""
+    return SeaModel(params).pulley_angle(np.array(params.joint_lower)) - slack

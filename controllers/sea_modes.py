@@ -12,18 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import StrEnum
 
 import numpy as np
 
 from .base import Proprioception
 from .sea import SeaModel
-
-
-class SeaMode(StrEnum):
-    MOTOR_POSITION = "motor_position"
-    PULLEY_POSITION = "pulley_position"
-    TORQUE = "torque"
+from .vocabulary import SeaMode
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from .base import HandController, Proprioception
-from .params import PROXIMAL
 from .sea import SeaModel
 from .sea_modes import SeaGains, SeaMode, SeaModes
+from .vocabulary import PROXIMAL
 
 
 class JointTorqueController(HandController):

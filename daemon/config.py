@@ -37,7 +37,7 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     [hardware]                   # passed verbatim to the hardware driver
     [hil]                        # passed verbatim to the hil driver factory
     [grasp]                      # grasp sequencer thresholds, timeouts and gains
-                                 # (seagrip.controllers.grasp.GraspConfig; [grasp.mimo] for MIMO)
+                                 # (seagrip.controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO)
 """
 
 from __future__ import annotations
@@ -50,9 +50,10 @@ from pathlib import Path
 from typing import Any
 
 from seagrip.clients import protocol
-from seagrip.clients.errors import ConfigError
-from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.safety import JOINT_MARGIN, TORQUE_LIMIT_FRACTION
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.safety import SafetyConfig
+from seagrip.controllers.sequencer import GraspConfig
+from seagrip.controllers.vocabulary import LEASE
 
 DRIVER_NAMES = ("sim", "hardware", "hil")
 
@@ -76,17 +77,6 @@ class ZenohConfig:
     connect: tuple[str, ...] = ()
     config_file: str = ""
     shared_memory: bool = False
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    lease_s: float = 0.5  # [s]
-    max_lease_s: float = 5.0  # [s]
-    max_motor_speed: float = DEFAULT_PARAMS.servo.max_speed  # [rad/s]
-    torque_limit_fraction: float = TORQUE_LIMIT_FRACTION  # [-]; > 1 lets controllers saturate
-    joint_margin: float = JOINT_MARGIN  # [rad]
-    stale_ticks: int = 3
-    open_speed: float = 1.5  # [rad/s]
 
 
 @dataclass(frozen=True)
@@ -123,9 +113,9 @@ class DaemonConfig:
         _range("loop.stats_period_s", self.loop.stats_period_s, 0.1, 60.0)
         s = self.safety
         _range(
-            "safety.max_lease_s", s.max_lease_s, protocol.LEASE_RANGE[0], protocol.LEASE_RANGE[1]
+            "safety.max_lease_s", s.max_lease_s, LEASE.low, LEASE.high
         )
-        _range("safety.lease_s", s.lease_s, protocol.LEASE_RANGE[0], s.max_lease_s)
+        _range("safety.lease_s", s.lease_s, LEASE.low, s.max_lease_s)
         _range("safety.max_motor_speed", s.max_motor_speed, 0.1, 50.0)
         _range("safety.torque_limit_fraction", s.torque_limit_fraction, 0.05, 2.0)
         _range("safety.joint_margin", s.joint_margin, 0.0, 0.5)
@@ -140,8 +130,6 @@ class DaemonConfig:
             for ep in endpoints:
                 if not isinstance(ep, str) or "/" not in ep:
                     raise ConfigError(name, f"{ep!r} is not an endpoint like tcp/127.0.0.1:7447")
-        from seagrip.controllers.grasp import GraspConfig
-
         GraspConfig.from_mapping(dict(self.grasp))  # raises ConfigError("grasp.<key>", ...)
         if self.zenoh.config_file and not Path(self.zenoh.config_file).is_file():
             raise ConfigError("zenoh.config_file", f"{self.zenoh.config_file}: no such file")

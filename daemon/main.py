@@ -10,26 +10,31 @@ With no arguments it runs the MuJoCo sim (the big cylinder on the table), listen
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
 import threading
 import time
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 import zenoh
 
 from seagrip.clients import protocol
-from seagrip.clients.errors import ConfigError, SeagripError
 from seagrip.clients.protocol import F
-from seagrip.controllers.params import DEFAULT_PARAMS, JOINT_NAMES, GripperParams
+from seagrip.controllers.errors import ConfigError, DriverError, SeagripError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.sequencer import GraspConfig
+from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.vocabulary import JOINT_NAMES, describe_requests
 from seagrip.drivers.base import Driver
 from seagrip.drivers.registry import make_driver
 
 from . import config as configuration
+from . import wire
 from .config import DaemonConfig
-from .core import GraspSequencerFactory, GripperCore
 from .notify import SystemdNotifier
 from .service import ZenohService
 from .timing import DeadlineClock, LoopStats
@@ -43,50 +48,36 @@ SWITCH_INTERVAL = 2e-4  # [s] GIL switch interval: the loop thread gets the GIL 
 def build_driver(cfg: DaemonConfig) -> Driver:
     """The configured driver (built, not opened)."""
     section: dict[str, Any] = dict(cfg.driver_section())
-    if cfg.driver == "sim":
-        from seagrip.sim.objects import PAPER_OBJECTS
-        from seagrip.sim.scene import SceneSpec
-
-        name = section.pop("object", "big_cylinder")
-        location = section.pop("location", 0.12)
-        friction = section.pop("friction", 1.2)
-        if name and name not in PAPER_OBJECTS:
-            raise ConfigError(
-                "sim.object", f'{name!r} is not one of {", ".join(PAPER_OBJECTS)} (or "")'
-            )
-        try:
-            scene = SceneSpec(
-                obj=PAPER_OBJECTS[name] if name else None, location=location, friction=friction
-            )
-        except ConfigError as exc:  # name the field as the config file does
-            raise ConfigError(f"sim.{exc.field}", str(exc).split(": ", 1)[-1]) from exc
+    if cfg.driver in ("sim", "hil"):
         # lock-step: each tick advances the physics by one control period (real time when it
         # equals the loop period; any period in 0.5-50 ms works)
-        section.update(scene=scene, control_period=section.pop("control_period", cfg.loop.period))
-    elif cfg.driver == "hil":
-        section.setdefault("control_period", cfg.loop.period)  # the emulated sim in real time
+        section.setdefault("control_period", cfg.loop.period)
     try:
         return make_driver(cfg.driver, section)
     except ConfigError as exc:
         if exc.field.startswith(f"{cfg.driver}."):
             raise
-        raise ConfigError(f"{cfg.driver}.{exc.field}", str(exc).split(": ", 1)[-1]) from exc
+        raise exc.renamed(f"{cfg.driver}.{exc.field}") from exc
 
 
-def calibrated_params(driver: Driver) -> GripperParams:
-    """The parameter set with the driver's identified spring rates, if it has a calibration."""
-    calibration = getattr(driver, "calibration", None)
-    stiffness = calibration.stiffness() if calibration is not None else None
-    if not stiffness:
-        return DEFAULT_PARAMS
-    return DEFAULT_PARAMS.with_changes(
-        spring_stiffness_calibrated=tuple(float(stiffness[n]) for n in JOINT_NAMES)
+def build_supervisor(cfg: DaemonConfig, driver: Driver) -> Supervisor:
+    """The supervisor of an open driver: its calibration, command range and open pose."""
+    motor_min, motor_max = driver.motor_limits
+    return Supervisor(
+        driver.calibrated_params(DEFAULT_PARAMS),
+        motor_min,
+        motor_max,
+        cfg.loop.period,
+        cfg.safety,
+        GraspConfig.from_mapping(dict(cfg.grasp)),
+        open_pose=driver.open_pose_motor(),
     )
 
 
-def build_info(cfg: DaemonConfig, driver: Driver, core: GripperCore) -> dict[str, Any]:
-    p = core.params
+def build_info(cfg: DaemonConfig, driver: Driver, supervisor: Supervisor) -> dict[str, Any]:
+    p = supervisor.params
     desc = driver.description
+    gains = supervisor.modes.gains
     return {
         "version": VERSION,
         "protocol": protocol.VERSION,
@@ -104,18 +95,19 @@ def build_info(cfg: DaemonConfig, driver: Driver, core: GripperCore) -> dict[str
             "joint_upper": list(p.joint_upper),
             "motor_min": [a.motor_min for a in desc.actuators],
             "motor_max": [a.motor_max for a in desc.actuators],
-            "torque_max": core.limits.tau_max.tolist(),
+            "torque_max": supervisor.limits.tau_max.tolist(),
             "max_motor_speed": cfg.safety.max_motor_speed,
             "lease_s": cfg.safety.lease_s,
             "max_lease_s": cfg.safety.max_lease_s,
         },
-        "gains": {k: getattr(core.modes.gains, k) for k in core.modes.gains.__dataclass_fields__},
+        "requests": describe_requests(),
+        "gains": asdict(gains),
         "calibration": {
             "spring_stiffness": [p.spring_stiffness(i) for i in range(4)],
             "driver_calibration": desc.details.get("calibration"),
             "sea_pulley_radius": p.sea.pulley_radius,
             "joint_pulley_radius": [p.joint(i).pulley_radius for i in range(4)],
-            "open_pose_motor": core.open_pose.tolist(),
+            "open_pose_motor": supervisor.open_pose.tolist(),
             "motor_counts_per_rev": [a.motor_counts_per_rev for a in desc.actuators],
             "pulley_counts_per_rev": [a.pulley_counts_per_rev for a in desc.actuators],
         },
@@ -123,19 +115,34 @@ def build_info(cfg: DaemonConfig, driver: Driver, core: GripperCore) -> dict[str
     }
 
 
-class Daemon:
-    """Driver + core + zenoh service + the fixed-rate loop."""
+START_ATTEMPTS = 50  # healthy readings awaited at start ...
+START_RETRY_S = 0.01  # [s] ... this far apart
 
-    def __init__(self, cfg: DaemonConfig, *, duration: float | None = None, record_ticks: int = 0):
-        """duration: stop after this long [s] (None: until SIGTERM/SIGINT);
-        record_ticks: keep this many tick timings in ``self.timing`` (benchmarks)."""
+
+def start_supervisor(supervisor: Supervisor, driver: Driver, now: float) -> None:
+    """Start the supervisor from the first healthy reading (a sensor may need a few ticks to
+    report); raises :class:`DriverError` if none comes."""
+    for attempt in range(START_ATTEMPTS):
+        try:
+            supervisor.start(driver.read(), now, {"driver": driver.description.driver})
+            return
+        except DriverError:
+            if attempt == START_ATTEMPTS - 1:
+                raise
+            time.sleep(START_RETRY_S)
+
+
+class Daemon:
+    """Driver + supervisor + zenoh service + the fixed-rate loop.
+
+    duration: stop after this long [s] (None: until SIGTERM/SIGINT).
+    """
+
+    def __init__(self, cfg: DaemonConfig, *, duration: float | None = None):
         self.cfg = cfg
         self.duration = duration
         self.stop_requested = threading.Event()
         self.notifier = SystemdNotifier()
-        self.timing = LoopStats(window=max(1, record_ticks))
-        self.record = record_ticks > 0
-        self.clock: DeadlineClock | None = None
 
     def request_stop(self, *_: object) -> None:
         self.stop_requested.set()
@@ -150,17 +157,11 @@ class Daemon:
         cfg = self.cfg
         driver = build_driver(cfg)
         with driver:
-            core = GripperCore(
-                driver,
-                cfg.loop.period,
-                cfg.safety,
-                params=calibrated_params(driver),
-                sequencer_factory=GraspSequencerFactory(dict(cfg.grasp)),
-            )
-            service = ZenohService(cfg.id, cfg.zenoh, build_info(cfg, driver, core))
+            supervisor = build_supervisor(cfg, driver)
+            service = ZenohService(cfg.id, cfg.zenoh, build_info(cfg, driver, supervisor))
             try:
                 service.open()
-                core.start(time.monotonic())
+                start_supervisor(supervisor, driver, time.monotonic())
                 if threading.current_thread() is threading.main_thread():
                     self.install_signal_handlers()
                 self._ready_status = (
@@ -174,17 +175,20 @@ class Daemon:
                     cfg.id,
                     ",".join(cfg.zenoh.listen),
                 )
-                self._loop(core, service)
+                self._loop(supervisor, driver, service)
             finally:
                 self.notifier.stopping()
-                core.safe_shutdown()
+                resting = supervisor.resting_command()
+                if resting is not None and driver.is_open:
+                    with contextlib.suppress(DriverError):
+                        driver.write(resting)  # leave the motors where they are: no motion
                 service.close()
                 self.notifier.close()
         return 0
 
-    def _loop(self, core: GripperCore, service: ZenohService) -> None:
+    def _loop(self, supervisor: Supervisor, driver: Driver, service: ZenohService) -> None:
         cfg = self.cfg.loop
-        self.clock = clock = DeadlineClock(cfg.period, cfg.spin_us * 1e-6)
+        clock = DeadlineClock(cfg.period, cfg.spin_us * 1e-6)
         stats = LoopStats(window=max(10, int(cfg.rate_hz * cfg.stats_period_s)))
         state_every = (
             1 if cfg.state_rate_hz <= 0 else max(1, round(cfg.rate_hz / cfg.state_rate_hz))
@@ -195,32 +199,29 @@ class Daemon:
         next_watchdog = started
         applied = 0
         requests = service.requests
-        timing = self.timing if self.record else None
         end = None if self.duration is None else started + self.duration
         while not self.stop_requested.is_set():
             _, lateness = clock.wait()
             start = time.perf_counter()
             now = time.monotonic()
-            core.read(now)
+            out = run_tick(supervisor, driver, now)
             while not requests.empty():  # requests apply at the tick boundary
                 pending = requests.get_nowait()
-                service.reply(pending, core.apply(pending.verb, pending.fields, now))
+                reply = apply_request(supervisor, driver, pending.request, now)
+                service.reply(pending, wire.reply_message(reply))
                 applied += 1
-            snapshot = core.control(now)
-            finished = time.perf_counter()
-            stats.record(start, finished, lateness)
-            if timing is not None:
-                timing.record(start, finished, lateness)
-            if core.seq % state_every == 0:
-                service.publish_state(snapshot)
-            for event in core.drain_events():
-                service.publish_event(event.to_wire())
+            stats.record(start, time.perf_counter(), lateness)
+            seq = out.state.seq
+            if seq % state_every == 0:
+                service.publish_state(wire.state_message(out.state))
+            for event in out.events:
+                service.publish_event(wire.event_message(event))
             if now >= next_stats:
                 next_stats += cfg.stats_period_s
                 service.publish_stats(
-                    self._stats(cfg, stats, clock, now - started, applied, service, core)
+                    self._stats(cfg, stats, clock, now - started, applied, service, supervisor)
                 )
-            if core.seq == 1:  # the first tick ran: announce the gripper and tell systemd
+            if seq == 1:  # the first tick ran: announce the gripper and tell systemd
                 service.announce()
                 self.notifier.ready(self._ready_status)
             if watchdog_every is not None and now >= next_watchdog:
@@ -237,7 +238,7 @@ class Daemon:
         uptime: float,
         applied: int,
         service: ZenohService,
-        core: GripperCore,
+        supervisor: Supervisor,
     ) -> dict[str, Any]:
         return {
             F.T.value: time.monotonic(),
@@ -253,7 +254,7 @@ class Daemon:
             F.REQUESTS.value: applied,
             F.REJECTED.value: service.rejected,
             F.UPTIME_S.value: round(uptime, 3),
-            F.PHASE.value: core.phase.value,
+            F.PHASE.value: supervisor.phase.value,
         }
 
 

@@ -21,8 +21,9 @@ from typing import Any
 import zenoh
 
 from seagrip.clients import protocol
-from seagrip.clients.errors import RequestRejected
 from seagrip.clients.protocol import Code, Key
+from seagrip.controllers.errors import RequestRejected
+from seagrip.controllers.vocabulary import Request
 
 from .config import ZenohConfig
 
@@ -51,8 +52,7 @@ def zenoh_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
 
 @dataclass
 class PendingRequest:
-    verb: str
-    fields: dict[str, Any]
+    request: Request
     query: Any  # zenoh.Query, replied to by the publisher thread
     reply_key: str
     received: float  # [s] monotonic
@@ -162,13 +162,13 @@ class ZenohService:
             if self._closing:
                 raise RequestRejected(Code.SHUTTING_DOWN, "seagripd is stopping")
             payload = query.payload
-            fields = protocol.parse_request(verb, None if payload is None else payload.to_bytes())
+            request = protocol.parse_request(verb, None if payload is None else payload.to_bytes())
             if self.requests.qsize() >= MAX_PENDING:
                 raise RequestRejected(Code.BUSY, f"more than {MAX_PENDING} requests queued")
         except RequestRejected as exc:
             self._refuse(query, reply_key, exc)
             return
-        self.requests.put(PendingRequest(verb, fields, query, reply_key, time.monotonic()))
+        self.requests.put(PendingRequest(request, query, reply_key, time.monotonic()))
 
     def _refuse(self, query: zenoh.Query, reply_key: str, exc: RequestRejected) -> None:
         with self._lock:

@@ -1,7 +1,7 @@
 """Drivers for the four SEAs: one interface, several backends (sim, hardware, hil)."""
 
 from .base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
-from .errors import BusFault, DriverConfigError, DriverError, DriverTimeout, NotConnectedError
+from .errors import BusFault, DeviceNotConnected, DriverConfigError, DriverError, DriverTimeout
 from .registry import DRIVERS, make_driver
 
 __all__ = [
@@ -14,7 +14,7 @@ __all__ = [
     "DriverStatus",
     "DriverTimeout",
     "HardwareDescription",
-    "NotConnectedError",
+    "DeviceNotConnected",
     "Reading",
     "make_driver",
 ]

@@ -13,26 +13,20 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from .errors import DriverError, NotConnectedError
+from seagrip.controllers.base import HEALTHY, DriverStatus, Reading
+from seagrip.controllers.errors import DeviceNotConnected, DriverError
+from seagrip.controllers.params import GripperParams
+
+__all__ = [
+    "HEALTHY",
+    "ActuatorSpec",
+    "Driver",
+    "DriverStatus",
+    "HardwareDescription",
+    "Reading",
+]
 
 N_ACTUATORS = 4
-
-
-class DriverStatus(NamedTuple):
-    """Health of one reading."""
-
-    ok: bool  # False when any actuator's reading is missing, stale or flagged by the device
-    faults: tuple[str, ...] = ()  # human-readable, e.g. "d1: servo overload"
-    stale: tuple[bool, bool, bool, bool] = (False, False, False, False)  # per actuator
-
-
-class Reading(NamedTuple):
-    """One sample of the four SEAs, ordered ``[p1, d1, p2, d2]``."""
-
-    t: float  # [s] monotonic time the sample was taken
-    motor: np.ndarray  # [rad] servo output shaft angles, shape (4,)
-    pulley: np.ndarray  # [rad] pulley angles, shape (4,)
-    status: DriverStatus
 
 
 class ActuatorSpec(NamedTuple):
@@ -102,7 +96,7 @@ class Driver(ABC):
         cmd = np.asarray(motor_cmd, dtype=float)
         if cmd.shape != (N_ACTUATORS,):
             raise DriverError(f"motor_cmd: expected 4 values, got shape {cmd.shape}")
-        low, high = self._command_limits()
+        low, high = self.motor_limits
         inside = (cmd >= low) & (cmd <= high)  # False for NaN as well
         if not inside.all():
             i = int(np.argmin(inside))
@@ -117,6 +111,28 @@ class Driver(ABC):
         """Clear faults latched in the devices (e.g. reboot a servo in hardware error)."""
         self._require_open()
         self._clear_faults()
+
+    # --- capabilities (defaults for backends that have nothing to say) -------------------------
+    def open_pose_motor(self) -> np.ndarray | None:
+        """[rad] motor commands of this hardware's open pose (fingers open, tendons just slack),
+        or ``None``: the supervisor derives it from the parameter set."""
+        return None
+
+    def calibrated_params(self, params: GripperParams) -> GripperParams:
+        """``params`` with what this driver's calibration identified (spring rates); the
+        default has no calibration and returns ``params`` unchanged."""
+        return params
+
+    @property
+    def motor_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """([4], [4]) lowest and highest accepted motor command [rad] per actuator."""
+        if self._limits is None:
+            actuators = self.description.actuators
+            self._limits = (
+                np.array([a.motor_min for a in actuators]),
+                np.array([a.motor_max for a in actuators]),
+            )
+        return self._limits
 
     @property
     @abstractmethod
@@ -139,15 +155,6 @@ class Driver(ABC):
     def _clear_faults(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Backend hook of :meth:`clear_faults`; backends without latched faults keep this."""
 
-    def _command_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        if getattr(self, "_limits", None) is None:
-            actuators = self.description.actuators
-            self._limits = (
-                np.array([a.motor_min for a in actuators]),
-                np.array([a.motor_max for a in actuators]),
-            )
-        return self._limits
-
     def _require_open(self) -> None:
         if not self._is_open:
-            raise NotConnectedError(f"driver {self.name!r} is not open")
+            raise DeviceNotConnected(f"driver {self.name!r} is not open")

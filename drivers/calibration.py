@@ -42,8 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from seagrip.clients.errors import ConfigError
-from seagrip.controllers.params import DEFAULT_PARAMS, JOINT_NAMES, GripperParams
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
+from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .base import Driver
 from .errors import DriverError

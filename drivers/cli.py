@@ -19,8 +19,8 @@ import sys
 import threading
 from typing import Any
 
-from seagrip.clients.errors import SeagripError
-from seagrip.controllers.params import JOINT_NAMES
+from seagrip.controllers.errors import SeagripError
+from seagrip.controllers.vocabulary import JOINT_NAMES
 
 CALIBRATION_BUS = {"retries": 3, "timeout": 0.01, "budget": 0.05, "stale_after": 0.05}
 
@@ -106,8 +106,9 @@ def _emulate_parser() -> argparse.ArgumentParser:
 
 
 def emulate(args: argparse.Namespace) -> int:
+    from seagrip.sim.scene import scene_from_options
+
     from .emulators import Emulators, EncoderFaults, ServoFaults
-    from .hil import _scene_kwargs
 
     for name in ("drop_rate", "corrupt_rate", "encoder_drop_rate"):
         if not 0.0 <= getattr(args, name) <= 1.0:
@@ -126,8 +127,10 @@ def emulate(args: argparse.Namespace) -> int:
         drop_rate=args.encoder_drop_rate,
         seed=args.seed,
     )
-    sim_kwargs = {**_scene_kwargs(args.object, args.location, args.friction),
-                  "control_period": args.control_period}  # fmt: skip
+    sim_kwargs = {
+        "scene": scene_from_options(args.object, args.location, args.friction),
+        "control_period": args.control_period,
+    }
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -32,7 +32,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-from .errors import BusFault, DriverConfigError, NotConnectedError
+from .errors import BusFault, DeviceNotConnected, DriverConfigError
 
 COUNTS_PER_REV = 16384
 ANGLE_MASK = 0x3FFF
@@ -199,7 +199,7 @@ class EncoderReader:
                     **kwargs,
                 )
         except (can.CanError, OSError, ValueError) as exc:
-            raise NotConnectedError(f"CAN {self.interface}:{self.channel}: {exc}") from exc
+            raise DeviceNotConnected(f"CAN {self.interface}:{self.channel}: {exc}") from exc
         self._tracks = [_Track() for _ in self.encoder_ids]
 
     def close(self) -> None:
@@ -217,7 +217,7 @@ class EncoderReader:
         frame is taken)
         """
         if self._bus is None:
-            raise NotConnectedError("encoder bus is not open")
+            raise DeviceNotConnected("encoder bus is not open")
         import can
 
         used = 0
@@ -273,7 +273,7 @@ class EncoderReader:
         return True
 
     def wait_for_frames(self, timeout: float) -> None:
-        """Poll until every channel has sent a frame; NotConnectedError naming the silent ones."""
+        """Poll until every channel has sent a frame; DeviceNotConnected naming the silent ones."""
         end = time.monotonic() + timeout
         while True:
             self.poll()
@@ -281,7 +281,7 @@ class EncoderReader:
             if not silent:
                 return
             if time.monotonic() > end:
-                raise NotConnectedError(
+                raise DeviceNotConnected(
                     f"CAN {self.interface}:{self.channel}: no frame from encoder(s) {silent} "
                     f"within {timeout:.2f} s"
                 )

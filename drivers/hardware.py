@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from seagrip.controllers.params import DEFAULT_PARAMS, JOINT_NAMES, GripperParams
+from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
+from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
 from .calibration import Calibration, load_calibration
@@ -210,6 +211,15 @@ class HardwareDriver(Driver):
             )
             for n in JOINT_NAMES
         ]
+
+    def calibrated_params(self, params: GripperParams) -> GripperParams:
+        """``params`` with the spring rates the calibration identified, if it has them."""
+        stiffness = self.calibration.stiffness()
+        if not stiffness:
+            return params
+        return params.with_changes(
+            spring_stiffness_calibrated=tuple(float(stiffness[n]) for n in JOINT_NAMES)
+        )
 
     def set_calibration(self, calibration: Calibration) -> None:
         """Use a new calibration (after ``seagrip calibrate``); servo position limits follow on

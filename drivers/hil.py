@@ -28,35 +28,19 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
+
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+
 from .calibration import Calibration
-from .errors import DriverConfigError, NotConnectedError
+from .errors import DeviceNotConnected, DriverConfigError
 from .hardware import DEFAULT_ENCODER_IDS, DEFAULT_SERVO_IDS, HardwareDriver
 
 # The emulators share a busy host with the daemon (stalls of 100+ ms were measured on a 2-core
 # machine under load 5-9, even at real-time priority): limits of a test rig, not of a U2D2.
 HIL_BUS_DEFAULTS = {"timeout": 0.05, "budget": 0.3, "retries": 5, "stale_after": 0.1}
 START_TIMEOUT = 30.0  # [s] for the emulator subprocess to print its JSON line
-
-
-def _scene_kwargs(obj: str | None, location: float | None, friction: float | None) -> dict:
-    from seagrip.sim.objects import PAPER_OBJECTS
-    from seagrip.sim.scene import SceneSpec
-
-    kwargs: dict[str, Any] = {}
-    if obj is not None:
-        if obj == "none":
-            kwargs["obj"] = None
-        elif obj in PAPER_OBJECTS:
-            kwargs["obj"] = PAPER_OBJECTS[obj]
-        else:
-            raise DriverConfigError(
-                "object", f"{obj!r}; choose 'none' or one of {sorted(PAPER_OBJECTS)}"
-            )
-    if location is not None:
-        kwargs["location"] = location
-    if friction is not None:
-        kwargs["friction"] = friction
-    return {"scene": SceneSpec(**kwargs)}
 
 
 class HilDriver(HardwareDriver):
@@ -93,7 +77,7 @@ class HilDriver(HardwareDriver):
         self.emulator_mode = emulator
         self._scene = {"object": object, "location": location, "friction": friction}
         self._sim_kwargs = {
-            **_scene_kwargs(object, location, friction),
+            "scene": _scene(object, location, friction),
             "control_period": control_period,
         }
         self._frame_rate = frame_rate
@@ -188,13 +172,13 @@ class HilDriver(HardwareDriver):
                         return json.loads(line)
                     except json.JSONDecodeError:
                         self._stop_emulators()
-                        raise NotConnectedError(
+                        raise DeviceNotConnected(
                             f"hil: the emulator printed {line.strip()[:80]!r}, not its JSON line"
                         ) from None
             if self._process.poll() is not None:
                 break
         self._stop_emulators()
-        raise NotConnectedError("hil: the emulator subprocess did not start (no JSON line)")
+        raise DeviceNotConnected("hil: the emulator subprocess did not start (no JSON line)")
 
     def _stop_emulators(self) -> None:
         if self.emulators is not None:
@@ -250,16 +234,26 @@ class HilDriver(HardwareDriver):
     def evaluator(self):
         """Ground truth of the emulated sim (thread mode only), for scoring tests."""
         if self.emulators is None:
-            raise NotConnectedError(
+            raise DeviceNotConnected(
                 "hil: ground truth needs emulator = 'thread' and an open driver"
             )
         return self.emulators.sim.evaluator
 
-    def open_pose_motor(self):
-        """[rad] motor commands of the open pose (as :meth:`SimDriver.open_pose_motor`)."""
-        from .sim import SimDriver
+    def open_pose_motor(self) -> np.ndarray:
+        """[rad] motor commands of the emulated scene's open pose."""
+        from seagrip.sim.scene import open_pose_motor
 
-        return SimDriver(**self._sim_kwargs).open_pose_motor()
+        return open_pose_motor(DEFAULT_PARAMS, self._sim_kwargs["scene"])
+
+
+def _scene(obj: str | None, location: float | None, friction: float | None):
+    """The emulated scene (see :func:`seagrip.sim.scene.scene_from_options`)."""
+    from seagrip.sim.scene import scene_from_options
+
+    try:
+        return scene_from_options(obj, location, friction)
+    except ConfigError as exc:
+        raise DriverConfigError(exc.field, exc.reason) from None
 
 
 def _mounting_calibration() -> Calibration:

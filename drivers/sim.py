@@ -20,14 +20,22 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from seagrip.controllers.params import DEFAULT_PARAMS, JOINT_NAMES, GripperParams
-from seagrip.sim.scene import MAX_TIMESTEP, OBJECT_BODY, SceneSpec, build_model, joint_pulley_radii
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
+from seagrip.controllers.vocabulary import JOINT_NAMES
+from seagrip.sim.scene import (
+    MAX_TIMESTEP,
+    OBJECT_BODY,
+    SceneSpec,
+    build_model,
+    open_pose_motor,
+    scene_from_options,
+)
 
 from .base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
 from .errors import DriverConfigError
 
 HEALTHY = DriverStatus(ok=True)
-OPEN_POSE_SLACK = 0.005  # [rad] motor angle below the taut point in the open pose
 
 
 class Contact(NamedTuple):
@@ -189,16 +197,7 @@ class SimDriver(Driver):
 
     def open_pose_motor(self) -> np.ndarray:
         """[rad] motor commands of the open pose: each tendon just slack at the open limit."""
-        r_sea = self.params.sea.pulley_radius
-        r_prox, r_dist = joint_pulley_radii(self.params, self.scene)
-        q_open = np.array(self.params.joint_lower)
-        r_joint = np.array([r_prox, r_dist, r_prox, r_dist])
-        motor = r_joint * q_open / r_sea - OPEN_POSE_SLACK
-        if self.scene.variant == "underactuated":
-            # one tendon per finger over both joints; the distal SEAs drive nothing
-            motor[[0, 2]] = (r_prox * q_open[0] + r_dist * q_open[1]) / r_sea - OPEN_POSE_SLACK
-            motor[[1, 3]] = 0.0
-        return motor
+        return open_pose_motor(self.params, self.scene)
 
     # --- backend hooks ------------------------------------------------------------------------
     def _open(self) -> None:
@@ -242,3 +241,20 @@ class SimDriver(Driver):
         if self._noise:
             angle = angle + self._rng.normal(0.0, 0.5 * quantum, size=angle.shape)
         return np.rint(angle * (1.0 / quantum)) * quantum
+
+
+def make_sim_driver(
+    object: str | None = "big_cylinder",  # noqa: A002 - config key
+    location: float | None = None,
+    friction: float | None = None,
+    control_period: float = 0.002,
+    seed: int | None = None,
+    noise: bool = False,
+) -> SimDriver:
+    """The registry's ``sim`` factory: the scene by name (``"none"`` or ``""``: empty table),
+    object location [m] and pad friction, then the driver options of :class:`SimDriver`."""
+    try:
+        scene = scene_from_options(object, location, friction)
+    except ConfigError as exc:
+        raise DriverConfigError(exc.field, exc.reason) from None
+    return SimDriver(scene, control_period=control_period, seed=seed, noise=noise)

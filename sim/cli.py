@@ -6,40 +6,39 @@ import argparse
 import os
 import sys
 
-from seagrip.clients.errors import ConfigError, SeagripError
+from seagrip.controllers.errors import ConfigError, SeagripError
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the mujoco import
 
 
 def _snapshot(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from seagrip.controllers.sea import SeaModel
-    from seagrip.controllers.sea_modes import JointSpace, SeaModes
-    from seagrip.controllers.sensing import ProprioceptionFilter
+    from seagrip.controllers.safety import SafetyConfig
+    from seagrip.controllers.supervisor import Supervisor, run_tick
+    from seagrip.controllers.vocabulary import LEASE, SeaMode, SeaRequest
     from seagrip.drivers.sim import SimDriver
 
-    from .objects import PAPER_OBJECTS
     from .render import render_png
-    from .scene import SceneSpec
+    from .scene import scene_from_options
 
-    obj = None if args.object == "none" else PAPER_OBJECTS[args.object]
-    driver = SimDriver(SceneSpec(obj=obj, location=args.location, friction=args.friction))
+    if not 0.0 <= args.settle <= LEASE.high:
+        raise ConfigError("--settle", f"must be within [0, {LEASE.high:g}] s, got {args.settle}")
+    driver = SimDriver(scene_from_options(args.object, args.location, args.friction))
     with driver:
         if args.close_torque > 0:
             # close the fingers under a small joint torque so the picture shows a touch pose
-            model = SeaModel(driver.params)
-            sensing = ProprioceptionFilter(model)
-            modes = SeaModes(model)
-            joints = JointSpace(modes)
-            reading = driver.read()
-            sense = sensing.update(reading.t, reading.motor, reading.pulley)
-            modes.reset(sense, driver.open_pose_motor())
-            joints.set_torques(np.full(4, args.close_torque))
-            for _ in range(int(args.settle / driver.control_period)):
-                driver.write(modes.step(sense, driver.control_period))
-                reading = driver.read()
-                sense = sensing.update(reading.t, reading.motor, reading.pulley)
+            dt = driver.control_period
+            low, high = driver.motor_limits
+            safety = SafetyConfig(max_lease_s=LEASE.high)  # one request for the whole settle
+            supervisor = Supervisor(
+                driver.params, low, high, dt, safety, open_pose=driver.open_pose_motor()
+            )
+            supervisor.start(driver.read(), 0.0)
+            torque = SeaRequest((SeaMode.TORQUE,) * 4, (args.close_torque,) * 4, LEASE.high)
+            reply = supervisor.apply(torque, 0.0)
+            if not reply.ok:
+                raise ConfigError("--close-torque", reply.message)
+            for k in range(int(args.settle / dt)):
+                run_tick(supervisor, driver, (k + 1) * dt)
         out = render_png(driver.mj_model, driver.mj_data, args.out, args.width, args.height)
     print(out)
     return 0

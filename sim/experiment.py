@@ -1,7 +1,8 @@
 """The experiment runner: the daemon's tick without the clock, over a sweep of trials.
 
-One trial is ``SimDriver.read()`` -> :class:`ProprioceptionFilter` -> :class:`GraspSequencer`
--> ``SimDriver.write()`` in lock-step, as fast as the machine allows, then a ground-truth score
+One trial is the daemon's :class:`~seagrip.controllers.supervisor.Supervisor` over a
+:class:`SimDriver` in lock-step (``read`` -> ``step`` -> ``write``), as fast as the machine
+allows, with the grasp submitted as a request; then a ground-truth score
 (:mod:`seagrip.sim.scoring`). Trials are independent and run in parallel worker processes.
 
 Outputs (DESIGN section 6): ``trials.csv`` (one row per trial), ``summary.json`` and
@@ -23,17 +24,18 @@ from pathlib import Path
 
 import numpy as np
 
-from seagrip.controllers.base import Phase
-from seagrip.controllers.grasp import (
-    GraspConfig,
-    GraspRequest,
-    GraspSequencer,
-    UnderactuatedGraspSequencer,
-)
+from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
-from seagrip.controllers.safety import SafetyLimits
-from seagrip.controllers.sea import SeaModel
-from seagrip.controllers.sensing import ProprioceptionFilter
+from seagrip.controllers.sequencer import GraspConfig
+from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.vocabulary import (
+    Controller,
+    EventKind,
+    GraspRequest,
+    GraspType,
+    Phase,
+    TransitionRequest,
+)
 
 from .objects import ObjectSpec
 from .scoring import KINDS, ScoringConfig, score_grasp, smallest_width, torque_magnitude
@@ -110,7 +112,12 @@ CSV_FIELDS = [f for f in TrialResult.__dataclass_fields__]
 
 
 def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResult:
-    """Run one trial to its end and score it."""
+    """Run one trial to its end and score it.
+
+    The trial is the daemon's tick without the clock: the supervisor of a sim driver, ticked
+    through :func:`~seagrip.controllers.supervisor.run_tick`, with the grasp and the transition
+    submitted as requests (the path the wire's requests take). Ground truth only scores.
+    """
     from seagrip.drivers.sim import SimDriver
 
     from .scene import SceneSpec
@@ -126,65 +133,55 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         variant="underactuated" if ua else "sea",
         ua_ratio=ctrl.ratio if ua else None,
     )
-    request = _request(spec, cfg)
     wall0 = time.perf_counter()
     with SimDriver(
         scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise, params=params
     ) as driver:
-        model = SeaModel(params)
-        sensing = ProprioceptionFilter(model)
-        actuators = driver.description.actuators
-        limits = SafetyLimits(  # the daemon's safety envelope, with its defaults
-            params,
-            model,
-            np.array([a.motor_min for a in actuators]),
-            np.array([a.motor_max for a in actuators]),
-        )
-        if ua:
-            seq: GraspSequencer = UnderactuatedGraspSequencer(
-                params, request, ctrl.ratio, cfg.grasp
-            )
-        else:
-            seq = GraspSequencer(params, request, cfg.grasp)
-        evaluator = driver.evaluator
         dt = driver.control_period
-        reading = driver.read()
-        sense = sensing.update(reading.t, reading.motor, reading.pulley)
-        last_cmd = driver.open_pose_motor()
-        seq.reset(sense, last_cmd)
-        touch_q = touch_tau = touch_t = None
+        supervisor = Supervisor(
+            params,
+            driver.motor_limits[0],
+            driver.motor_limits[1],
+            dt,
+            grasp=cfg.grasp,
+            open_pose=driver.open_pose_motor(),
+            underactuated_ratio=ctrl.ratio if ua else None,
+        )
+        evaluator = driver.evaluator
+        now = 0.0
+        supervisor.start(driver.read(), now)
+        reply = supervisor.apply(_request(spec, cfg), now)
+        if not reply.ok:
+            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
+        trial = _TrialLog(ctrl)
         holding_since: float | None = None
         transition_done = ctrl.kind != "transition"
-        ticks = int(round(cfg.max_time / dt))
-        for _ in range(ticks):
-            last_cmd = limits.apply(seq.step(sense, dt), sense, last_cmd, dt).cmd
-            driver.write(last_cmd)
-            reading = driver.read()
-            sense = sensing.update(reading.t, reading.motor, reading.pulley)
-            if seq.touch_q is not None and touch_q is None:
-                touch_q = evaluator.joint_angles()
-                touch_tau = _measured_torques(seq, sense.tau, ctrl)
-                touch_t = reading.t
-            if seq.phase is Phase.HOLD:
+        for _ in range(int(round(cfg.max_time / dt))):
+            now += dt
+            out = run_tick(supervisor, driver, now)
+            state = out.state
+            if trial.record(out.events, state) and trial.touch_q is None:
+                trial.touch_q = evaluator.joint_angles()
+            phase = state.phase
+            if phase == Phase.HOLD:
                 if holding_since is None:
-                    holding_since = reading.t
-                if reading.t - holding_since >= cfg.hold_time:
+                    holding_since = now
+                if now - holding_since >= cfg.hold_time:
                     if transition_done:
                         break
-                    seq.request_transition(ctrl.ratio)
+                    supervisor.apply(TransitionRequest(ctrl.ratio), now)
                     transition_done = True
                     holding_since = None
-            elif seq.phase in (Phase.RELEASE, Phase.IDLE, Phase.STOPPED):
+            elif phase in (Phase.RELEASE, Phase.IDLE, Phase.STOPPED, Phase.FAULT):
                 break
             else:
                 holding_since = None
-        seq.drain_events()
         # the hand still holds (a transition that timed out keeps holding): judge by ground truth
-        holding = seq.phase is Phase.HOLD
+        holding = supervisor.phase is Phase.HOLD
         score = score_grasp(
-            evaluator, params, touch_q, holding, cfg.scoring, smallest_width(spec.obj)
+            evaluator, params, trial.touch_q, holding, cfg.scoring, smallest_width(spec.obj)
         )
-        final_tau = _measured_torques(seq, sense.tau, ctrl)
+        final_tau = trial.measured_torques(state.tau)
         sim_s = evaluator.time
     return TrialResult(
         index=spec.index,
@@ -197,37 +194,61 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         ),
         friction=spec.friction,
         seed=spec.seed,
-        outcome=seq.outcome or "none",
-        reason=seq.reason or "",
+        outcome=trial.outcome or "none",
+        reason=trial.reason or "",
         success=score.success,
         kind=score.kind if score.success else "failed",
         score_reason=score.reason,
         pose_change_deg=score.pose_change_deg,
-        torque_initial=None if touch_tau is None else torque_magnitude(touch_tau),
+        torque_initial=None if trial.touch_tau is None else torque_magnitude(trial.touch_tau),
         torque_final=torque_magnitude(final_tau),
-        touch_time_s=touch_t,
+        touch_time_s=trial.touch_t,
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
     )
 
 
-def _measured_torques(seq, tau: np.ndarray, ctrl: ControllerLabel) -> np.ndarray:
-    """The four joint torques as measured; on the underactuated variant the distal torques are
-    ``ratio x proximal`` by construction (one tendon), since no distal SEA measures them."""
-    tau = np.asarray(tau, dtype=float).copy()
-    if ctrl.kind == "ua":
-        tau[[1, 3]] = ctrl.ratio * tau[[0, 2]]
-    return tau
+class _TrialLog:
+    """What a trial keeps of the supervisor's events: the touch and the last outcome."""
+
+    def __init__(self, ctrl: ControllerLabel):
+        self.ctrl = ctrl
+        self.touch_q: np.ndarray | None = None  # [rad] true joint angles at touch
+        self.touch_tau: np.ndarray | None = None  # [N*m] measured joint torques at touch
+        self.touch_t: float | None = None  # [s]
+        self.outcome: str | None = None
+        self.reason: str | None = None
+
+    def record(self, events, state) -> bool:
+        """Take this tick's events; True on the tick of the touch."""
+        touched = False
+        for event in events:
+            if event.kind == EventKind.TOUCH and self.touch_tau is None:
+                self.touch_tau = self.measured_torques(state.tau)
+                self.touch_t = event.t
+                touched = True
+            elif event.kind == EventKind.GRASP_DONE:
+                self.outcome = event.details.get("outcome")
+                self.reason = event.details.get("reason")
+        return touched
+
+    def measured_torques(self, tau) -> np.ndarray:
+        """The four joint torques as measured; on the underactuated variant the distal torques
+        are ``ratio x proximal`` by construction (one tendon), since no distal SEA measures them."""
+        tau = np.array(tau, dtype=float)
+        if self.ctrl.kind == "ua":
+            tau[[1, 3]] = self.ctrl.ratio * tau[[0, 2]]
+        return tau
 
 
 def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     ctrl = spec.controller
-    grasp_type = "envelop" if spec.experiment == "envelop" else "fingertip"
+    grasp_type = GraspType.ENVELOP if spec.experiment == "envelop" else GraspType.FINGERTIP
     distal = spec.distal_angle or 0.0
     if ctrl.kind in ("mimo", "transition"):
-        ratio = cfg.envelop_mimo_ratio if grasp_type == "envelop" else 0.5
-        return GraspRequest(grasp_type, "mimo", ratio, None, distal)
-    return GraspRequest(grasp_type, "torque_ratio", ctrl.ratio, cfg.squeeze_torque, distal)
+        ratio = cfg.envelop_mimo_ratio if grasp_type is GraspType.ENVELOP else 0.5
+        return GraspRequest(grasp_type, Controller.MIMO, ratio, None, distal)
+    return GraspRequest(grasp_type, Controller.TORQUE_RATIO, ctrl.ratio, cfg.squeeze_torque, distal)
 
 
 # --- sweeps ---------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from seagrip.clients.errors import ConfigError
+from seagrip.controllers.errors import ConfigError
 
 Shape = Literal["cylinder", "box", "prism"]
 SHAPES: tuple[str, ...] = ("cylinder", "box", "prism")

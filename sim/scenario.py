@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from seagrip.clients.errors import ConfigError
-from seagrip.controllers.grasp import GraspConfig
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.sequencer import GraspConfig
 
 from .experiment import ControllerLabel, TrialSpec
 from .objects import PAPER_OBJECTS, SHAPES, ObjectSpec

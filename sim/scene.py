@@ -24,9 +24,11 @@ from dataclasses import dataclass
 from typing import Literal
 
 import mujoco
+import numpy as np
 
-from seagrip.clients.errors import ConfigError
-from seagrip.controllers.params import DEFAULT_PARAMS, JOINT_NAMES, GripperParams
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
+from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .objects import PAPER_OBJECTS, ObjectSpec
 
@@ -71,9 +73,43 @@ def joint_pulley_radii(params: GripperParams, scene: SceneSpec) -> tuple[float, 
     return r_p, params.distal.pulley_radius
 
 
-def open_pose(params: GripperParams) -> tuple[float, float, float, float]:
-    """[rad] joint angles of the open (released) pose: every joint at its open-side limit."""
-    return params.joint_lower
+OPEN_POSE_SLACK = 0.005  # [rad] motor angle below the taut point in the open pose
+
+
+def open_pose_motor(params: GripperParams, scene: SceneSpec) -> np.ndarray:
+    """[rad] motor commands of the open pose: every joint at its open limit, each tendon just
+    slack (the underactuated variant: one tendon per finger over both joints, distal SEAs idle)."""
+    r_sea = params.sea.pulley_radius
+    r_prox, r_dist = joint_pulley_radii(params, scene)
+    q_open = np.array(params.joint_lower)
+    r_joint = np.array([r_prox, r_dist, r_prox, r_dist])
+    motor = r_joint * q_open / r_sea - OPEN_POSE_SLACK
+    if scene.variant == "underactuated":
+        motor[[0, 2]] = (r_prox * q_open[0] + r_dist * q_open[1]) / r_sea - OPEN_POSE_SLACK
+        motor[[1, 3]] = 0.0
+    return motor
+
+
+def scene_from_options(
+    obj: str | None = None, location: float | None = None, friction: float | None = None
+) -> SceneSpec:
+    """A scene from config or command-line options: an object name (``"none"`` or ``""``: an
+    empty table), its location [m] and the pad friction; ``None`` keeps the default."""
+    kwargs: dict = {}
+    if obj is not None:
+        if obj in ("none", ""):
+            kwargs["obj"] = None
+        elif obj in PAPER_OBJECTS:
+            kwargs["obj"] = PAPER_OBJECTS[obj]
+        else:
+            raise ConfigError(
+                "object", f"{obj!r}; choose 'none' or one of {', '.join(sorted(PAPER_OBJECTS))}"
+            )
+    if location is not None:
+        kwargs["location"] = location
+    if friction is not None:
+        kwargs["friction"] = friction
+    return SceneSpec(**kwargs)
 
 
 def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = None) -> str:

@@ -70,7 +70,7 @@ def finger_contacts(evaluator, min_force: float) -> dict[str, bool]:
 
 def caged(evaluator, params: GripperParams, q: np.ndarray, object_width: float) -> bool:
     """The object is trapped in the closed hand (see the module docstring)."""
-    from seagrip.controllers.grasp import finger_segments
+    from seagrip.controllers.touch_geometry import finger_segments
 
     pose = evaluator.object_pose()
     if pose is None or object_width <= 0:

@@ -1,4 +1,4 @@
-"""Shared fixtures: small helpers that run the real sim driver with the real control stack."""
+"""Shared fixtures: the real sim driver under the daemon's supervisor, ticked without a clock."""
 
 from __future__ import annotations
 
@@ -11,32 +11,47 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 class SimLoop:
-    """The daemon's tick without the clock: read -> sense -> SEA modes -> write."""
+    """A sim driver run by the daemon's supervisor (``run_tick``), with streamed SEA requests."""
+
+    LEASE_S = 5.0  # [s] the longest lease the default safety settings allow
 
     def __init__(self, driver):
-        from seagrip.controllers.sea import SeaModel
-        from seagrip.controllers.sea_modes import SeaModes
-        from seagrip.controllers.sensing import ProprioceptionFilter
+        from seagrip.controllers.supervisor import Supervisor
 
         self.driver = driver
-        self.model = SeaModel(driver.params)
-        self.sensing = ProprioceptionFilter(self.model)
-        self.modes = SeaModes(self.model)
-        self.sense = self._sense()
-        self.modes.reset(self.sense, driver.open_pose_motor())
+        low, high = driver.motor_limits
+        self.supervisor = Supervisor(
+            driver.params, low, high, driver.control_period, open_pose=driver.open_pose_motor()
+        )
+        self.now = 0.0
+        self.supervisor.start(driver.read(), self.now)
         self.commands: list[np.ndarray] = []
 
-    def _sense(self):
-        r = self.driver.read()
-        return self.sensing.update(r.t, r.motor, r.pulley)
+    @property
+    def sense(self):
+        return self.supervisor.sense
+
+    @property
+    def model(self):
+        return self.supervisor.model
+
+    def sea(self, modes, setpoints=None) -> None:
+        """Apply a ``sea`` request: four modes, four setpoints (``None``: hold what it measures)."""
+        from seagrip.controllers.vocabulary import SeaRequest
+
+        setpoints = [None] * 4 if setpoints is None else [float(x) for x in setpoints]
+        request = SeaRequest(tuple(modes), tuple(setpoints), lease=self.LEASE_S)
+        reply = self.supervisor.apply(request, self.now)
+        assert reply.ok, reply
 
     def run(self, seconds: float):
+        from seagrip.controllers.supervisor import run_tick
+
         dt = self.driver.control_period
         for _ in range(int(round(seconds / dt))):
-            cmd = self.modes.step(self.sense, dt)
-            self.commands.append(cmd)
-            self.driver.write(cmd)
-            self.sense = self._sense()
+            self.now += dt
+            out = run_tick(self.supervisor, self.driver, self.now)
+            self.commands.append(out.command)
         return self.sense
 
 

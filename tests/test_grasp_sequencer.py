@@ -10,23 +10,18 @@ and it can slide sideways freely. Sensing goes through the real ProprioceptionFi
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from seagrip.clients.errors import ConfigError
-from seagrip.controllers.base import Phase
-from seagrip.controllers.grasp import (
-    GraspConfig,
-    GraspRequest,
-    GraspSequencer,
-    InvalidPhase,
-    UnderactuatedGraspSequencer,
-    fingers_closed,
-    open_pose_motor,
-)
+from seagrip.controllers.errors import ConfigError, InvalidPhase, RequestRejected
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.sea import SeaModel
+from seagrip.controllers.sea import SeaModel, open_pose_motor
+from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
+from seagrip.controllers.touch_geometry import fingers_closed
+from seagrip.controllers.underactuated import UnderactuatedGraspSequencer
+from seagrip.controllers.vocabulary import GraspRequest, Phase
 from seagrip.controllers.sensing import ProprioceptionFilter
 
 DT = 0.002  # [s] control period
@@ -233,7 +228,7 @@ def test_transition_from_hold_settles_back_to_hold():
     with pytest.raises(InvalidPhase):
         seq.request_transition(0.5)
     run(seq, plant, 4.0, until=lambda s: s.phase is Phase.HOLD)
-    with pytest.raises(ConfigError, match="ratio"):
+    with pytest.raises(RequestRejected, match="ratio"):
         seq.request_transition(-1.0)
     assert seq.phase is Phase.HOLD
     plant.distal_walls = 0.75  # the object face the distal links now wrap onto
@@ -271,15 +266,17 @@ def test_underactuated_sequence_uses_proximal_only():
     ],
 )
 def test_request_validation_names_field(kwargs, field):
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises(RequestRejected) as info:
         GraspRequest(**kwargs)
     assert info.value.field == field
 
 
 def test_sequencer_checks_request_against_params():
-    with pytest.raises(ConfigError) as info:
-        GraspSequencer(DEFAULT_PARAMS, GraspRequest(torque=1.4))
-    assert info.value.field == "torque"
+    weak = DEFAULT_PARAMS.with_changes(servo=replace(DEFAULT_PARAMS.servo, stall_torque=1.0))
+    assert min(weak.max_joint_torque) < 0.9 <= 1.0  # inside the request range, not this servo's
+    with pytest.raises(RequestRejected) as info:
+        GraspSequencer(weak, GraspRequest(torque=0.9))
+    assert info.value.field == "torque" and info.value.code == "out_of_range"
 
 
 def test_config_from_mapping_names_bad_field():

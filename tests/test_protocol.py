@@ -12,6 +12,14 @@ import pytest
 from seagrip.clients import protocol
 from seagrip.clients.errors import RequestRejected, SeagripError
 from seagrip.clients.protocol import Code, Verb
+from seagrip.controllers.vocabulary import (
+    DISTAL_ANGLE,
+    RATIO,
+    TORQUE,
+    GraspRequest,
+    Request,
+    request_from_fields,
+)
 
 
 def rejected(verb, payload) -> str:
@@ -42,11 +50,18 @@ def test_encode_decode_round_trip():
 
 
 def test_grasp_defaults_and_values():
-    assert protocol.parse_request("grasp", None) == protocol.GRASP_DEFAULTS
+    assert protocol.parse_request("grasp", None) == GraspRequest()
+    assert GraspRequest().to_fields() == {
+        "type": "fingertip",
+        "controller": "mimo",
+        "ratio": 0.5,
+        "torque": None,
+        "distal_angle": 0.0,
+    }
     fields = protocol.parse_request(
         "grasp",
         pack(type="envelop", controller="torque_ratio", ratio=0.4, torque=0.3, distal_angle=0.5),
-    )
+    ).to_fields()
     assert fields == {
         "type": "envelop",
         "controller": "torque_ratio",
@@ -54,8 +69,8 @@ def test_grasp_defaults_and_values():
         "torque": 0.3,
         "distal_angle": 0.5,
     }
-    assert protocol.parse_request("grasp", pack(torque=None))["torque"] is None
-    assert protocol.parse_request("grasp", pack(ratio=1))["ratio"] == 1.0  # ints are numbers
+    assert protocol.parse_request("grasp", pack(torque=None)).torque is None
+    assert protocol.parse_request("grasp", pack(ratio=1)).ratio == 1.0  # ints are numbers
 
 
 @pytest.mark.parametrize(
@@ -103,7 +118,7 @@ def test_bad_requests_are_rejected_with_a_code(verb, payload, code):
 
 
 def test_sea_fields_normalised():
-    fields = protocol.parse_request(
+    request = protocol.parse_request(
         "sea",
         pack(
             modes=["torque", None, "pulley_position", "motor_position"],
@@ -111,22 +126,51 @@ def test_sea_fields_normalised():
             lease=0.25,
         ),
     )
-    assert fields["modes"] == ["torque", None, "pulley_position", "motor_position"]
-    assert fields["setpoints"] == [0.2, None, 0.1, None]
-    assert fields["lease"] == 0.25
+    assert request.modes == ("torque", None, "pulley_position", "motor_position")
+    assert request.setpoints == (0.2, None, 0.1, None)
+    assert request.lease == 0.25
 
 
 def test_every_verb_has_a_validator_and_empty_verbs_take_no_fields():
     for verb in Verb:
         if verb in (Verb.RELEASE, Verb.STOP, Verb.CLEAR_FAULT):
-            assert protocol.parse_request(verb, b"") == {}
-            assert protocol.parse_request(verb, pack()) == {}
+            assert protocol.parse_request(verb, b"").to_fields() == {}
+            assert protocol.parse_request(verb, pack()).to_fields() == {}
 
 
 def test_replies():
     assert protocol.ok_reply(request=3) == {"ok": True, "request": 3}
     err = protocol.error_reply(Code.WRONG_PHASE, "not now")
     assert err == {"ok": False, "error": {"code": "wrong_phase", "message": "not now"}}
+
+
+@pytest.mark.parametrize(
+    ("spec", "inside", "outside"),
+    [(RATIO, [0.01, 2.0], [0.0, 2.01]), (TORQUE, [0.05, 1.0], [0.0, 1.01]),
+     (DISTAL_ANGLE, [0.0, math.pi / 2], [-0.01, 1.58])],
+)  # fmt: skip
+def test_wire_and_domain_accept_the_same_ranges(spec, inside, outside):
+    """One validator per field: the wire parser and the typed request agree at the edges,
+    with the same message, and the message shows the range ``info`` and the docs show."""
+    for value in inside:
+        wire = protocol.parse_request("grasp", pack(**{spec.name: value}))
+        assert getattr(wire, spec.name) == value
+        assert getattr(GraspRequest(**{spec.name: value}), spec.name) == value
+    for value in outside:
+        with pytest.raises(RequestRejected) as wire:
+            protocol.parse_request("grasp", pack(**{spec.name: value}))
+        with pytest.raises(RequestRejected) as domain:
+            GraspRequest(**{spec.name: value})
+        assert wire.value.code == domain.value.code == Code.OUT_OF_RANGE
+        assert wire.value.message == domain.value.message
+        assert spec.interval in wire.value.message
+
+
+def test_every_verb_builds_its_typed_request():
+    for verb in Verb:
+        fields = {"setpoints": [None] * 4} if verb is Verb.SEA else {}
+        request = request_from_fields(verb, fields)
+        assert isinstance(request, Request) and request.verb is verb
 
 
 def test_protocol_module_imports_only_stdlib_and_msgpack():

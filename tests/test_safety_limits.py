@@ -9,13 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seagrip.controllers.base import Proprioception
+from seagrip.controllers.base import DriverStatus, Proprioception, Reading
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.safety import SafetyLimits
+from seagrip.controllers.safety import SafetyConfig, SafetyLimits
 from seagrip.controllers.sea import SeaModel
-from seagrip.daemon.config import SafetyConfig
-from seagrip.daemon.core import GripperCore
-from seagrip.drivers.base import DriverStatus, Reading
+from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.vocabulary import ClearFaultRequest, SeaRequest
+from seagrip.daemon.wire import reply_message
 from seagrip.drivers.errors import BusFault, DriverTimeout
 from seagrip.drivers.sim import SimDriver
 
@@ -44,36 +44,58 @@ class FaultySim(SimDriver):
         return reading
 
 
+class Bench:
+    """The supervisor over the faulty sim, ticked through ``run_tick`` without a clock."""
+
+    def __init__(self, driver: FaultySim, safety: SafetyConfig = SafetyConfig(stale_ticks=3)):  # noqa: B008
+        self.driver = driver
+        low, high = driver.motor_limits
+        self.supervisor = Supervisor(
+            driver.params, low, high, DT, safety, open_pose=driver.open_pose_motor()
+        )
+        self.t = 0.0
+        self.supervisor.start(driver.read(), self.t)
+        self.events: list = list(self.supervisor.drain_events())
+        self.replies: list[dict] = []
+
+    def __getattr__(self, name):  # the supervisor's state: phase, limits, open_pose, ...
+        return getattr(self.supervisor, name)
+
+
 @pytest.fixture
 def core():
     driver = FaultySim(control_period=DT, seed=1)
     driver.open()
-    c = GripperCore(driver, DT, SafetyConfig(stale_ticks=3))
-    c.start(0.0)
-    c.t = 0.0
-    yield c
+    yield Bench(driver)
     driver.close()
 
 
-def tick(core: GripperCore, n: int = 1, requests=()) -> list[dict]:
+def tick(core: Bench, n: int = 1, requests=()) -> list[dict]:
+    """``n`` ticks; ``requests`` apply at the boundary after the first (their replies go to
+    ``core.replies``). Returns the states."""
     states, replies = [], []
+    if requests:
+        core.replies = replies
     for _ in range(n):
         core.t += DT
-        core.read(core.t)
-        for verb, fields in requests:
-            replies.append(core.apply(verb, fields, core.t))
+        out = run_tick(core.supervisor, core.driver, core.t)
+        core.events.extend(out.events)
+        states.append(out.state._asdict())
+        for request in requests:
+            reply = apply_request(core.supervisor, core.driver, request, core.t)
+            replies.append(reply_message(reply))
         requests = ()
-        states.append(core.control(core.t))
-    core.replies = replies
     return states
 
 
 def sea(modes, setpoints, lease=None):
-    return ("sea", {"modes": modes, "setpoints": setpoints, "lease": lease})
+    return SeaRequest(tuple(modes), tuple(setpoints), lease)
 
 
 def kinds(core) -> list[str]:
-    return [e.kind for e in core.drain_events()]
+    core.events.extend(core.supervisor.drain_events())
+    events, core.events = core.events, []
+    return [e.kind for e in events]
 
 
 def test_idle_holds_the_open_pose(core):
@@ -87,7 +109,7 @@ def test_stale_readings_fault_hold_and_clear_without_a_jump(core):
     assert core.replies[0]["ok"]
     s = tick(core, 60)[-1]
     assert s["controller"] == "sea" and max(np.abs(s["qd"])) > 0.05  # fingers closing
-    core.drain_events()
+    kinds(core)
     core.driver.stale = True
     s1, s2, s3 = tick(core, 3)
     assert s1["phase"] == s2["phase"] == "idle"  # one or two bad readings: hold, no fault yet
@@ -99,16 +121,13 @@ def test_stale_readings_fault_hold_and_clear_without_a_jump(core):
     later = tick(
         core,
         20,
-        [
-            ("sea", {"modes": ["torque"] * 4, "setpoints": [0.1] * 4, "lease": None}),
-            ("clear_fault", {}),
-        ],
+        [sea(["torque"] * 4, [0.1] * 4), ClearFaultRequest()],
     )
     assert [r["error"]["code"] for r in core.replies] == ["fault", "fault_persists"]
     assert all(s["cmd"] == hold for s in later)
     core.driver.stale = False
-    tick(core, 1)
-    s = tick(core, 1, [("clear_fault", {})])[0]
+    tick(core, 1, [ClearFaultRequest()])
+    s = tick(core, 1)[0]
     assert core.replies[0]["ok"] and s["phase"] == "idle" and s["fault"] is None
     assert "fault_cleared" in kinds(core)
     step = np.max(np.abs(np.subtract(s["cmd"], hold)))
@@ -129,7 +148,7 @@ def test_driver_error_faults_with_a_safe_action(core):
     assert np.allclose(s["cmd"], core.sense.motor)
     core.driver.fail_read = False
     tick(core, 2)
-    tick(core, 1, [("clear_fault", {})])
+    tick(core, 1, [ClearFaultRequest()])
     assert core.replies[0]["ok"]
 
 
@@ -164,13 +183,15 @@ def test_renewed_lease_keeps_control(core):
 
 
 def test_torque_limit_caps_the_command(core):
-    tick(core, 400, [sea(["torque"] * 4, [1.9] * 4, 5.0)])  # above the 1.2 N*m cap
-    s = tick(core, 1)[0]
-    assert max(s["tau"]) <= core.limits.tau_max.max() + 0.05
+    # a 1 N*m setpoint on a servo whose position error the spring turns into more torque
+    # than asked: the cap is tighter than the request range here
+    tight = Bench(core.driver, SafetyConfig(stale_ticks=3, torque_limit_fraction=0.6))
+    tick(tight, 400, [sea(["torque"] * 4, [1.0] * 4, 5.0)])  # above the 0.6 N*m cap
+    s = tick(tight, 1)[0]
+    assert max(s["tau"]) <= tight.limits.tau_max.max() + 0.05
     assert any(s["limited"])
-    events = core.drain_events()
     assert any(
-        e.kind == "limit" and any("torque" in r for r in e.details["limits"]) for e in events
+        e.kind == "limit" and any("torque" in r for r in e.details["limits"]) for e in tight.events
     )
 
 

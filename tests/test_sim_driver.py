@@ -9,9 +9,9 @@ import pytest
 
 from seagrip.clients.errors import ConfigError, SeagripError
 from seagrip.drivers import (
+    DeviceNotConnected,
     DriverConfigError,
     DriverError,
-    NotConnectedError,
     Reading,
     make_driver,
 )
@@ -29,11 +29,11 @@ def test_registry_builds_sim_and_rejects_unknown_names():
 def test_error_tree_has_one_root():
     assert issubclass(DriverError, SeagripError)
     assert issubclass(DriverConfigError, ConfigError)
-    assert issubclass(NotConnectedError, ConnectionError)
+    assert issubclass(DeviceNotConnected, ConnectionError)
 
 
 def test_read_before_open_raises_not_connected():
-    with pytest.raises(NotConnectedError):
+    with pytest.raises(DeviceNotConnected):
         SimDriver().read()
 
 

@@ -21,7 +21,7 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from ..errors import BusFault, DriverConfigError, DriverTimeout, NotConnectedError
+from ..errors import BusFault, DeviceNotConnected, DriverConfigError, DriverTimeout
 from . import protocol2 as p2
 from .tables import Item
 
@@ -94,7 +94,7 @@ class ServoBus:
         try:
             self._serial = serial.Serial(self.port, self.baudrate, timeout=0, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise NotConnectedError(f"port {self.port!r}: {exc}") from exc
+            raise DeviceNotConnected(f"port {self.port!r}: {exc}") from exc
         if self.low_latency:
             # FTDI adapters (U2D2) buffer 16 ms by default; ptys do not support the ioctl.
             try:
@@ -142,7 +142,7 @@ class ServoBus:
     # --- raw I/O ------------------------------------------------------------------------------
     def _send(self, packet: bytes, drain: bool = True) -> None:
         if self._fd < 0:
-            raise NotConnectedError(f"servo bus {self.port!r} is not open")
+            raise DeviceNotConnected(f"servo bus {self.port!r} is not open")
         if drain:
             # Drop whatever a late answer to an earlier transaction left behind.
             self._drain()
@@ -154,7 +154,7 @@ class ServoBus:
                 select.select([], [self._fd], [], 0.001)
                 continue
             except OSError as exc:
-                raise NotConnectedError(f"servo bus {self.port!r}: {exc}") from exc
+                raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
             view = view[n:]
 
     def _drain(self) -> None:
@@ -169,7 +169,7 @@ class ServoBus:
             except (BlockingIOError, InterruptedError):
                 return
             except OSError as exc:
-                raise NotConnectedError(f"servo bus {self.port!r}: {exc}") from exc
+                raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
 
     def _collect_fixed(
         self, ids: Sequence[int], size: int, deadline: float
@@ -196,7 +196,7 @@ class ServoBus:
                 except (BlockingIOError, InterruptedError):
                     continue
                 except OSError as exc:
-                    raise NotConnectedError(f"servo bus {self.port!r}: {exc}") from exc
+                    raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
         if len(buf) != expected:
             self._reader.feed(buf)
             return None
@@ -242,7 +242,7 @@ class ServoBus:
                     except (BlockingIOError, InterruptedError):
                         continue
                     except OSError as exc:
-                        raise NotConnectedError(f"servo bus {self.port!r}: {exc}") from exc
+                        raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
                     reader.feed(data)
                 continue
             packet = p2.decode(raw)

@@ -13,7 +13,7 @@ import threading
 from collections.abc import Mapping
 from typing import Any
 
-from seagrip.controllers.params import JOINT_NAMES
+from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .encoder_board import EncoderBoardEmulator
 from .faults import EncoderFaults, ServoFaults

@@ -41,7 +41,7 @@ class Mounting:
 
     def calibration(self):
         """The calibration that matches this mounting (what a bench calibration finds)."""
-        from seagrip.controllers.params import JOINT_NAMES
+        from seagrip.controllers.vocabulary import JOINT_NAMES
 
         from ..calibration import Calibration, JointCalibration
 

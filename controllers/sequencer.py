@@ -36,28 +36,27 @@ from typing import Any
 
 import numpy as np
 
-from seagrip.clients.errors import ConfigError, SeagripError
-
-from .base import Event, HandController, Phase, Proprioception
+from .base import Event, HandController, Proprioception
+from .errors import ConfigError, InvalidPhase, RequestRejected
 from .mimo import MimoController, MimoGains
-from .params import DISTAL, PROXIMAL, GripperParams
-from .sea import SeaModel
-from .sea_modes import SeaGains, SeaMode, SeaModes
+from .params import GripperParams
+from .sea import SeaModel, open_pose_motor
+from .sea_modes import SeaGains, SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
-
-GRASP_TYPES: tuple[str, ...] = ("fingertip", "envelop")
-CONTROLLERS: tuple[str, ...] = ("mimo", "torque_ratio")
-OUTCOMES: tuple[str, ...] = ("holding", "failed", "timeout", "aborted")
-
-
-class InvalidPhase(SeagripError):  # noqa: N818 (name fixed by the daemon contract)
-    """The request is not allowed in the sequencer's current phase."""
-
-    def __init__(self, action: str, phase: Phase, allowed: tuple[Phase, ...]):
-        self.action = action
-        self.phase = phase
-        names = ", ".join(p.value for p in allowed)
-        super().__init__(f"{action} is not allowed in phase {phase.value!r} (only in: {names})")
+from .touch_geometry import fingers_closed
+from .vocabulary import (
+    DISTAL,
+    PROXIMAL,
+    RATIO,
+    Code,
+    Controller,
+    EventKind,
+    GraspRequest,
+    GraspType,
+    Outcome,
+    Phase,
+    SeaMode,
+)
 
 
 def _number(field_name: str, value: Any, low: float, high: float, *, low_open: bool = False):
@@ -66,36 +65,6 @@ def _number(field_name: str, value: Any, low: float, high: float, *, low_open: b
     if value < low or value > high or (low_open and value == low):
         lo = "(" if low_open else "["
         raise ConfigError(field_name, f"must be in {lo}{low}, {high}], got {value}")
-
-
-@dataclass(frozen=True)
-class GraspRequest:
-    """What to grasp and how.
-
-    type: ``fingertip`` | ``envelop``. controller: ``mimo`` | ``torque_ratio`` (the squeeze).
-    ratio: distal / proximal torque of the torque ratio controller [-] (for an enveloping MIMO
-    grasp also the distal / proximal ratio of the reference torques). torque: squeeze torque
-    [N*m] of the proximal joints (torque ratio) or the MIMO reference torque of every joint;
-    ``None`` takes the configured default. distal_angle: distal joint angle at touch [rad].
-    """
-
-    type: str = "fingertip"
-    controller: str = "mimo"
-    ratio: float = 0.5
-    torque: float | None = None
-    distal_angle: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.type not in GRASP_TYPES:
-            raise ConfigError("type", f"{self.type!r} is not one of {list(GRASP_TYPES)}")
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(
-                "controller", f"{self.controller!r} is not one of {list(CONTROLLERS)}"
-            )
-        _number("ratio", self.ratio, 0.0, 3.0, low_open=True)
-        if self.torque is not None:
-            _number("torque", self.torque, 0.0, 10.0, low_open=True)
-        _number("distal_angle", self.distal_angle, 0.0, math.pi / 2)
 
 
 @dataclass(frozen=True)
@@ -155,73 +124,10 @@ class GraspConfig:
         except ConfigError as exc:
             if exc.field.startswith(("grasp.", "mimo.")):
                 raise
-            raise ConfigError(f"grasp.{exc.field}", str(exc).split(": ", 1)[1]) from None
+            raise exc.renamed(f"grasp.{exc.field}") from None
 
 
 _MAY_BE_ZERO = ("open_slack", "finger_gap_min")
-
-
-def open_pose_motor(params: GripperParams, slack: float = 0.005) -> np.ndarray:
-    """Motor commands [rad] of the open pose: joints at their open limits, tendons slack."""
-    model = SeaModel(params)
-    return model.pulley_angle(np.array(params.joint_lower)) - slack
-
-
-def finger_segments(params: GripperParams, q: np.ndarray):
-    """Planar forward kinematics: ``((base, knuckle), (knuckle, tip))`` per finger [m]."""
-    g = params.geometry
-    l1, l2 = g.proximal_length, g.distal_length - g.link_width / 2
-    out = []
-    for finger, side in ((0, -1.0), (1, 1.0)):
-        qp, qd = q[2 * finger], q[2 * finger + 1]
-        base = (side * g.base_offset_x, g.base_y)
-        # positive angles flex toward the centre line (toward -side)
-        knuckle = (base[0] - side * l1 * math.sin(qp), base[1] + l1 * math.cos(qp))
-        tip = (knuckle[0] - side * l2 * math.sin(qp + qd), knuckle[1] + l2 * math.cos(qp + qd))
-        out.append(((base, knuckle), (knuckle, tip)))
-    return out
-
-
-def fingers_closed(params: GripperParams, q: np.ndarray, gap: float) -> bool:
-    """True when the links of the two fingers (forward kinematics of ``q``) come within ``gap``
-    [m] of each other or cross: nothing of any size is between them."""
-    f1, f2 = finger_segments(params, q)
-    limit = gap + params.geometry.link_width
-    # the distal links meet first; the proximal links only matter once those are close
-    if _segment_distance(f1[1], f2[1]) < limit:
-        return True
-    # with the proximal axes near the centre line the proximal links can meet each other too
-    pairs = ((f1[0], f2[1]), (f1[1], f2[0]), (f1[0], f2[0]))
-    return any(_segment_distance(a, b) < limit for a, b in pairs)
-
-
-def _segment_distance(s1, s2) -> float:
-    (p1, p2), (p3, p4) = s1, s2
-    if _segments_cross(p1, p2, p3, p4):
-        return 0.0
-    return min(
-        _point_segment_distance(p1, p3, p4),
-        _point_segment_distance(p2, p3, p4),
-        _point_segment_distance(p3, p1, p2),
-        _point_segment_distance(p4, p1, p2),
-    )
-
-
-def _segments_cross(p1, p2, p3, p4) -> bool:
-    def orient(a, b, c):
-        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-    d1, d2 = orient(p3, p4, p1), orient(p3, p4, p2)
-    d3, d4 = orient(p1, p2, p3), orient(p1, p2, p4)
-    return d1 * d2 < 0 and d3 * d4 < 0
-
-
-def _point_segment_distance(p, a, b) -> float:
-    ax, ay = b[0] - a[0], b[1] - a[1]
-    px, py = p[0] - a[0], p[1] - a[1]
-    length2 = ax * ax + ay * ay
-    s = 0.0 if length2 == 0 else min(max((px * ax + py * ay) / length2, 0.0), 1.0)
-    return math.hypot(px - s * ax, py - s * ay)
 
 
 class _StillWindow:
@@ -317,7 +223,7 @@ class GraspSequencer(HandController):
         elif isinstance(ctrl, JointTorqueController):  # squeeze, hold, transition
             modes = ctrl.modes.modes
         elif isinstance(ctrl, MimoController):
-            return ("mimo",) * 4
+            return (Controller.MIMO.value,) * 4
         else:  # idle, release, stopped, fault: motor commands held or moved to the open pose
             modes = (SeaMode.MOTOR_POSITION,) * 4
         p1, d1, p2, d2 = (SeaMode(m).value for m in modes)
@@ -327,19 +233,24 @@ class GraspSequencer(HandController):
     def _check_request(self) -> None:
         req, p = self.request, self.params
         if not p.distal.lower <= req.distal_angle <= p.distal.upper - self.config.limit_margin:
-            raise ConfigError(
-                "distal_angle",
-                f"{req.distal_angle:.3f} rad outside the distal range "
+            raise RequestRejected(
+                Code.OUT_OF_RANGE,
+                f"distal_angle: {req.distal_angle:.3f} rad outside the distal range "
                 f"[{p.distal.lower:.3f}, {p.distal.upper - self.config.limit_margin:.3f}]",
+                "distal_angle",
             )
         top = min(p.max_joint_torque)
         if req.torque is not None and req.torque > top:
-            raise ConfigError("torque", f"{req.torque} N*m exceeds the joint maximum {top:.3f}")
+            raise RequestRejected(
+                Code.OUT_OF_RANGE,
+                f"torque: {req.torque:g} N*m exceeds the joint maximum {top:.3f}",
+                "torque",
+            )
 
     # --- public requests ----------------------------------------------------------------------
     def request_transition(self, ratio: float) -> None:
         """From ``hold``: joint torque control with distal = ``ratio`` x proximal (envelop)."""
-        _number("ratio", ratio, 0.0, 3.0, low_open=True)
+        ratio = RATIO.check(ratio)
         self._require("request_transition", (Phase.HOLD,))
         if not self.uses_joint_angles:
             raise InvalidPhase("request_transition (underactuated gripper)", self.phase, ())
@@ -359,14 +270,14 @@ class GraspSequencer(HandController):
         allowed = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.STOPPED)
         self._require("request_release", allowed)
         if self.phase in (Phase.APPROACH, Phase.SQUEEZE, Phase.TRANSITION):
-            self._finish("aborted", "released on request")
+            self._finish(Outcome.ABORTED, "released on request")
         self._begin_release()
 
     def abort(self, reason: str) -> None:
         """Stop where the hand is: hold the last motor commands, phase ``stopped``."""
         self._require("abort", _ACTIVE)
         self._controller = None
-        self._finish("aborted", str(reason))
+        self._finish(Outcome.ABORTED, str(reason))
         self._set_phase(Phase.STOPPED, reason=str(reason))
 
     def drain_events(self) -> list[Event]:
@@ -428,7 +339,8 @@ class GraspSequencer(HandController):
         meet around the object."""
         if not self.uses_joint_angles or self.config.finger_gap_min == 0 or not self._every(10):
             return False
-        if self.request.type == "envelop" and (self._wrapping or self.phase is not Phase.APPROACH):
+        enveloping = self.request.type is GraspType.ENVELOP
+        if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
             return False
         if self._stage == "transition" or self.phase is Phase.TRANSITION:
             return False
@@ -438,10 +350,10 @@ class GraspSequencer(HandController):
         cfg = self.config
         cmd = self._modes.step(sense, dt)
         if self._phase_t > cfg.approach_timeout:
-            self._fail("timeout", f"no touch within {cfg.approach_timeout:.1f} s")
+            self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
         if self._empty_hand(sense):
-            self._fail("failed", "fingers closed on each other: nothing held between them")
+            self._fail(Outcome.FAILED, "fingers closed on each other: nothing held between them")
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
             self._cap_wrap(sense)
@@ -465,9 +377,9 @@ class GraspSequencer(HandController):
                 return cmd
             upper = self.params.proximal.upper - cfg.limit_margin
             if sense.q[0] >= upper or sense.q[2] >= upper:
-                self._fail("failed", "a finger closed to its joint limit: nothing to grasp")
+                self._fail(Outcome.FAILED, "a finger closed to its joint limit: nothing to grasp")
                 return cmd
-            if self.request.type == "envelop" and not self._wrapping:
+            if self.request.type is GraspType.ENVELOP and not self._wrapping:
                 for i in DISTAL:
                     self._modes.set(i, SeaMode.TORQUE, cfg.envelop_distal_torque)
                 for i in PROXIMAL:
@@ -498,7 +410,7 @@ class GraspSequencer(HandController):
         self.touch_tau = np.asarray(sense.tau, dtype=float).copy()
         self._events.append(
             Event(
-                "touch",
+                EventKind.TOUCH,
                 {"t": self._t, "q": self.touch_q.tolist(), "tau": self.touch_tau.tolist()},
             )
         )
@@ -515,14 +427,14 @@ class GraspSequencer(HandController):
             return ProximalTorqueController(
                 self.model, self._squeeze_torque(), cfg.torque_ramp_time, cfg.sea
             )
-        if req.controller == "mimo":
+        if req.controller is Controller.MIMO:
             if req.torque is not None:
                 tau_des = np.full(4, float(req.torque))
             elif cfg.mimo_reference_torque is not None:
                 tau_des = np.full(4, cfg.mimo_reference_torque)
             else:
                 tau_des = np.array(self.params.max_joint_torque)
-            if req.type == "envelop":
+            if req.type is GraspType.ENVELOP:
                 # wrapped distal links must not out-push the proximal ones (or each other)
                 tau_des[list(DISTAL)] = req.ratio * tau_des[list(PROXIMAL)]
             return MimoController(self.model, self.touch_q, tau_des, cfg.mimo)
@@ -540,10 +452,10 @@ class GraspSequencer(HandController):
         cmd = self._controller.step(sense, dt)
         squeezing = self.phase is Phase.SQUEEZE
         if self._empty_hand(sense):
-            self._fail("failed", "object lost: fingers closed on each other")
+            self._fail(Outcome.FAILED, "object lost: fingers closed on each other")
             return cmd
         if self._settled(sense, dt):
-            self._finish("holding", None)
+            self._finish(Outcome.HOLDING, None)
             self._set_phase(Phase.HOLD)
             return cmd
         timeout = cfg.squeeze_timeout if squeezing else cfg.transition_timeout
@@ -551,9 +463,9 @@ class GraspSequencer(HandController):
             what = "squeeze" if squeezing else "transition"
             reason = f"torques did not settle within {timeout:.1f} s of {what}"
             if squeezing:
-                self._fail("timeout", reason)
+                self._fail(Outcome.TIMEOUT, reason)
             else:  # keep the object: the hand still holds it under torque control
-                self._finish("timeout", reason)
+                self._finish(Outcome.TIMEOUT, reason)
                 self._set_phase(Phase.HOLD)
         return cmd
 
@@ -570,7 +482,7 @@ class GraspSequencer(HandController):
         cmd = self._controller.step(sense, dt)
         if self._empty_hand(sense):
             self._stage = "hold"
-            self._fail("failed", "object lost during hold: fingers closed on each other")
+            self._fail(Outcome.FAILED, "object lost during hold: fingers closed on each other")
         return cmd
 
     # --- release ------------------------------------------------------------------------------
@@ -605,14 +517,14 @@ class GraspSequencer(HandController):
         self.outcome = outcome
         self.reason = reason
         details = {"t": self._t, "outcome": outcome, "reason": reason, "stage": self._stage}
-        self._events.append(Event("grasp_done", details))
+        self._events.append(Event(EventKind.GRASP_DONE, details))
 
     def _set_phase(self, phase: Phase, **details: Any) -> None:
         previous = self.phase
         self.phase = phase
         self._phase_t = 0.0
         info = {"t": self._t, "phase": phase.value, "previous": previous.value, **details}
-        self._events.append(Event("phase", info))
+        self._events.append(Event(EventKind.PHASE, info))
 
     def _require(self, action: str, allowed: tuple[Phase, ...]) -> None:
         if self.phase not in allowed:
@@ -620,35 +532,6 @@ class GraspSequencer(HandController):
 
     def _every(self, n: int) -> bool:
         return self._tick % n == 0
-
-
-class UnderactuatedGraspSequencer(GraspSequencer):
-    """The same sequence on the physically underactuated variant (paper's second baseline).
-
-    One tendon per finger runs over both joint pulleys, so the distal torque is
-    ``ua_ratio x proximal`` by construction. Torque control on the proximal SEAs only; no joint
-    angle is used (the pulley angle no longer measures one joint): the fingers count as stopped
-    when the proximal pulleys stop, and the distal touch angle cannot be chosen.
-    """
-
-    uses_joint_angles = False
-
-    def __init__(
-        self,
-        params: GripperParams,
-        request: GraspRequest,
-        ua_ratio: float,
-        config: GraspConfig | None = None,
-    ):
-        _number("ua_ratio", ua_ratio, 0.0, 3.0, low_open=True)
-        self.ua_ratio = float(ua_ratio)
-        super().__init__(params, request, config)
-        # one tendon over both joint pulleys: it is just slack with both joints open
-        r_sea, r_p = params.sea.pulley_radius, params.proximal.pulley_radius
-        taut = (r_p * params.proximal.lower + r_p * self.ua_ratio * params.distal.lower) / r_sea
-        self._open_cmd = np.array([taut, 0.0, taut, 0.0]) - np.array([1, 0, 1, 0]) * (
-            self.config.open_slack
-        )
 
 
 _HANDLERS = {

@@ -1,0 +1,610 @@
+"""The supervisor: one gripper's tick, readings in, commands, state and events out.
+
+The daemon loop and the experiment runner are thin shells around it (:func:`run_tick`)::
+
+    out = run_tick(supervisor, driver, now)     # read -> step -> write
+    publish(out.state, out.events)              # daemon: zenoh; runner: scoring
+    reply = supervisor.apply(request, now)      # requests apply at tick boundaries
+
+:class:`Supervisor` owns the phases, faults and stale readings, the leases of streamed SEA
+setpoints, the safety limits, the grasp sequencer and the SEA modes. It is pure: no I/O, no clock
+(time comes in as ``now`` [s]), same inputs, same outputs.
+
+Controllers (``state.controller``):
+
+* ``open``: idle; the SEA modes hold the open pose (motor position mode), reached at
+  ``open_speed`` from wherever the fingers were;
+* ``sea``: a client's streamed per-actuator modes and setpoints, valid for a lease;
+* ``mimo`` / ``torque_ratio``: a grasp sequencer runs the hand-level controller;
+* ``hold``: after an e-stop or a fault, every motor is held at its measured angle.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from .base import Proprioception, ReadFailure, Reading
+from .errors import DriverError, DriverTimeout, RequestRejected, SeagripError
+from .params import DEFAULT_PARAMS, GripperParams
+from .safety import SafetyConfig, SafetyLimits
+from .sea import SeaModel, open_pose_motor
+from .sea_modes import SeaModes
+from .sensing import ProprioceptionFilter
+from .sequencer import GraspConfig, GraspSequencer
+from .underactuated import UnderactuatedGraspSequencer
+from .vocabulary import (
+    HOLD_PHASES,
+    JOINT_NAMES,
+    ClearFaultRequest,
+    Code,
+    Controller,
+    EventKind,
+    GraspRequest,
+    Outcome,
+    Phase,
+    ReleaseRequest,
+    Request,
+    SeaMode,
+    SeaRequest,
+    StopRequest,
+    TransitionRequest,
+)
+
+
+class SupervisorEvent(NamedTuple):
+    """Something that happened at tick ``seq`` (time ``t`` [s]); ``request``: the id of the
+    request it belongs to, if any."""
+
+    t: float
+    seq: int
+    kind: str
+    request: int | None
+    details: Mapping[str, Any]
+
+
+class GripperState(NamedTuple):
+    """The state snapshot of one tick (vectors ``[p1, d1, p2, d2]``, SI units)."""
+
+    seq: int  # tick counter
+    t: float  # [s] time of the tick
+    phase: str
+    controller: str
+    sea_modes: list[str]  # what drives each actuator
+    q: list[float]  # [rad] joint angles
+    qd: list[float]  # [rad/s] joint velocities
+    tau: list[float]  # [N*m] joint torques
+    motor: list[float]  # [rad] measured motor angles
+    pulley: list[float]  # [rad] measured pulley angles
+    cmd: list[float]  # [rad] the motor command of this tick
+    limited: list[bool]  # a safety limit changed this actuator's command
+    lease: float | None  # [s] left of the streamed setpoints' lease
+    request: int | None  # the grasp in progress
+    fault: dict[str, str] | None  # {"code", "message"} while in fault
+
+
+class TickOutput(NamedTuple):
+    """What :meth:`Supervisor.step` returns: the motor command [rad] to write, the state and
+    the events of the tick."""
+
+    command: np.ndarray
+    state: GripperState
+    events: tuple[SupervisorEvent, ...]
+
+
+class Reply(NamedTuple):
+    """The answer to a request: ``ok`` with ``fields``, or refused with ``code`` and ``message``.
+    The events an accepted request emits come out with the next tick's."""
+
+    ok: bool
+    fields: Mapping[str, Any]
+    code: str | None = None
+    message: str | None = None
+
+
+class DriverPort(Protocol):
+    """What the shells need of a driver (:class:`seagrip.drivers.base.Driver` is one)."""
+
+    def read(self) -> Reading: ...
+
+    def write(self, motor_cmd: np.ndarray) -> None: ...
+
+    def clear_faults(self) -> None: ...
+
+
+class Supervisor:
+    """The control core of one gripper. Not thread-safe: one thread calls it.
+
+    params: the parameter set (calibrated spring rates included); motor_min, motor_max: the
+    actuators' accepted command range [rad]; period: the tick [s]; safety: the safety settings;
+    grasp: the sequencer's thresholds and gains; open_pose: motor commands of the open pose [rad]
+    (``None``: derived from ``params``); underactuated_ratio: the hand is the physically
+    underactuated variant with this distal/proximal pulley ratio (``None``: the SEA hand).
+    """
+
+    def __init__(
+        self,
+        params: GripperParams = DEFAULT_PARAMS,
+        motor_min: np.ndarray | None = None,
+        motor_max: np.ndarray | None = None,
+        period: float = 0.002,
+        safety: SafetyConfig | None = None,
+        grasp: GraspConfig | None = None,
+        open_pose: np.ndarray | None = None,
+        underactuated_ratio: float | None = None,
+    ):
+        self.params = params
+        self.period = period
+        self.safety_config = safety or SafetyConfig()
+        self.grasp_config = grasp or GraspConfig()
+        self.underactuated_ratio = underactuated_ratio
+        self.model = SeaModel(params)
+        self.filter = ProprioceptionFilter(self.model)
+        self.modes = SeaModes(self.model)
+        servo = params.servo
+        self.limits = SafetyLimits(
+            params,
+            self.model,
+            np.full(4, servo.min_angle) if motor_min is None else motor_min,
+            np.full(4, servo.max_angle) if motor_max is None else motor_max,
+            max_motor_speed=self.safety_config.max_motor_speed,
+            torque_limit_fraction=self.safety_config.torque_limit_fraction,
+            joint_margin=self.safety_config.joint_margin,
+        )
+        if open_pose is None:
+            open_pose = open_pose_motor(params, self.grasp_config.open_slack)
+        self.open_pose = np.clip(
+            np.asarray(open_pose, dtype=float), self.limits.motor_min, self.limits.motor_max
+        )
+        self.seq = 0
+        self.phase: Phase = Phase.IDLE
+        self.controller: Controller = Controller.OPEN
+        self.sequencer: GraspSequencer | None = None
+        self.grasp_request: int | None = None
+        self.fault: dict[str, str] | None = None
+        self.lease_until: float | None = None
+        self.sense: Proprioception | None = None
+        self.last_cmd: np.ndarray | None = None
+        self._previous_cmd: np.ndarray | None = None
+        self.hold_cmd: np.ndarray | None = None
+        self.limited = np.zeros(4, dtype=bool)
+        self.bad_readings = 0
+        self.reading_ok = False
+        self.next_request_id = 1
+        self._events: list[SupervisorEvent] = []
+        self._limit_reasons: tuple[str, ...] = ()
+        self._outcomes_sent = 0
+        self._open_reached = False
+
+    @property
+    def started(self) -> bool:
+        return self.sense is not None
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    def start(self, reading: Reading, now: float, details: Mapping[str, Any] | None = None) -> None:
+        """Start bumplessly from a healthy reading (its motor angles become the command).
+
+        Raises :class:`DriverError` if the reading is flagged or not finite: the loop never
+        starts from a stale or NaN sample. ``details`` go into the ``started`` event.
+        """
+        if not _healthy(reading):
+            why = ", ".join(reading.status.faults) or "non-finite or stale values"
+            raise DriverError(f"no healthy reading from the driver at start ({why})")
+        self.sense = self.filter.update(reading.t, reading.motor, reading.pulley)
+        self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
+        self.reading_ok = True
+        self._enter_open(self.sense)
+        self._emit(now, EventKind.STARTED, None, dict(details or {}))
+
+    # --- the tick -----------------------------------------------------------------------------
+    def step(self, reading: Reading | ReadFailure, now: float) -> TickOutput:
+        """One tick: sense ``reading`` (or a failed read), run phases, leases and the active
+        controller, apply the safety limits; return the command, the state and the events."""
+        if self.sense is None or self.last_cmd is None:
+            raise SeagripError("Supervisor.step before start()")
+        self._sense(reading, now)
+        sense = self.sense
+        if self.lease_until is not None and now >= self.lease_until:
+            self.lease_until = None
+            self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": self.controller.value})
+            self._enter_open(sense)
+        slew = True
+        if self.phase in HOLD_PHASES:
+            wanted, slew = self.hold_cmd, False
+        elif not self.reading_ok:
+            wanted = self.last_cmd  # a bad reading: hold until it recovers or faults
+        else:
+            try:
+                wanted = self._controller_step(sense, now)
+            except Exception as exc:  # noqa: BLE001 - any controller failure: hold, fault
+                self._raise_fault(now, "controller_error", f"{type(exc).__name__}: {exc}")
+                wanted, slew = self.hold_cmd, False
+        limited = self.limits.apply(wanted, sense, self.last_cmd, self.period, slew=slew)
+        if (
+            limited.reasons
+            and limited.reasons != self._limit_reasons
+            and any(not r.startswith("slew") for r in limited.reasons)
+        ):
+            self._emit(now, EventKind.LIMIT, self.grasp_request, {"limits": list(limited.reasons)})
+        self._limit_reasons = limited.reasons
+        self.limited = limited.limited
+        self._previous_cmd, self.last_cmd = self.last_cmd, limited.cmd
+        return TickOutput(limited.cmd, self.snapshot(now), self.drain_events())
+
+    def command_failed(self, message: str, now: float) -> TickOutput:
+        """The driver could not write this tick's command: fault, and keep the previous command
+        as the last one sent. Returns the tick's state and events again, updated."""
+        self.last_cmd = self._previous_cmd
+        self._raise_fault(now, "driver_error", message)
+        return TickOutput(self.last_cmd, self.snapshot(now), self.drain_events())
+
+    def _sense(self, reading: Reading | ReadFailure, now: float) -> None:
+        """A failed read faults at once, unless it is transient (a timeout after the bus
+        driver's retries). A reading the driver flags (stale, missing, device error bits), a
+        non-finite one or a transient failure is a *bad reading*: the command is held, and
+        ``stale_ticks`` of them in a row fault."""
+        self.seq += 1
+        if isinstance(reading, ReadFailure):
+            if not reading.transient:
+                self.reading_ok = False
+                self._raise_fault(now, "driver_error", reading.message)
+                return
+            why = reading.message
+        elif _healthy(reading):
+            self.reading_ok = True
+            self.bad_readings = 0
+            self.sense = self.filter.update(reading.t, reading.motor, reading.pulley)
+            return
+        else:
+            stale = [n for n, s in zip(JOINT_NAMES, reading.status.stale, strict=True) if s]
+            why = ", ".join(reading.status.faults) or (
+                f"stale: {','.join(stale)}" if stale else "non-finite reading"
+            )
+        self.reading_ok = False
+        self.bad_readings += 1
+        if self.bad_readings >= self.safety_config.stale_ticks:
+            self._raise_fault(
+                now, "stale_reading", f"{self.bad_readings} bad readings in a row ({why})"
+            )
+
+    def _controller_step(self, sense: Proprioception, now: float) -> np.ndarray:
+        if self.sequencer is not None:
+            cmd = self.sequencer.step(sense, self.period)
+            self._after_sequencer_step(sense, now)
+            return cmd
+        if self.controller is Controller.OPEN:
+            self._ramp_open()
+        return self.modes.step(sense, self.period)
+
+    def _ramp_open(self) -> None:
+        if self._open_reached:
+            return
+        current = self.modes.setpoints
+        if np.array_equal(current, self.open_pose):
+            self._open_reached = True
+            return
+        step = self.safety_config.open_speed * self.period
+        target = current + np.clip(self.open_pose - current, -step, step)
+        self.modes.set_all([SeaMode.MOTOR_POSITION] * 4, target)
+
+    def _after_sequencer_step(self, sense: Proprioception, now: float) -> None:
+        self._pass_sequencer_events(now)
+        self._set_phase(self.sequencer.phase, now)
+        if self.phase is Phase.IDLE:
+            self.sequencer = None
+            self.grasp_request = None
+            self._enter_open(sense)
+
+    def _pass_sequencer_events(self, now: float) -> None:
+        """Emit the sequencer's events under the grasp's request id.
+
+        Its ``grasp_done`` events (one per stage: grasp, transition, hold) pass unchanged; its
+        ``phase`` events are replaced by the supervisor's own, which also cover stopped and fault.
+        """
+        for event in self.sequencer.drain_events():
+            if event.kind == EventKind.PHASE:
+                continue
+            details = dict(event.details)
+            if "t" in details:  # time since the grasp started; the event has its own t
+                details["t_grasp"] = details.pop("t")
+            if event.kind == EventKind.GRASP_DONE:
+                self._outcomes_sent += 1
+            self._emit(now, event.kind, self.grasp_request, details)
+
+    # --- modes and phases ---------------------------------------------------------------------
+    def _enter_open(self, sense: Proprioception) -> None:
+        self.modes.reset(sense, self.last_cmd)
+        self._switch_modes(sense, [SeaMode.MOTOR_POSITION] * 4, force=True)
+        self._open_reached = False
+        self.controller = Controller.OPEN
+        self.lease_until = None
+
+    def _hold_value(self, sense: Proprioception, i: int, mode: SeaMode) -> float:
+        """What actuator ``i`` measures now in ``mode``'s setpoint units."""
+        if mode is SeaMode.MOTOR_POSITION:
+            return float(self.last_cmd[i])
+        if mode is SeaMode.PULLEY_POSITION:
+            return float(sense.pulley[i])
+        return float(sense.tau[i])
+
+    def _switch_modes(self, sense: Proprioception, modes: list[SeaMode], force: bool = False):
+        """Change SEA modes bumplessly, each holding what it measures, before new setpoints.
+
+        SeaModes re-bases a changed mode's integrator on its next step so that the first command
+        equals the last one sent; a zero-length step here does that re-basing while the setpoint
+        still equals the measured value, so the setpoints set afterwards act in full (a motor
+        position setpoint is reached exactly, not offset by the re-basing).
+        """
+        changed = force
+        for i, mode in enumerate(modes):
+            if force or mode is not self.modes.modes[i]:
+                self.modes.set(i, mode, self._hold_value(sense, i, mode))
+                changed = True
+        if changed:
+            self.modes.step(sense, 0.0)
+
+    def _set_phase(self, phase: Phase, now: float, request: int | None = None) -> None:
+        if phase != self.phase:
+            previous, self.phase = self.phase, phase
+            self._emit(
+                now,
+                EventKind.PHASE,
+                request if request is not None else self.grasp_request,
+                {"phase": phase.value, "previous": previous.value},
+            )
+
+    def _enter_hold(self, phase: Phase, now: float, request: int | None) -> None:
+        sense = self.sense
+        measured = sense.motor if sense is not None else self.last_cmd
+        self.hold_cmd = np.clip(measured, self.limits.motor_min, self.limits.motor_max)
+        if self.sequencer is not None:
+            reason = "e-stop" if phase is Phase.STOPPED else "fault"
+            with contextlib.suppress(SeagripError):
+                self.sequencer.abort(reason)
+            self._pass_sequencer_events(now)
+            if self._outcomes_sent == 0:  # the sequencer had no grasp_done to give
+                self._emit(
+                    now,
+                    EventKind.GRASP_DONE,
+                    self.grasp_request,
+                    {"outcome": Outcome.ABORTED.value, "reason": reason},
+                )
+            self.sequencer = None
+            self.grasp_request = None
+        self.controller = Controller.HOLD
+        self.lease_until = None
+        self._set_phase(phase, now, request)
+
+    def _raise_fault(self, now: float, code: str, message: str) -> None:
+        if self.phase is Phase.FAULT:
+            return
+        self.fault = {"code": code, "message": message}
+        self._emit(now, EventKind.FAULT, None, dict(self.fault))
+        self._enter_hold(Phase.FAULT, now, None)
+
+    # --- requests -----------------------------------------------------------------------------
+    def apply(self, request: Request, now: float) -> Reply:
+        """Apply one validated request at the tick boundary.
+
+        The reply's fields carry ``applied_seq`` (the first tick whose command reflects the
+        request: the next one), ``phase`` and what the verb adds (``request``: the id that the
+        events of this request carry)."""
+        if self.sense is None:
+            return Reply(False, {}, Code.WRONG_PHASE, f"{request.verb}: not started")
+        handler = self._handlers().get(type(request))
+        try:
+            if handler is None:
+                raise RequestRejected(Code.UNKNOWN_VERB, f"verb: {request.verb!r}")
+            fields = handler(request, now)
+        except RequestRejected as exc:
+            return Reply(False, {}, exc.code, exc.message)
+        return Reply(True, {"applied_seq": self.seq + 1, "phase": self.phase.value, **fields})
+
+    def can_clear_fault(self) -> bool:
+        """A ``clear_fault`` now would reach the device reset (see :func:`apply_request`)."""
+        return self.phase in HOLD_PHASES and self.reading_ok and self.fault is not None
+
+    def drain_events(self) -> tuple[SupervisorEvent, ...]:
+        """The events emitted since the last call (by ticks or requests)."""
+        events, self._events = tuple(self._events), []
+        return events
+
+    def _handlers(self) -> dict[type, Callable[[Any, float], dict[str, Any]]]:
+        return {
+            StopRequest: self._apply_stop,
+            ClearFaultRequest: self._apply_clear_fault,
+            GraspRequest: self._apply_grasp,
+            TransitionRequest: self._apply_transition,
+            ReleaseRequest: self._apply_release,
+            SeaRequest: self._apply_sea,
+        }
+
+    def _new_request(self, verb: str, now: float, details: Mapping[str, Any]) -> int:
+        rid = self.next_request_id
+        self.next_request_id += 1
+        self._emit(now, EventKind.REQUEST, rid, {"verb": str(verb), **details})
+        return rid
+
+    def _apply_stop(self, request: StopRequest, now: float) -> dict[str, Any]:
+        rid = self._new_request(request.verb, now, {})
+        if self.phase is not Phase.FAULT:
+            self._emit(now, EventKind.ESTOP, rid, {})
+            self._enter_hold(Phase.STOPPED, now, rid)
+        return {"request": rid}
+
+    def _apply_clear_fault(self, request: ClearFaultRequest, now: float) -> dict[str, Any]:
+        if self.phase not in HOLD_PHASES:
+            raise RequestRejected(
+                Code.WRONG_PHASE, f"clear_fault: nothing to clear in phase {self.phase}"
+            )
+        if not self.reading_ok:
+            raise RequestRejected(
+                Code.FAULT_PERSISTS, "clear_fault: the driver still reports bad readings"
+            )
+        rid = self._new_request(request.verb, now, {})
+        cleared = self.fault
+        self.fault = None
+        self._enter_open(self.sense)
+        self._set_phase(Phase.IDLE, now, rid)
+        self._emit(now, EventKind.FAULT_CLEARED, rid, {"cleared": cleared})
+        return {"request": rid}
+
+    def _require_not_held(self, verb: str) -> None:
+        if self.phase is Phase.FAULT:
+            raise RequestRejected(Code.FAULT, f"{verb}: in fault ({self.fault}); clear_fault first")
+        if self.phase is Phase.STOPPED:
+            raise RequestRejected(Code.WRONG_PHASE, f"{verb}: e-stopped; clear_fault first")
+
+    def _apply_grasp(self, request: GraspRequest, now: float) -> dict[str, Any]:
+        self._require_not_held(request.verb)
+        if self.phase is not Phase.IDLE or self.sequencer is not None:
+            raise RequestRejected(Code.WRONG_PHASE, f"grasp: not idle (phase {self.phase})")
+        if not self.reading_ok:
+            raise RequestRejected(Code.FAULT, "grasp: the last reading was bad")
+        if self.underactuated_ratio is None:
+            sequencer = GraspSequencer(self.params, request, self.grasp_config)
+        else:
+            sequencer = UnderactuatedGraspSequencer(
+                self.params, request, self.underactuated_ratio, self.grasp_config
+            )
+        sequencer.reset(self.sense, self.last_cmd)
+        rid = self._new_request(request.verb, now, request.to_fields())
+        self.sequencer = sequencer
+        self.grasp_request = rid
+        self._outcomes_sent = 0
+        self.lease_until = None
+        self.controller = Controller(request.controller)
+        self._set_phase(sequencer.phase, now, rid)
+        return {"request": rid}
+
+    def _apply_transition(self, request: TransitionRequest, now: float) -> dict[str, Any]:
+        self._require_not_held(request.verb)
+        if self.sequencer is None:
+            raise RequestRejected(Code.WRONG_PHASE, "transition: no grasp in progress")
+        self.sequencer.request_transition(request.ratio)
+        self.controller = Controller.TORQUE_RATIO  # the transition runs joint torque control
+        return {"request": self.grasp_request}
+
+    def _apply_release(self, request: ReleaseRequest, now: float) -> dict[str, Any]:
+        self._require_not_held(request.verb)
+        if self.sequencer is not None:
+            self.sequencer.request_release()
+            return {"request": self.grasp_request}
+        if self.controller is Controller.SEA:
+            rid = self._new_request(request.verb, now, {})
+            self._enter_open(self.sense)
+            return {"request": rid}
+        raise RequestRejected(Code.WRONG_PHASE, "release: the gripper is already open")
+
+    def _apply_sea(self, request: SeaRequest, now: float) -> dict[str, Any]:
+        self._require_not_held(request.verb)
+        if self.sequencer is not None or self.phase is not Phase.IDLE:
+            raise RequestRejected(Code.WRONG_PHASE, f"sea: a grasp is in progress ({self.phase})")
+        cfg = self.safety_config
+        lease = request.lease if request.lease is not None else cfg.lease_s
+        if lease > cfg.max_lease_s:
+            raise RequestRejected(
+                Code.OUT_OF_RANGE,
+                f"lease: {lease:g} s above the maximum {cfg.max_lease_s:g} s",
+                "lease",
+            )
+        sense = self.sense
+        streaming = self.controller is Controller.SEA
+        if not streaming:
+            self.modes.reset(sense, self.last_cmd)
+        modes = [
+            m or current for m, current in zip(request.modes, self.modes.modes, strict=True)
+        ]
+        self._switch_modes(sense, modes, force=not streaming)
+        self.controller = Controller.SEA
+        for i, (mode, sp) in enumerate(zip(request.modes, request.setpoints, strict=True)):
+            if mode is not None and sp is not None:
+                self.modes.set(i, mode, sp)
+        self.lease_until = now + lease
+        return {"lease": lease, "sea_modes": [m.value for m in self.modes.modes]}
+
+    # --- outputs ------------------------------------------------------------------------------
+    def _emit(self, now: float, kind: str, request: int | None, details: dict[str, Any]) -> None:
+        self._events.append(SupervisorEvent(now, self.seq, str(kind), request, details))
+
+    def sea_modes(self) -> list[str]:
+        """What drives each actuator: a SEA mode, or the hand-level controller's name."""
+        if self.sequencer is not None:
+            return list(self.sequencer.sea_modes)
+        if self.controller is Controller.HOLD:
+            return [SeaMode.MOTOR_POSITION.value] * 4
+        return [m.value for m in self.modes.modes]
+
+    def snapshot(self, now: float) -> GripperState:
+        """The state of this tick."""
+        s = self.sense
+        lease = None if self.lease_until is None else max(0.0, self.lease_until - now)
+        return GripperState(
+            self.seq,
+            now,
+            self.phase.value,
+            self.controller.value,
+            self.sea_modes(),
+            s.q.tolist(),
+            s.qd.tolist(),
+            s.tau.tolist(),
+            s.motor.tolist(),
+            s.pulley.tolist(),
+            self.last_cmd.tolist(),
+            self.limited.tolist(),
+            lease,
+            self.grasp_request,
+            None if self.fault is None else dict(self.fault),
+        )
+
+    def resting_command(self) -> np.ndarray | None:
+        """Motor commands that leave the motors where they are measured (no motion): what to
+        write before the driver closes."""
+        if self.sense is None:
+            return None
+        return np.clip(self.sense.motor, self.limits.motor_min, self.limits.motor_max)
+
+
+def _healthy(reading: Reading) -> bool:
+    if not reading.status.ok:
+        return False
+    return all(math.isfinite(x) for x in reading.motor) and all(
+        math.isfinite(x) for x in reading.pulley
+    )
+
+
+# --- the shells' shared half-tick ---------------------------------------------------------------
+def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutput:
+    """``driver.read()`` -> :meth:`Supervisor.step` -> ``driver.write()``, with driver errors
+    handed to the supervisor as faults (the daemon loop and the experiment runner both tick
+    through this)."""
+    try:
+        reading: Reading | ReadFailure = driver.read()
+    except DriverTimeout as exc:
+        reading = ReadFailure(f"read timed out: {exc}", transient=True)
+    except DriverError as exc:
+        reading = ReadFailure(f"read: {exc}", transient=False)
+    out = supervisor.step(reading, now)
+    try:
+        driver.write(out.command)
+    except DriverError as exc:
+        failed = supervisor.command_failed(f"write: {exc}", now)
+        return TickOutput(failed.command, failed.state, out.events + failed.events)
+    return out
+
+
+def apply_request(
+    supervisor: Supervisor, driver: DriverPort, request: Request, now: float
+) -> Reply:
+    """:meth:`Supervisor.apply`, plus the device reset a ``clear_fault`` needs (for example a
+    servo reboot after an overload); a reset that fails refuses the request."""
+    if isinstance(request, ClearFaultRequest) and supervisor.can_clear_fault():
+        try:
+            driver.clear_faults()
+        except DriverError as exc:
+            return Reply(False, {}, Code.FAULT_PERSISTS, f"clear_fault: {exc}")
+    return supervisor.apply(request, now)
