@@ -37,7 +37,7 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     [hardware]                   # passed verbatim to the hardware driver
     [hil]                        # passed verbatim to the hil driver factory
     [grasp]                      # grasp sequencer thresholds, timeouts and gains
-                                 # (seagrip.controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO)
+                                 # (controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO)
 """
 
 from __future__ import annotations

@@ -18,11 +18,11 @@ import pytest
 from seagrip.controllers.errors import ConfigError, InvalidPhase, RequestRejected
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import SeaModel, open_pose_motor
+from seagrip.controllers.sensing import ProprioceptionFilter
 from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
 from seagrip.controllers.touch_geometry import fingers_closed
 from seagrip.controllers.underactuated import UnderactuatedGraspSequencer
 from seagrip.controllers.vocabulary import GraspRequest, Phase
-from seagrip.controllers.sensing import ProprioceptionFilter
 
 DT = 0.002  # [s] control period
 

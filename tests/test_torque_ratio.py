@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 from test_grasp_sequencer import DT, JointPlant
 
-from seagrip.controllers.sea import open_pose_motor
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.sea import SeaModel
+from seagrip.controllers.sea import SeaModel, open_pose_motor
 from seagrip.controllers.sensing import ProprioceptionFilter
 from seagrip.controllers.torque_ratio import (
     JointTorqueController,
