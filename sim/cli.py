@@ -8,10 +8,9 @@ import sys
 
 from seagrip.controllers.errors import ConfigError, SeagripError
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the mujoco import
-
 
 def _snapshot(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before mujoco is imported
     from seagrip.controllers.safety import SafetyConfig
     from seagrip.controllers.supervisor import Supervisor, run_tick
     from seagrip.controllers.vocabulary import LEASE, SeaMode, SeaRequest
@@ -72,6 +71,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
+    os.environ["MUJOCO_GL"] = "disable"  # trials render nothing (figures are matplotlib's)
     from .experiment import ProgressBar, RunnerConfig, run_trials, write_outputs
     from .scenario import resolve_scenario
 
