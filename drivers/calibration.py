@@ -89,7 +89,11 @@ class Calibration:
         return self.source == UNCALIBRATED
 
     def joint(self, name: str) -> JointCalibration:
-        return self.joints[name]
+        """The calibration of joint ``name`` (``p1``, ``d1``, ``p2`` or ``d2``)."""
+        try:
+            return self.joints[name]
+        except KeyError:
+            raise ConfigError("joint", f"{name!r} is not one of {', '.join(self.joints)}") from None
 
     def stiffness(self) -> dict[str, float] | None:
         """Identified K_spring per joint [N*m/rad], or None if not identified."""

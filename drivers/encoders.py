@@ -74,11 +74,11 @@ def describe_status(status: int) -> str:
 def pack_frame(frame: EncoderFrame, base_id: int = DEFAULT_BASE_ID) -> tuple[int, bytes]:
     """(arbitration id, 4 data bytes) of one encoder frame."""
     if not 0 <= frame.encoder_id <= MAX_ENCODER_ID:
-        raise ValueError(f"encoder_id: {frame.encoder_id} outside 0..{MAX_ENCODER_ID}")
+        raise DriverConfigError("encoder_id", f"{frame.encoder_id} outside 0..{MAX_ENCODER_ID}")
     if not 0 <= frame.angle <= ANGLE_MASK:
-        raise ValueError(f"angle: {frame.angle} outside 0..{ANGLE_MASK}")
+        raise DriverConfigError("angle", f"{frame.angle} outside 0..{ANGLE_MASK}")
     if not 0 <= frame.status <= 0xFF or not 0 <= frame.seq <= 0xFF:
-        raise ValueError("status and seq are single bytes")
+        raise DriverConfigError("status", "status and seq are single bytes")
     data = bytes([frame.angle & 0xFF, frame.angle >> 8, frame.status, frame.seq])
     return base_id + frame.encoder_id, data
 
@@ -312,10 +312,6 @@ class EncoderReader:
                 track.pending_gap = 0
             stale.append(is_stale)
         return EncoderReading(tuple(angles), tuple(stale), tuple(faults))
-
-    def raw_counts(self) -> list[float | None]:
-        """Unwrapped raw counts per channel (None before the first frame), for calibration."""
-        return [t.unwrapped for t in self._tracks]
 
     def set_calibration(self, calibration: Sequence[EncoderCalibration]) -> None:
         if len(calibration) != len(self.encoder_ids):

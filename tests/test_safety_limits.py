@@ -15,7 +15,6 @@ from seagrip.controllers.safety import SafetyConfig, SafetyLimits
 from seagrip.controllers.sea import SeaModel
 from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
 from seagrip.controllers.vocabulary import ClearFaultRequest, SeaRequest
-from seagrip.daemon.wire import reply_message
 from seagrip.drivers.errors import BusFault, DriverTimeout
 from seagrip.drivers.sim import SimDriver
 
@@ -56,7 +55,7 @@ class Bench:
         self.t = 0.0
         self.supervisor.start(driver.read(), self.t)
         self.events: list = list(self.supervisor.drain_events())
-        self.replies: list[dict] = []
+        self.replies: list = []
 
     def __getattr__(self, name):  # the supervisor's state: phase, limits, open_pose, ...
         return getattr(self.supervisor, name)
@@ -83,7 +82,7 @@ def tick(core: Bench, n: int = 1, requests=()) -> list[dict]:
         states.append(out.state._asdict())
         for request in requests:
             reply = apply_request(core.supervisor, core.driver, request, core.t)
-            replies.append(reply_message(reply))
+            replies.append(reply)
         requests = ()
     return states
 
@@ -106,7 +105,7 @@ def test_idle_holds_the_open_pose(core):
 
 def test_stale_readings_fault_hold_and_clear_without_a_jump(core):
     tick(core, 20, [sea(["torque"] * 4, [0.3] * 4, 2.0)])
-    assert core.replies[0]["ok"]
+    assert core.replies[0].ok
     s = tick(core, 60)[-1]
     assert s["controller"] == "sea" and max(np.abs(s["qd"])) > 0.05  # fingers closing
     kinds(core)
@@ -123,12 +122,12 @@ def test_stale_readings_fault_hold_and_clear_without_a_jump(core):
         20,
         [sea(["torque"] * 4, [0.1] * 4), ClearFaultRequest()],
     )
-    assert [r["error"]["code"] for r in core.replies] == ["fault", "fault_persists"]
+    assert [r.code for r in core.replies] == ["fault", "fault_persists"]
     assert all(s["cmd"] == hold for s in later)
     core.driver.stale = False
     tick(core, 1, [ClearFaultRequest()])
     s = tick(core, 1)[0]
-    assert core.replies[0]["ok"] and s["phase"] == "idle" and s["fault"] is None
+    assert core.replies[0].ok and s["phase"] == "idle" and s["fault"] is None
     assert "fault_cleared" in kinds(core)
     step = np.max(np.abs(np.subtract(s["cmd"], hold)))
     assert step <= core.safety_config.max_motor_speed * DT + 1e-9  # no jump
@@ -149,7 +148,7 @@ def test_driver_error_faults_with_a_safe_action(core):
     core.driver.fail_read = False
     tick(core, 2)
     tick(core, 1, [ClearFaultRequest()])
-    assert core.replies[0]["ok"]
+    assert core.replies[0].ok
 
 
 def test_read_timeouts_count_as_bad_readings(core):
@@ -167,7 +166,7 @@ def test_read_timeouts_count_as_bad_readings(core):
 
 def test_lease_expires_and_returns_to_open(core):
     tick(core, 5, [sea(["torque"] * 4, [0.25] * 4, 0.1)])
-    assert core.replies[0]["lease"] == 0.1
+    assert core.replies[0].fields["lease"] == 0.1
     states = tick(core, 60)  # 120 ms > 100 ms lease
     controllers = [s["controller"] for s in states]
     assert controllers[0] == "sea" and controllers[-1] == "open"

@@ -15,11 +15,11 @@ This module is pure: bytes in, bytes out. :mod:`.bus` does the I/O.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from enum import IntEnum
 from typing import NamedTuple
 
-from ..errors import BusFault
+from ..errors import BusFault, DriverConfigError
 
 HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE
@@ -171,7 +171,7 @@ def unstuff(body: bytes) -> bytes:
 # --- encoding -----------------------------------------------------------------------------------
 def _check_id(device_id: int, *, broadcast_ok: bool = True) -> None:
     if not 0 <= device_id <= MAX_ID and not (broadcast_ok and device_id == BROADCAST_ID):
-        raise ValueError(f"id: {device_id} is not a device id (0..252) or broadcast (254)")
+        raise DriverConfigError("id", f"{device_id} is not a device id (0..252) or broadcast (254)")
 
 
 def encode(
@@ -183,7 +183,7 @@ def encode(
     body = stuff(body)
     length = len(body) + 2
     if length > 0xFFFF:
-        raise ValueError(f"params: packet too long ({length} bytes)")
+        raise DriverConfigError("params", f"packet too long ({length} bytes)")
     head = HEADER + bytes([device_id, length & 0xFF, length >> 8])
     packet = head + body
     crc = crc16(packet)
@@ -218,7 +218,7 @@ def reboot(device_id: int) -> bytes:
 
 def sync_read(address: int, length: int, ids: Sequence[int]) -> bytes:
     if not ids:
-        raise ValueError("ids: sync read needs at least one id")
+        raise DriverConfigError("ids", "sync read needs at least one id")
     for i in ids:
         _check_id(i, broadcast_ok=False)
     return encode(BROADCAST_ID, Instruction.SYNC_READ, u16(address) + u16(length) + bytes(ids))
@@ -226,12 +226,14 @@ def sync_read(address: int, length: int, ids: Sequence[int]) -> bytes:
 
 def sync_write(address: int, length: int, data: Mapping[int, bytes]) -> bytes:
     if not data:
-        raise ValueError("data: sync write needs at least one id")
+        raise DriverConfigError("data", "sync write needs at least one id")
     params = bytearray(u16(address) + u16(length))
     for device_id, payload in data.items():
         _check_id(device_id, broadcast_ok=False)
         if len(payload) != length:
-            raise ValueError(f"data[{device_id}]: {len(payload)} bytes, expected {length}")
+            raise DriverConfigError(
+                f"data[{device_id}]", f"{len(payload)} bytes, expected {length}"
+            )
         params.append(device_id)
         params += payload
     return encode(BROADCAST_ID, Instruction.SYNC_WRITE, bytes(params))
@@ -286,17 +288,6 @@ class PacketReader:
     def pending(self) -> int:
         return len(self._buf)
 
-    def bytes_needed(self) -> int:
-        """How many more bytes complete the frame at the head of the buffer (>= 1)."""
-        buf = self._buf
-        start = buf.find(HEADER)
-        if start < 0:
-            return max(1, MIN_PACKET - len(buf))
-        if len(buf) - start < 7:
-            return MIN_PACKET - (len(buf) - start)
-        length = buf[start + 5] | (buf[start + 6] << 8)
-        return max(1, start + 7 + length - len(buf))
-
     def next_packet(self) -> bytes | None:
         """The next complete raw packet, or None if more bytes are needed."""
         buf = self._buf
@@ -321,8 +312,3 @@ class PacketReader:
         raw = bytes(buf[: 7 + length])
         del buf[: 7 + length]
         return raw
-
-
-def params_u32(values: Iterable[int]) -> list[bytes]:
-    """Little-endian 4-byte encodings of signed 32-bit values (positions, velocities)."""
-    return [int(v).to_bytes(4, "little", signed=True) for v in values]

@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import NamedTuple
 
+from ..errors import DriverConfigError
+
 
 class Item(NamedTuple):
     """One control-table entry."""
@@ -158,12 +160,6 @@ def model(name: str) -> Model:
     try:
         return MODELS[name]
     except KeyError:
-        raise KeyError(f"unknown servo model {name!r}; choose one of {sorted(MODELS)}") from None
-
-
-def encode_value(item: Item, value: int) -> bytes:
-    return int(value).to_bytes(item.size, "little", signed=item.signed)
-
-
-def decode_value(item: Item, data: bytes) -> int:
-    return int.from_bytes(data[: item.size], "little", signed=item.signed)
+        raise DriverConfigError(
+            "servo_model", f"unknown servo model {name!r}; choose one of {sorted(MODELS)}"
+        ) from None
