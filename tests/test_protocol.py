@@ -166,6 +166,16 @@ def test_wire_and_domain_accept_the_same_ranges(spec, inside, outside):
         assert spec.interval in wire.value.message
 
 
+def test_the_docs_show_the_ranges_the_validators_apply():
+    from pathlib import Path
+
+    from seagrip.controllers.vocabulary import REQUEST_FIELDS, SETPOINTS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
+    for spec in [*REQUEST_FIELDS.values(), *SETPOINTS.values()]:
+        assert spec.interval in doc, spec
+
+
 def test_every_verb_builds_its_typed_request():
     for verb in Verb:
         fields = {"setpoints": [None] * 4} if verb is Verb.SEA else {}
