@@ -360,7 +360,7 @@ class ServoBus:
 
     def write_item(self, device_id: int, item: Item, value: int) -> None:
         if item.access != "RW":
-            raise ValueError(f"item at address {item.address} is read-only")
+            raise DriverConfigError("item", f"the item at address {item.address} is read-only")
         self.write(
             device_id, item.address, int(value).to_bytes(item.size, "little", signed=item.signed)
         )

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from enum import IntEnum
 from typing import NamedTuple
 
+from ..errors import DriverConfigError
 from .protocol2 import LengthError, ProtocolError
 
 HEADER = b"\xff\xff"
@@ -59,10 +60,10 @@ def checksum(body: bytes) -> int:
 def encode(device_id: int, code: int, params: bytes = b"") -> bytes:
     """An instruction packet (``code`` = instruction) or a status packet (``code`` = ERR)."""
     if not 0 <= device_id <= 0xFE:
-        raise ValueError(f"id: {device_id} outside 0..254")
+        raise DriverConfigError("id", f"{device_id} outside 0..254")
+    if len(params) + 2 > 0xFF:
+        raise DriverConfigError("params", f"packet too long ({len(params)} parameter bytes)")
     body = bytes([device_id, len(params) + 2, code]) + bytes(params)
-    if body[1] > 0xFF:
-        raise ValueError("params: packet too long")
     return HEADER + body + bytes([checksum(body)])
 
 
@@ -99,7 +100,9 @@ def sync_write(address: int, length: int, data: Mapping[int, bytes]) -> bytes:
     params = bytearray([address, length])
     for device_id, payload in data.items():
         if len(payload) != length:
-            raise ValueError(f"data[{device_id}]: {len(payload)} bytes, expected {length}")
+            raise DriverConfigError(
+                f"data[{device_id}]", f"{len(payload)} bytes, expected {length}"
+            )
         params.append(device_id)
         params += payload
     return encode(BROADCAST_ID, Instruction.SYNC_WRITE, bytes(params))
