@@ -20,20 +20,19 @@ daemon would run (systemd ``CPUSchedulingPolicy=rr``).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 
+from seagrip.controllers.statistics import format_summary, summarize
+from seagrip.controllers.vocabulary import JOINT_NAMES
 from seagrip.drivers.dynamixel import protocol2 as p2
+from seagrip.drivers.emulators.handshake import EmulatorProcess
 from seagrip.drivers.errors import DriverError
-from seagrip.drivers.hardware import ECHO_SIZE, HardwareDriver
-from seagrip.drivers.hil import HIL_BUS_DEFAULTS, _mounting_calibration
+from seagrip.drivers.hardware import ECHO_ADDRESS, ECHO_SIZE, HardwareDriver
+from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
 
 BITS_PER_BYTE = 10  # 8N1
 CAN_FRAME_BITS = 44 + 8 * 4 + 3  # standard id, 4 data bytes, interframe space (no stuff bits)
@@ -41,16 +40,15 @@ CAN_FRAME_BITS = 44 + 8 * 4 + 3  # standard id, 4 data bytes, interframe space (
 
 def wire_bytes(n_servos: int = 4, read_size: int = ECHO_SIZE) -> dict[str, int]:
     ids = list(range(1, n_servos + 1))
-    sync_read = len(p2.sync_read(224, read_size, ids))
+    sync_read = len(p2.sync_read(ECHO_ADDRESS, read_size, ids))
     statuses = n_servos * len(p2.encode_status(1, 0, bytes(read_size)))
     sync_write = len(p2.sync_write(116, 4, {i: bytes(4) for i in ids}))
     return {"sync_read": sync_read, "statuses": statuses, "sync_write": sync_write}
 
 
 def percentiles(samples: list[float]) -> str:
-    a = np.asarray(samples) * 1e6
-    p50, p99 = np.percentile(a, 50), np.percentile(a, 99)
-    return f"p50 {p50:7.1f} us  p99 {p99:7.1f} us  max {a.max():8.1f} us"
+    """p50 / p99 / max of durations [s], in us."""
+    return format_summary(summarize(samples, scale=1e6), width=8)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,17 +84,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"CAN per tick at 1 Mbit/s: {frames:g} frames x ~{CAN_FRAME_BITS} bit"
           f" = {frames * CAN_FRAME_BITS:.0f} us on a separate, parallel bus")  # fmt: skip
 
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "seagrip.drivers.cli", "emulate", "--object", "none",
-         "--frame-rate", str(args.frame_rate), "--nice", "10", "--realtime", "--exit-with-parent"],
-        stdout=subprocess.PIPE, text=True,
+    emulator = EmulatorProcess(
+        ["--object", "none", "--frame-rate", str(args.frame_rate), "--nice", "10", "--realtime",
+         "--exit-with-parent"],
     )  # fmt: skip
-    try:
-        info = json.loads(proc.stdout.readline())
+    with emulator:
+        info = emulator.info
         drv = HardwareDriver(
             port=info["servo_port"], can_interface="slcan", can_channel=info["can_channel"],
-            calibration=_mounting_calibration(), **HIL_BUS_DEFAULTS,
+            calibration=mounting_calibration(), **HIL_BUS_DEFAULTS,
         )  # fmt: skip
+        servo_ids = [drv.servo_ids[name] for name in JOINT_NAMES]
         period = 1.0 / args.rate
         t_sync_read, t_poll, t_write, t_tick = [], [], [], []
         failures = 0
@@ -113,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                         time.sleep(delay - 0.0002)
                 t0 = time.perf_counter()
                 try:
-                    drv.bus.sync_read(224, ECHO_SIZE, drv._ids)
+                    drv.bus.sync_read(ECHO_ADDRESS, ECHO_SIZE, servo_ids)
                 except DriverError:
                     failures += 1
                 t1 = time.perf_counter()
@@ -150,9 +148,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"    of which driver CPU:  {percentiles(cpu_driver)}  (process time, 1 ms resolution"
               " on some kernels)")  # fmt: skip
         print(f"load average after: {os.getloadavg()[0]:.2f}")
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=10)
     return 0
 
 

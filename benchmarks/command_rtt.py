@@ -17,18 +17,16 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import sys
 import time
-from pathlib import Path
 
 import msgpack
-import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from state_latency import client_session, free_port, start_daemon  # noqa: E402
+from seagrip.clients.launch import DaemonProcess
+from seagrip.controllers.statistics import format_summary, summarize
 
 
-def rtt(session, key: str, payload: bytes | None, n: int) -> np.ndarray:
+def rtt(session, key: str, payload: bytes | None, n: int) -> list[float]:
+    """``n`` round trips of ``get(key, payload)`` [s]."""
     out = []
     for _ in range(n):
         t = time.perf_counter()
@@ -37,7 +35,7 @@ def rtt(session, key: str, payload: bytes | None, n: int) -> np.ndarray:
         assert replies and replies[0].ok is not None, key
         msgpack.unpackb(replies[0].ok.payload.to_bytes())
         time.sleep(random.uniform(0.001, 0.005))  # sample every phase of the tick
-    return np.array(out) * 1e6
+    return out
 
 
 def main() -> int:
@@ -45,41 +43,33 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=500)
     parser.add_argument("--rate", type=float, default=500.0)
     args = parser.parse_args()
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    daemon = start_daemon(endpoint, args.rate, "rtt")
-    try:
-        with client_session(endpoint) as session:
-            while not list(session.get("seagrip/rtt/info", timeout=1.0)):
-                time.sleep(0.2)
-            time.sleep(1.0)
-            print(f"load average before: {os.getloadavg()}")
-            hold = msgpack.packb(
-                {"v": 1, "modes": ["motor_position"] * 4, "setpoints": [None] * 4, "lease": 0.2}
-            )
-            cases = [
-                ("sea (accepted, via the loop)", "seagrip/rtt/cmd/sea", hold),
-                (
-                    "release in idle (wrong_phase, via the loop)",
-                    "seagrip/rtt/cmd/release",
-                    msgpack.packb({"v": 1}),
-                ),
-                ("malformed (rejected at validation)", "seagrip/rtt/cmd/grasp", b"\xc1"),
-                ("info (cached)", "seagrip/rtt/info", None),
-            ]
-            print(
-                f"command round trip, client in another process, seagripd at {args.rate:g} Hz,"
-                f" {args.n} requests each"
-            )
-            for name, key, payload in cases:
-                a = rtt(session, key, payload, args.n)
-                print(
-                    f"  {name:46s} p50 {np.percentile(a, 50):6.0f} us   "
-                    f"p99 {np.percentile(a, 99):6.0f} us   max {a.max():6.0f} us"
-                )
-            print(f"load average after: {os.getloadavg()}")
-    finally:
-        daemon.terminate()
-        daemon.wait(timeout=15)
+    daemon = DaemonProcess(
+        "--rate", str(args.rate), "--log-level", "WARNING", gripper_id="rtt", capture=False
+    )
+    with daemon, daemon.session() as session:
+        time.sleep(1.0)  # let the daemon settle (it serves already)
+        print(f"load average before: {os.getloadavg()}")
+        hold = msgpack.packb(
+            {"v": 1, "modes": ["motor_position"] * 4, "setpoints": [None] * 4, "lease": 0.2}
+        )
+        cases = [
+            ("sea (accepted, via the loop)", "seagrip/rtt/cmd/sea", hold),
+            (
+                "release in idle (wrong_phase, via the loop)",
+                "seagrip/rtt/cmd/release",
+                msgpack.packb({"v": 1}),
+            ),
+            ("malformed (rejected at validation)", "seagrip/rtt/cmd/grasp", b"\xc1"),
+            ("info (cached)", "seagrip/rtt/info", None),
+        ]
+        print(
+            f"command round trip, client in another process, seagripd at {args.rate:g} Hz,"
+            f" {args.n} requests each"
+        )
+        for name, key, payload in cases:
+            summary = summarize(rtt(session, key, payload, args.n), scale=1e6)
+            print(f"  {name:46s} {format_summary(summary, precision=0)}")
+        print(f"load average after: {os.getloadavg()}")
     return 0
 
 

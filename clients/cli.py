@@ -25,10 +25,17 @@ LAZY_COMMANDS: dict[str, str] = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one ``seagrip`` command; its exit status (2: a usage error naming the argument)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in LAZY_COMMANDS:
         module = importlib.import_module(LAZY_COMMANDS[argv[0]])
-        return int(module.main(argv) or 0)
+        try:
+            return int(module.main(argv) or 0)
+        except SystemExit as exc:  # an argparse usage error (already printed) or --help
+            if exc.code is None or isinstance(exc.code, int):
+                return exc.code or 0
+            print(exc.code, file=sys.stderr)
+            return 1
     from . import client_cli
 
     return int(client_cli.main(argv) or 0)

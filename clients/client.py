@@ -15,7 +15,6 @@ reply in time raises :class:`RequestTimeout`.
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections import deque
@@ -29,6 +28,7 @@ from seagrip.controllers.vocabulary import GraspRequest, TransitionRequest
 from . import protocol
 from .errors import ConfigError, NotConnected, RequestRejected, RequestTimeout, SeagripError
 from .protocol import Code, EventKind, F, Key, Verb
+from .transport import zenoh_config
 
 StateCallback = Callable[[dict[str, Any]], None]
 
@@ -41,27 +41,16 @@ def client_config(
     password: str | None = None,
     shared_memory: bool = False,
 ) -> zenoh.Config:
-    """zenoh client config: explicit endpoints, no multicast scouting, optional credentials."""
-    try:
-        conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    except zenoh.ZError as exc:
-        raise ConfigError("zenoh_config", f"{config_file}: {exc}") from exc
-    endpoints = [connect] if isinstance(connect, str) else list(connect)
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    if endpoints:
-        try:
-            conf.insert_json5("connect/endpoints", json.dumps(endpoints))
-        except zenoh.ZError as exc:
-            raise ConfigError(
-                "connect", f"{endpoints}: expected <protocol>/<address>, e.g. tcp/127.0.0.1:7447"
-            ) from exc
-    conf.insert_json5("transport/shared_memory/enabled", "true" if shared_memory else "false")
-    if user is not None or password is not None:
-        conf.insert_json5(
-            "transport/auth/usrpwd", json.dumps({"user": user or "", "password": password or ""})
-        )
-    return conf
+    """zenoh client config: explicit endpoints, no multicast scouting, optional credentials
+    (:func:`seagrip.clients.transport.zenoh_config` in client mode)."""
+    return zenoh_config(
+        mode="client",
+        connect=connect,
+        config_file=config_file,
+        shared_memory=shared_memory,
+        user=user,
+        password=password,
+    )
 
 
 class GraspHandle:

@@ -25,7 +25,7 @@ from seagrip.controllers.vocabulary import (
 
 from . import protocol
 from .client import Gripper
-from .errors import RequestRejected, RequestTimeout, SeagripError
+from .errors import ConfigError, RequestRejected, RequestTimeout, SeagripError
 from .protocol import F
 
 DEG = 180.0 / math.pi
@@ -170,19 +170,31 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _joint_map(items: list[str], what: str, convert) -> dict[int, Any]:
+    """``JOINT=VALUE`` items -> {joint index: value}; :class:`ConfigError` naming ``what``."""
     out: dict[int, Any] = {}
     for item in items:
         name, _, value = item.partition("=")
         if name not in protocol.JOINT_NAMES or not value:
-            raise SystemExit(
-                f"seagrip sea: {what} {item!r}: expected JOINT=VALUE with JOINT in "
-                f"{', '.join(protocol.JOINT_NAMES)}"
+            raise ConfigError(
+                what,
+                f"{item!r}: expected JOINT=VALUE with JOINT in {', '.join(protocol.JOINT_NAMES)}",
             )
         try:
             out[protocol.JOINT_NAMES.index(name)] = convert(value)
         except ValueError:
-            raise SystemExit(f"seagrip sea: {what} {item!r}: bad value") from None
+            raise ConfigError(what, f"{item!r}: bad value {value!r}") from None
     return out
+
+
+def _sea_request(args: argparse.Namespace) -> tuple[list[str | None], list[float | None]]:
+    """The modes and setpoints of ``seagrip sea``, one per joint (None: not given)."""
+    modes = _joint_map(args.mode, "--mode", str)
+    values = _joint_map(args.set, "--set", float)
+    return [modes.get(i) for i in range(4)], [values.get(i) for i in range(4)]
+
+
+# the option behind each field a ConfigError of the client names
+_FLAGS = {"id": "--id", "connect": "--connect", "config_file": "--zenoh-config", "user": "--user"}
 
 
 def _print(args: argparse.Namespace, data: dict[str, Any], human: str) -> None:
@@ -246,10 +258,7 @@ def _run(args: argparse.Namespace, g: Gripper) -> int:
 
 
 def _sea(args: argparse.Namespace, g: Gripper) -> int:
-    modes = _joint_map(args.mode, "--mode", str)
-    values = _joint_map(args.set, "--set", float)
-    mode_list = [modes.get(i) for i in range(4)]
-    setpoints = [values.get(i) for i in range(4)]
+    mode_list, setpoints = _sea_request(args)
     reply = g.set_sea(mode_list, setpoints, lease=args.lease, timeout=args.timeout)
     _print(args, reply, f"sea: ok, modes {' '.join(reply[F.SEA_MODES])}, lease {reply[F.LEASE]} s")
     if args.hold > 0:
@@ -281,8 +290,15 @@ def _watch(args: argparse.Namespace, g: Gripper) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    """Run one client command; the exit status (0 ok, 1 rejected or failed, 2 usage error, no
+    daemon or timeout). Usage errors name the argument (argparse's message)."""
     try:
+        args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    except SystemExit as exc:  # --help (0), or a usage error already printed (2)
+        return exc.code if isinstance(exc.code, int) else 2
+    try:
+        if args.command == "sea":
+            _sea_request(args)  # a malformed JOINT=VALUE fails before connecting
         with Gripper(
             args.id,
             connect=args.connect or [protocol.DEFAULT_ENDPOINT],
@@ -297,6 +313,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except RequestTimeout as exc:
         print(f"seagrip {args.command}: timeout: {exc} (is seagripd running?)", file=sys.stderr)
+        return 2
+    except ConfigError as exc:
+        flag = _FLAGS.get(exc.field, exc.field)
+        print(f"seagrip {args.command}: error: argument {flag}: {exc.reason}", file=sys.stderr)
         return 2
     except SeagripError as exc:
         print(f"seagrip {args.command}: {exc}", file=sys.stderr)

@@ -112,9 +112,7 @@ class DaemonConfig:
         _range("loop.state_rate_hz", self.loop.state_rate_hz, 0.0, self.loop.rate_hz)
         _range("loop.stats_period_s", self.loop.stats_period_s, 0.1, 60.0)
         s = self.safety
-        _range(
-            "safety.max_lease_s", s.max_lease_s, LEASE.low, LEASE.high
-        )
+        _range("safety.max_lease_s", s.max_lease_s, LEASE.low, LEASE.high)
         _range("safety.lease_s", s.lease_s, LEASE.low, s.max_lease_s)
         _range("safety.max_motor_speed", s.max_motor_speed, 0.1, 50.0)
         _range("safety.torque_limit_fraction", s.torque_limit_fraction, 0.05, 2.0)

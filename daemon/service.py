@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import queue
 import struct
@@ -22,7 +21,8 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import Code, Key
-from seagrip.controllers.errors import RequestRejected
+from seagrip.clients.transport import zenoh_config
+from seagrip.controllers.errors import ConfigError, RequestRejected
 from seagrip.controllers.vocabulary import Request
 
 from .config import ZenohConfig
@@ -33,21 +33,20 @@ _PUB_TIME = struct.Struct("<d")
 MAX_PENDING = 64  # queued requests beyond this are refused with `busy`
 
 
-def zenoh_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
-    """A zenoh config with explicit endpoints and multicast scouting off.
-
-    A ``config_file`` (JSON5: TLS, user/password, access control) is the base; ``listen`` and
-    ``connect`` endpoints given here replace the file's.
-    """
-    conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    if cfg.listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
-    if cfg.connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
-    conf.insert_json5("transport/shared_memory/enabled", "true" if cfg.shared_memory else "false")
-    return conf
+def session_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
+    """The daemon's zenoh config (:func:`seagrip.clients.transport.zenoh_config`): the
+    ``[zenoh]`` section's endpoints, config file and shared memory flag; errors name the
+    ``zenoh.*`` field."""
+    try:
+        return zenoh_config(
+            mode=mode,
+            listen=cfg.listen,
+            connect=cfg.connect,
+            config_file=cfg.config_file or None,
+            shared_memory=cfg.shared_memory,
+        )
+    except ConfigError as exc:
+        raise exc.renamed(f"zenoh.{exc.field}") from None
 
 
 @dataclass
@@ -80,7 +79,7 @@ class ZenohService:
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> None:
         gid = self.gripper_id
-        self._session = s = zenoh.open(zenoh_config(self.cfg))
+        self._session = s = zenoh.open(session_config(self.cfg))
         self._pub_state = s.declare_publisher(
             protocol.key(gid, Key.STATE),
             congestion_control=zenoh.CongestionControl.DROP,

@@ -12,7 +12,8 @@ from __future__ import annotations
 import time
 from collections import deque
 
-import numpy as np
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.statistics import summarize
 
 HARD_SPIN = 50e-6  # [s]
 
@@ -24,8 +25,8 @@ class DeadlineClock:
     """
 
     def __init__(self, period: float, spin: float = 200e-6, now=time.perf_counter):
-        if period <= 0:
-            raise ValueError("period must be positive")
+        if not period > 0:
+            raise ConfigError("period", f"must be positive, got {period!r} s")
         self.period = period
         self.spin = spin
         self._now = now
@@ -70,6 +71,8 @@ class LoopStats:
     """Rolling window of tick period, execution time and lateness [s]."""
 
     def __init__(self, window: int):
+        if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+            raise ConfigError("window", f"must be a positive number of ticks, got {window!r}")
         self.periods: deque[float] = deque(maxlen=window)
         self.exec_times: deque[float] = deque(maxlen=window)
         self.lateness: deque[float] = deque(maxlen=window)
@@ -86,16 +89,8 @@ class LoopStats:
 
     @staticmethod
     def summary_us(samples) -> dict[str, float]:
-        """p50/p99/max [us] of a sequence of durations [s]."""
-        if not samples:
-            return {"p50": 0.0, "p99": 0.0, "max": 0.0}
-        a = np.fromiter(samples, dtype=float) * 1e6
-        p50, p99 = np.percentile(a, [50, 99])
-        return {
-            "p50": round(float(p50), 1),
-            "p99": round(float(p99), 1),
-            "max": round(float(a.max()), 1),
-        }
+        """p50/p99/max [us] of a sequence of durations [s], to 0.1 us."""
+        return summarize(samples, scale=1e6, ndigits=1)
 
     def measured_rate(self) -> float:
         if not self.periods:

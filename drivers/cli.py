@@ -109,6 +109,7 @@ def emulate(args: argparse.Namespace) -> int:
     from seagrip.sim.scene import scene_from_options
 
     from .emulators import Emulators, EncoderFaults, ServoFaults
+    from .emulators.handshake import write_handshake
 
     for name in ("drop_rate", "corrupt_rate", "encoder_drop_rate"):
         if not 0.0 <= getattr(args, name) <= 1.0:
@@ -155,7 +156,7 @@ def emulate(args: argparse.Namespace) -> int:
             _make_realtime([threading.main_thread(), *emulators.threads()])
         info = emulators.describe()
         info["mounting"] = emulators.calibration().summary()["joints"]
-        print(json.dumps(info), flush=True)
+        write_handshake(info)
         parent = os.getppid()
         while not stop.wait(0.2):
             if args.exit_with_parent and os.getppid() != parent:
@@ -287,19 +288,24 @@ def _empty_scene():
 
 
 def main(argv: list[str]) -> int:
-    """``argv`` starts with the command word (``emulate`` or ``calibrate``)."""
+    """``argv`` starts with the command word (``emulate`` or ``calibrate``); the exit status
+    (2 for a usage or config error, which names the argument)."""
     if not argv or argv[0] not in ("emulate", "calibrate"):
         print("usage: seagrip {emulate,calibrate} ...", file=sys.stderr)
         return 2
     command, rest = argv[0], argv[1:]
+    parser = _emulate_parser() if command == "emulate" else _calibrate_parser()
+    try:
+        args = parser.parse_args(rest)
+    except SystemExit as exc:  # --help (0), or a usage error naming the argument (2)
+        return exc.code if isinstance(exc.code, int) else 2
     if command == "emulate":
-        args = _emulate_parser().parse_args(rest)
         try:
             return emulate(args)
-        except (SeagripError, ValueError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
+        except SeagripError as exc:
+            print(f"seagrip emulate: error: {exc}", file=sys.stderr)
             return 2
-    return calibrate(_calibrate_parser().parse_args(rest))
+    return calibrate(args)
 
 
 if __name__ == "__main__":

@@ -20,12 +20,6 @@ injection of ``seagrip emulate`` (``drop_rate``, ``corrupt_rate``, ``latency_ms`
 from __future__ import annotations
 
 import json
-import os
-import select
-import signal
-import subprocess
-import sys
-import time
 from typing import Any
 
 import numpy as np
@@ -40,7 +34,6 @@ from .hardware import DEFAULT_ENCODER_IDS, DEFAULT_SERVO_IDS, HardwareDriver
 # The emulators share a busy host with the daemon (stalls of 100+ ms were measured on a 2-core
 # machine under load 5-9, even at real-time priority): limits of a test rig, not of a U2D2.
 HIL_BUS_DEFAULTS = {"timeout": 0.05, "budget": 0.3, "retries": 5, "stale_after": 0.1}
-START_TIMEOUT = 30.0  # [s] for the emulator subprocess to print its JSON line
 
 
 class HilDriver(HardwareDriver):
@@ -108,13 +101,13 @@ class HilDriver(HardwareDriver):
             encoder_faults = EncoderFaults(drop_rate=encoder_drop_rate, seed=seed)
         self._faults = (servo_faults, encoder_faults)
         self.emulators = None  # the in-process Emulators (emulator = "thread")
-        self._process: subprocess.Popen | None = None
+        self._process = None  # the EmulatorProcess (emulator = "subprocess")
         super().__init__(
             port="(started on open)",
             can_interface="slcan",
             can_channel="(started on open)",
             servo_model=servo_model,
-            calibration=_mounting_calibration(),
+            calibration=mounting_calibration(),
             **hardware,
         )
 
@@ -133,7 +126,6 @@ class HilDriver(HardwareDriver):
             ).start()
             return self.emulators.describe()
         argv = [
-            sys.executable, "-m", "seagrip.drivers.cli", "emulate",
             "--servo-model", self._servo_model,
             "--frame-rate", str(self._frame_rate),
             "--control-period", str(self._sim_kwargs["control_period"]),
@@ -158,43 +150,22 @@ class HilDriver(HardwareDriver):
                 argv += [flag, str(value)]
         if self._seed is not None:
             argv += ["--seed", str(self._seed)]
-        self._process = subprocess.Popen(
-            argv, stdout=subprocess.PIPE, text=True, start_new_session=True
-        )
-        deadline = time.monotonic() + START_TIMEOUT
-        fd = self._process.stdout.fileno()  # type: ignore[union-attr]
-        while time.monotonic() < deadline:
-            ready, _, _ = select.select([fd], [], [], 0.1)
-            if ready:
-                line = self._process.stdout.readline()  # type: ignore[union-attr]
-                if line:
-                    try:
-                        return json.loads(line)
-                    except json.JSONDecodeError:
-                        self._stop_emulators()
-                        raise DeviceNotConnected(
-                            f"hil: the emulator printed {line.strip()[:80]!r}, not its JSON line"
-                        ) from None
-            if self._process.poll() is not None:
-                break
-        self._stop_emulators()
-        raise DeviceNotConnected("hil: the emulator subprocess did not start (no JSON line)")
+        from .emulators.handshake import EmulatorProcess
+
+        self._process = EmulatorProcess(argv)
+        try:
+            return self._process.start().info
+        except DeviceNotConnected as exc:
+            self._process = None
+            raise DeviceNotConnected(f"hil: {exc}") from None
 
     def _stop_emulators(self) -> None:
         if self.emulators is not None:
             self.emulators.stop()
             self.emulators = None
         if self._process is not None:
-            proc, self._process = self._process, None
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGTERM)
-                try:
-                    proc.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait()
-            if proc.stdout is not None:
-                proc.stdout.close()
+            process, self._process = self._process, None
+            process.stop()
 
     def _open(self) -> None:
         info = self._start_emulators()
@@ -256,8 +227,9 @@ def _scene(obj: str | None, location: float | None, friction: float | None):
         raise DriverConfigError(exc.field, exc.reason) from None
 
 
-def _mounting_calibration() -> Calibration:
-    """The calibration that matches the emulators' default mounting."""
+def mounting_calibration() -> Calibration:
+    """The calibration that matches the emulators' default mounting (what the bench
+    calibration finds on them)."""
     from .emulators.plant import Mounting
 
     return Mounting().calibration()
@@ -268,4 +240,11 @@ def make_hil_driver(**cfg: Any) -> HilDriver:
     return HilDriver(**cfg)
 
 
-__all__ = ["DEFAULT_ENCODER_IDS", "DEFAULT_SERVO_IDS", "HilDriver", "make_hil_driver"]
+__all__ = [
+    "DEFAULT_ENCODER_IDS",
+    "DEFAULT_SERVO_IDS",
+    "HIL_BUS_DEFAULTS",
+    "HilDriver",
+    "make_hil_driver",
+    "mounting_calibration",
+]

@@ -71,7 +71,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    os.environ["MUJOCO_GL"] = "disable"  # trials render nothing (figures are matplotlib's)
+    os.environ.setdefault("MUJOCO_GL", "disable")  # trials render nothing (figures: matplotlib)
     from .experiment import ProgressBar, RunnerConfig, run_trials, write_outputs
     from .scenario import resolve_scenario
 

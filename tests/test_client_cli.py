@@ -7,7 +7,8 @@ import subprocess
 import sys
 
 import pytest
-from test_daemon_support import DaemonProcess, free_port
+
+from seagrip.clients.launch import DaemonProcess, free_port
 
 SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
 
@@ -72,3 +73,39 @@ def test_no_daemon_is_exit_2():
     out = run("status", "--connect", f"tcp/127.0.0.1:{free_port()}", "--timeout", "1")
     assert out.returncode == 2
     assert "seagrip status" in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "argument"),
+    [
+        (("status", "--timeout", "soon"), "--timeout"),
+        (("grasp", "--type", "pinch"), "--type"),
+        (("sea", "--mode", "p9=torque"), "--mode"),
+        (("sea", "--set", "p1=abc"), "--set"),
+        (("status", "--connect", "localhost"), "--connect"),
+        (("status", "--id", "a/b"), "--id"),
+        (("squeeze",), "command"),
+        (("demo", "--rate", "fast"), "--rate"),
+        (("emulate", "--frame-rate", "fast"), "--frame-rate"),
+    ],
+)
+def test_usage_errors_are_exit_2_naming_the_argument(capsys, args, argument):
+    from seagrip.clients.cli import main
+
+    assert main(list(args)) == 2  # returned, not raised (no SystemExit, no traceback)
+    err = capsys.readouterr().err
+    assert f"argument {argument}" in err, err
+
+
+def test_usage_error_from_the_command_line_has_no_traceback():
+    out = run("sea", "--mode", "p1=torque", "--set", "p1=lots", "--connect", "tcp/127.0.0.1:1")
+    assert out.returncode == 2
+    assert "argument --set" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_usage_errors_of_the_lazy_commands_are_returned_too(capsys):
+    from seagrip.clients.cli import main
+
+    assert main(["sim", "snapshot", "--width", "wide"]) == 2
+    assert "argument --width" in capsys.readouterr().err
+    assert main(["calibrate", "--help"]) == 0

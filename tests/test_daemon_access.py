@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
-from test_daemon_support import DaemonProcess, free_port
 
 from seagrip.clients import Gripper
 from seagrip.clients.errors import NotConnected, RequestTimeout
+from seagrip.clients.launch import DaemonProcess
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 
@@ -32,26 +32,11 @@ def _acl_config(tmp_path: Path) -> Path:
     return config
 
 
-class AuthedDaemon(DaemonProcess):
-    def wait_ready(self, timeout: float = 40.0) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"seagripd exited:\n{self.output()}")
-            try:
-                with Gripper(
-                    self.gripper_id, connect=self.endpoint, user="operator", password="op-secret"
-                ) as g:
-                    g.state(timeout=2.0)
-                    return
-            except Exception:  # noqa: BLE001 - still starting
-                time.sleep(0.2)
-        raise RuntimeError(f"seagripd did not come up:\n{self.output()}")
-
-
 def test_wrong_credentials_cannot_command_with_access_control_on(tmp_path):
     config = _acl_config(tmp_path)
-    with AuthedDaemon("--zenoh-config", str(config), gripper_id="acl") as d:
+    with DaemonProcess(
+        "--zenoh-config", str(config), gripper_id="acl", user="operator", password="op-secret"
+    ) as d:  # ready once the operator sees state
         for user, password in (("operator", "wrong"), ("intruder", "op-secret"), (None, None)):
             with pytest.raises(NotConnected):
                 Gripper(
@@ -146,28 +131,17 @@ def test_tls_with_the_shipped_configs(tmp_path):
     client.write_text(
         (DEPLOY / "zenoh-client-tls.json5").read_text().replace("/etc/seagrip/tls", str(tls))
     )
-    port = free_port()
-    endpoint = f"tls/localhost:{port}"
-
-    class TlsDaemon(DaemonProcess):
-        def wait_ready(self, timeout: float = 40.0) -> None:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if self.proc.poll() is not None:
-                    raise RuntimeError(f"seagripd exited:\n{self.output()}")
-                try:
-                    with Gripper(self.gripper_id, connect=endpoint, config_file=str(client)) as g:
-                        g.state(timeout=2.0)
-                        return
-                except Exception:  # noqa: BLE001 - still starting
-                    time.sleep(0.3)
-            raise RuntimeError(f"seagripd did not come up:\n{self.output()}")
-
-    d = TlsDaemon("--zenoh-config", str(server), gripper_id="tls", port=port)
-    d.args[1] = endpoint  # listen on TLS instead of TCP
+    d = DaemonProcess(
+        "--zenoh-config",
+        str(server),
+        gripper_id="tls",
+        listen="tls/localhost:{port}",  # TLS instead of TCP
+        config_file=client,
+    )
     with d:
-        with Gripper(d.gripper_id, connect=endpoint, config_file=str(client)) as g:
+        assert d.endpoint == f"tls/localhost:{d.port}"
+        with Gripper(d.gripper_id, connect=d.endpoint, config_file=str(client)) as g:
             assert g.info()["driver"] == "sim"
             assert g.state()["phase"] == "idle"
         with pytest.raises(NotConnected):
-            Gripper(d.gripper_id, connect=f"tcp/127.0.0.1:{port}", timeout=1.0).open()
+            Gripper(d.gripper_id, connect=f"tcp/127.0.0.1:{d.port}", timeout=1.0).open()

@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-import zenoh
+
+from seagrip.clients.transport import zenoh_config
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 
@@ -54,8 +55,12 @@ def test_unit_verifies(tmp_path):
 
 @pytest.mark.parametrize("name", ["zenoh-acl.json5", "zenoh-tls.json5", "zenoh-client-tls.json5"])
 def test_zenoh_configs_parse(name):
-    conf = zenoh.Config.from_file(str(DEPLOY / name))
+    """They load as the base of the one config builder (the daemon's peer, or a client)."""
+    mode = "client" if "client" in name else "peer"
+    conf = zenoh_config(mode=mode, config_file=DEPLOY / name)
     assert conf.get_json("transport") is not None
+    assert conf.get_json("mode") == f'"{mode}"'
+    assert conf.get_json("scouting/multicast/enabled") == "false"
 
 
 def test_udev_rule_sets_the_latency_timer():

@@ -6,8 +6,10 @@ the e-stop taking effect on the next tick, and the lease of a killed streaming c
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import queue
 import signal
 import subprocess
 import sys
@@ -16,14 +18,27 @@ import time
 
 import msgpack
 import pytest
-import zenoh
-from test_daemon_support import DaemonProcess, collect
 
 from seagrip.clients import Gripper
-from seagrip.clients.client import client_config
 from seagrip.clients.errors import RequestRejected
+from seagrip.clients.launch import DaemonProcess
 
 RATE = 500.0
+
+
+def collect(session, key: str, n: int, timeout: float = 5.0) -> list[dict]:
+    """Receive ``n`` msgpack samples on ``key`` with a raw zenoh subscriber."""
+    q: queue.SimpleQueue = queue.SimpleQueue()
+    sub = session.declare_subscriber(key, lambda s: q.put(msgpack.unpackb(s.payload.to_bytes())))
+    out = []
+    deadline = time.monotonic() + timeout
+    try:
+        while len(out) < n and time.monotonic() < deadline:
+            with contextlib.suppress(queue.Empty):
+                out.append(q.get(timeout=0.1))
+    finally:
+        sub.undeclare()
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +58,8 @@ def gripper(daemon):
 
 
 def test_raw_subscriber_decodes_state_with_only_zenoh_and_msgpack(daemon):
+    # deliberately no seagrip import (not even its zenoh config builder): what a third party
+    # in any language needs is zenoh, msgpack and docs/protocol.md
     code = textwrap.dedent(f"""
         import sys
         baseline = set(sys.modules)
@@ -130,7 +147,7 @@ BAD_REQUESTS = [
 
 def test_bad_input_is_rejected_changes_nothing_and_keeps_the_rate(daemon, gripper):
     before = gripper.state()
-    with zenoh.open(client_config(daemon.endpoint)) as session:
+    with daemon.session() as session:
         stats_before = collect(session, f"seagrip/{daemon.gripper_id}/stats", 1, timeout=3.0)[0]
         for _ in range(5):  # a burst: every kind of bad input, five times over
             for verb, payload, code in BAD_REQUESTS:

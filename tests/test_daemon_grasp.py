@@ -7,10 +7,10 @@ from __future__ import annotations
 import time
 
 import pytest
-from test_daemon_support import DaemonProcess
 
 from seagrip.clients import Gripper
 from seagrip.clients.errors import RequestRejected
+from seagrip.clients.launch import DaemonProcess
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,7 @@ import contextlib
 import socket
 import time
 
-import zenoh
-from test_daemon_support import DaemonProcess
-
-from seagrip.clients.client import client_config
+from seagrip.clients.launch import DaemonProcess
 from seagrip.daemon.notify import SystemdNotifier
 
 
@@ -42,7 +39,7 @@ def test_daemon_notifies_ready_watchdog_and_stopping(tmp_path):
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "200000"}
     alive: list[str] = []
     d = DaemonProcess(gripper_id="notify", env=env)
-    with d, zenoh.open(client_config(d.endpoint)) as session:
+    with d, d.session() as session:
         session.liveliness().declare_subscriber(
             "seagrip/notify/alive", lambda s: alive.append(str(s.kind)), history=True
         )

@@ -6,6 +6,7 @@ import time
 
 import pytest
 
+from seagrip.controllers.errors import ConfigError
 from seagrip.daemon.timing import DeadlineClock, LoopStats
 
 
@@ -60,3 +61,17 @@ def test_stats_summary():
     assert stats.measured_rate() == pytest.approx(500.0)
     assert LoopStats.summary_us(stats.exec_times)["max"] == pytest.approx(300.0, abs=0.1)
     assert LoopStats.summary_us([]) == {"p50": 0.0, "p99": 0.0, "max": 0.0}
+
+
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda: DeadlineClock(0.0), "period"),
+        (lambda: DeadlineClock(float("nan")), "period"),
+        (lambda: LoopStats(window=0), "window"),
+    ],
+)
+def test_bad_arguments_are_config_errors_naming_the_field(make, field):
+    with pytest.raises(ConfigError) as err:
+        make()
+    assert err.value.field == field

@@ -15,26 +15,20 @@ from contextlib import redirect_stdout
 import can
 import numpy as np
 import pytest
-from test_daemon_support import DaemonProcess
 
-from seagrip.clients import Gripper
+from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers import cli
 from seagrip.drivers.calibration import load_calibration
 from seagrip.drivers.dynamixel.bus import ServoBus
+from seagrip.drivers.emulators.handshake import EmulatorProcess, read_handshake
 from seagrip.drivers.encoders import unpack_frame
-from seagrip.drivers.errors import DriverConfigError
+from seagrip.drivers.errors import DeviceNotConnected, DriverConfigError
 from seagrip.drivers.registry import make_driver
 
 
 def test_emulate_prints_one_json_line_serves_and_stops_on_sigterm():
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "seagrip.drivers.cli", "emulate", "--object", "none"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        info = json.loads(proc.stdout.readline())
+    with EmulatorProcess(["--object", "none"]) as emulator:
+        info, proc = emulator.info, emulator.proc
         assert info["can_interface"] == "slcan"
         assert info["servo_port"].startswith("/dev/pts/")
         assert info["can_channel"].startswith("/dev/pts/")
@@ -53,16 +47,60 @@ def test_emulate_prints_one_json_line_serves_and_stops_on_sigterm():
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
         assert proc.stdout.read() == ""  # exactly one line
+
+
+def _python(code: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize(
+    ("code", "timeout", "message"),
+    [
+        ("print('starting up')", 10.0, "printed 'starting up', not its JSON line"),
+        ("print('[1, 2]')", 10.0, "not its JSON line"),
+        ("raise SystemExit(3)", 10.0, "exited with status 3 before its JSON line"),
+        ("import time; time.sleep(30)", 0.5, "no JSON line within 0.5 s"),
+    ],
+)
+def test_handshake_failures_are_device_errors(code, timeout, message):
+    proc = _python(code)
+    try:
+        with pytest.raises(DeviceNotConnected) as err:
+            read_handshake(proc, timeout)
+        assert message in str(err.value)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+
+
+def test_handshake_reads_the_line_a_writer_prints():
+    proc = _python(
+        "from seagrip.drivers.emulators.handshake import write_handshake\n"
+        "write_handshake({'servo_port': '/dev/pts/9', 'can_interface': 'slcan'})\n"
+        "import time; time.sleep(5)"
+    )
+    try:
+        assert read_handshake(proc, 20.0) == {"servo_port": "/dev/pts/9", "can_interface": "slcan"}
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+
+
+def test_emulate_usage_errors_name_the_argument(capsys):
+    assert cli.main(["emulate", "--frame-rate", "fast"]) == 2
+    assert "--frame-rate" in capsys.readouterr().err
+    assert cli.main(["emulate", "--object", "none", "--frame-rate", "0"]) == 2
+    assert "frame_rate" in capsys.readouterr().err
+    assert cli.main(["calibrate", "--emulate"]) == 2  # --out is required
+    assert "--out" in capsys.readouterr().err
 
 
 def grasp_big_cylinder(*daemon_args: str) -> dict:
     with (
         DaemonProcess(*daemon_args, gripper_id=f"hil{time.monotonic_ns()}") as daemon,
-        Gripper(daemon.gripper_id, connect=daemon.endpoint, timeout=3.0) as g,
+        daemon.gripper(timeout=3.0) as g,
     ):
         g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
         driver = g.info()["driver"]

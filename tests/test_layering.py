@@ -97,16 +97,21 @@ def test_tests_import_the_daemon_only_in_its_own_unit_tests():
 
 
 def test_the_client_uses_only_the_vocabulary_of_the_domain():
-    allowed = {"seagrip.controllers", "seagrip.controllers.vocabulary", "seagrip.controllers.errors"}
-    found = []
-    for path in sources("clients"):
-        for name in imports(path):
-            if name.startswith(("seagrip.drivers", "seagrip.sim", "seagrip.daemon")):
-                found.append(f"{path.name}: {name}")
-            elif name.startswith("seagrip.controllers") and name not in allowed:
-                found.append(f"{path.name}: {name}")
-            elif name.split(".")[0] in ("numpy", "mujoco", "serial", "can"):
-                found.append(f"{path.name}: {name}")
+    domain = {"seagrip.controllers", "seagrip.controllers.vocabulary", "seagrip.controllers.errors"}
+
+    def allowed(name: str) -> bool:
+        if name.startswith("seagrip.controllers"):
+            return name in domain
+        if name.startswith(("seagrip.drivers", "seagrip.sim", "seagrip.daemon")):
+            return False
+        return name.split(".")[0] not in ("numpy", "mujoco", "serial", "can")
+
+    found = [
+        f"{path.name}: {name}"
+        for path in sources("clients")
+        for name in imports(path)
+        if not allowed(name)
+    ]
     assert found == []
 
 

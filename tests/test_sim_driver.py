@@ -1,6 +1,7 @@
 """The MuJoCo sim driver behind the driver interface."""
 
 import math
+import os
 import subprocess
 import sys
 
@@ -115,10 +116,11 @@ def test_underactuated_variant_couples_both_joints_to_one_tendon():
 
 def test_snapshot_command_writes_a_png(tmp_path):
     out = tmp_path / "scene.png"
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # it picks its own backend
     subprocess.run(
         [sys.executable, "-m", "seagrip.clients.cli", "sim", "snapshot", "--out", str(out),
          "--width", "320", "--height", "240", "--settle", "0.2"],
-        check=True, capture_output=True, timeout=120,
+        check=True, capture_output=True, timeout=120, env=env,
     )  # fmt: skip
     data = out.read_bytes()
     assert data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 1000

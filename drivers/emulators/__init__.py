@@ -15,6 +15,7 @@ from typing import Any
 
 from seagrip.controllers.vocabulary import JOINT_NAMES
 
+from ..errors import DriverConfigError
 from .encoder_board import EncoderBoardEmulator
 from .faults import EncoderFaults, ServoFaults
 from .plant import Mounting, SimPlant
@@ -61,8 +62,9 @@ class Emulators:
         self.servo_ids = dict(servo_ids or DEFAULT_SERVO_IDS)
         self.encoder_ids = dict(encoder_ids or DEFAULT_ENCODER_IDS)
         for name in JOINT_NAMES:
-            if name not in self.servo_ids or name not in self.encoder_ids:
-                raise ValueError(f"servo_ids/encoder_ids: missing joint {name!r}")
+            for field, ids in (("servo_ids", self.servo_ids), ("encoder_ids", self.encoder_ids)):
+                if name not in ids:
+                    raise DriverConfigError(field, f"missing joint {name!r}")
         self.mounting = mounting or Mounting()
         self.sim = SimDriver(**dict(sim_kwargs or {}))
         self.servo_bus = ServoBusEmulator(

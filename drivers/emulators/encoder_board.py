@@ -10,13 +10,12 @@ transmits are acknowledged (``z``) and otherwise ignored: the board only talks.
 from __future__ import annotations
 
 import math
-import os
-import select
 import threading
 import time
 from collections.abc import Sequence
 
 from ..encoders import COUNTS_PER_REV, DEFAULT_BASE_ID, EncoderFrame, pack_frame
+from ..errors import DriverConfigError
 from .faults import EncoderFaults
 from .pty import PtyPair
 
@@ -33,7 +32,7 @@ class EncoderBoardEmulator:
         faults: EncoderFaults | None = None,
     ):
         if frame_rate <= 0:
-            raise ValueError(f"frame_rate: must be positive, got {frame_rate}")
+            raise DriverConfigError("frame_rate", f"must be positive, got {frame_rate!r}")
         self.encoder_ids = list(encoder_ids)
         self.frame_rate = frame_rate
         self.base_id = base_id
@@ -83,17 +82,9 @@ class EncoderBoardEmulator:
 
     # --- adapter commands ---------------------------------------------------------------------
     def _serve_commands(self) -> None:
-        fd = self._pty.master
         while not self._stop.is_set():
-            ready, _, _ = select.select([fd], [], [], 0.05)
-            if not ready:
-                continue
-            try:
-                data = os.read(fd, 1024)
-            except (BlockingIOError, InterruptedError):
-                continue
-            except OSError:
-                time.sleep(0.01)
+            data = self._pty.read_available(1024)
+            if not data:
                 continue
             self._cmd += data
             while b"\r" in self._cmd:

@@ -21,7 +21,6 @@ from .encoder_board import EncoderBoardEmulator
 from .servo_bus import ServoBusEmulator
 
 MOTOR_COUNTS = 4096
-PULLEY_COUNTS = 16384
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import select
 import termios
+import time
 import tty
 
 
@@ -26,9 +28,21 @@ class PtyPair:
                 os.close(fd)
         self.master = self._slave = -1
 
-    def write_all(self, data: bytes) -> None:
-        import select
+    def read_available(self, size: int, timeout: float = 0.05) -> bytes:
+        """What the driver wrote, up to ``size`` bytes, waiting up to ``timeout`` [s] for it;
+        ``b""`` when nothing came (or no client has opened the slave side yet)."""
+        ready, _, _ = select.select([self.master], [], [], timeout)
+        if not ready:
+            return b""
+        try:
+            return os.read(self.master, size)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:  # no client on the slave side yet
+            time.sleep(0.01)
+            return b""
 
+    def write_all(self, data: bytes) -> None:
         view = memoryview(data)
         while view:
             try:
@@ -40,8 +54,6 @@ class PtyPair:
 
     def write_or_drop(self, data: bytes) -> bool:
         """Write ``data`` if the pty has room now, else drop all of it (an adapter overflow)."""
-        import select
-
         _, writable, _ = select.select([], [self.master], [], 0)
         if not writable:
             return False

@@ -11,14 +11,13 @@ as X-series firmware does with the default Shutdown setting. The physics link
 from __future__ import annotations
 
 import collections
-import os
-import select
 import threading
 import time
 from collections.abc import Mapping
 
 from ..dynamixel import protocol2 as p2
 from ..dynamixel.tables import MODELS, Item, Model
+from ..errors import DriverConfigError
 from .faults import ServoFaults
 from .pty import PtyPair
 
@@ -216,7 +215,9 @@ class ServoBusEmulator:
         """servos: id -> model name (e.g. ``{1: "XM430-W350", ...}``)."""
         for model_name in servos.values():
             if model_name not in MODELS:
-                raise ValueError(f"servo model {model_name!r}; choose one of {sorted(MODELS)}")
+                raise DriverConfigError(
+                    "servo_model", f"{model_name!r}; choose one of {sorted(MODELS)}"
+                )
         self.servos = {i: EmulatedServo(i, MODELS[m]) for i, m in servos.items()}
         self.faults = faults or ServoFaults()
         self.lock = threading.Lock()  # guards servo memory against the physics thread
@@ -254,19 +255,9 @@ class ServoBusEmulator:
 
     # --- serving ------------------------------------------------------------------------------
     def _serve(self) -> None:
-        fd = self._pty.master
         while not self._stop.is_set():
-            ready, _, _ = select.select([fd], [], [], 0.05)
-            if not ready:
-                continue
-            try:
-                data = os.read(fd, 4096)
-            except (BlockingIOError, InterruptedError):
-                continue
-            except OSError:
-                if self._stop.is_set():
-                    return
-                time.sleep(0.01)  # no client on the slave side yet
+            data = self._pty.read_available(4096)
+            if not data:
                 continue
             self._reader.feed(data)
             while True:
