@@ -85,6 +85,8 @@ class Verb(StrEnum):
     STOP = "stop"
     SEA = "sea"
     CLEAR_FAULT = "clear_fault"
+    MOVE = "move"
+    RESET = "reset"
 
 
 class EventKind(StrEnum):
@@ -100,6 +102,10 @@ class EventKind(StrEnum):
     LIMIT = "limit"
     REQUEST = "request"  # an accepted request, with its verb
     STARTED = "started"
+    OBJECT_LOST = "object_lost"  # it was grasped and is no longer
+    STALLED = "stalled"  # the fingers stopped short of where they were sent
+    POSE_REACHED = "pose_reached"  # the open controller reached its pose (after release, move)
+    RESET = "reset"  # the sim scene was set up again
 
 
 class Code(StrEnum):
@@ -118,6 +124,7 @@ class Code(StrEnum):
     BAD_KEY = "bad_key"  # selector with wildcards or an invalid id
     BUSY = "busy"  # request queue full
     SHUTTING_DOWN = "shutting_down"
+    UNSUPPORTED = "unsupported"  # the driver cannot do this (reset on real hardware)
     TRANSPORT = "transport"  # client side: zenoh answered the query with an error
 
 
@@ -186,7 +193,17 @@ SETPOINTS: Mapping[SeaMode, Number] = {
     SeaMode.PULLEY_POSITION: Number("setpoint", -3.2, 3.2, "rad"),
     SeaMode.TORQUE: Number("setpoint", -1.0, 1.0, "N*m"),  # joint torque
 }
-REQUEST_FIELDS: Mapping[str, Number] = {f.name: f for f in (RATIO, TORQUE, DISTAL_ANGLE, LEASE)}
+APERTURE = Number("aperture", 0.0, 0.3, "m")
+"""Distance between the fingertip pads [m] (``move``: the pre-shape to reach)."""
+SPEED = Number("speed", 0.0, 0.5, "m/s", default=0.05, low_open=True)
+"""How fast the aperture changes during a ``move`` [m/s]."""
+LOCATION = Number("location", 0.03, 0.2, "m")
+"""Object centre from the palm face, on the centre line [m] (``reset``)."""
+FRICTION = Number("friction", 0.05, 3.0, "")
+"""Fingertip pad friction coefficient [-] (``reset``)."""
+REQUEST_FIELDS: Mapping[str, Number] = {
+    f.name: f for f in (RATIO, TORQUE, DISTAL_ANGLE, LEASE, APERTURE, SPEED, LOCATION, FRICTION)
+}
 
 
 def _choice(name: str, value: Any, choices: type[StrEnum] | tuple[StrEnum, ...]) -> str:
@@ -340,6 +357,70 @@ class SeaRequest(Request):
             object.__setattr__(self, "lease", LEASE.check(self.lease))
 
 
+@dataclass(frozen=True)
+class MoveRequest(Request):
+    """Pre-shape the open hand: move to ``aperture`` [m] between the fingertip pads at ``speed``
+    [m/s] (in ``idle``; the supervisor clamps to what the fingers reach and says so)."""
+
+    verb: ClassVar[Verb] = Verb.MOVE
+    fields: ClassVar[tuple[str, ...]] = ("aperture", "speed")
+
+    aperture: float | None = None
+    speed: float = SPEED.default  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.aperture is None:
+            raise RequestRejected(Code.MISSING_FIELD, "aperture: required", "aperture")
+        object.__setattr__(self, "aperture", APERTURE.check(self.aperture))
+        object.__setattr__(self, "speed", SPEED.check(self.speed))
+
+
+OBJECT_FIELDS = ("name", "shape", "diameter", "size_x", "size_y", "sides", "mass", "yaw_deg")
+"""Keys of a custom object, as in a scenario file's ``[[objects]]`` table."""
+
+
+@dataclass(frozen=True)
+class ResetRequest(Request):
+    """Set the simulated scene up again (sim driver only).
+
+    object: a paper object's name, ``"none"`` (an empty table), or a table of
+    :data:`OBJECT_FIELDS` (a custom shape as in scenario files); ``None`` keeps the current one.
+    location [m] (:data:`LOCATION`) and friction (:data:`FRICTION`): ``None`` keeps them.
+    The sim checks the object's shape and sizes when it builds it.
+    """
+
+    verb: ClassVar[Verb] = Verb.RESET
+    fields: ClassVar[tuple[str, ...]] = ("object", "location", "friction")
+
+    object: str | Mapping[str, Any] | None = None
+    location: float | None = None
+    friction: float | None = None
+
+    def __post_init__(self) -> None:
+        obj = self.object
+        if isinstance(obj, Mapping):
+            for key, value in obj.items():
+                if key not in OBJECT_FIELDS:
+                    raise RequestRejected(
+                        Code.UNKNOWN_FIELD,
+                        f"object.{key}: unknown key (allowed: {', '.join(OBJECT_FIELDS)})",
+                        "object",
+                    )
+                if not isinstance(value, str | int | float) or isinstance(value, bool):
+                    raise RequestRejected(
+                        Code.BAD_TYPE, f"object.{key}: expected a number or a string", "object"
+                    )
+            object.__setattr__(self, "object", dict(obj))
+        elif obj is not None and not isinstance(obj, str):
+            raise RequestRejected(
+                Code.BAD_TYPE, f"object: expected a name or a table, got {_type(obj)}", "object"
+            )
+        if self.location is not None:
+            object.__setattr__(self, "location", LOCATION.check(self.location))
+        if self.friction is not None:
+            object.__setattr__(self, "friction", FRICTION.check(self.friction))
+
+
 def _four(name: str, value: Any) -> list:
     if not isinstance(value, list | tuple) or len(value) != N_JOINTS:
         raise RequestRejected(
@@ -357,6 +438,8 @@ REQUESTS: Mapping[str, type[Request]] = {
         StopRequest,
         ClearFaultRequest,
         SeaRequest,
+        MoveRequest,
+        ResetRequest,
     )
 }
 

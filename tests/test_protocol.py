@@ -178,7 +178,7 @@ def test_the_docs_show_the_ranges_the_validators_apply():
 
 def test_every_verb_builds_its_typed_request():
     for verb in Verb:
-        fields = {"setpoints": [None] * 4} if verb is Verb.SEA else {}
+        fields = {Verb.SEA: {"setpoints": [None] * 4}, Verb.MOVE: {"aperture": 0.05}}.get(verb, {})
         request = request_from_fields(verb, fields)
         assert isinstance(request, Request) and request.verb is verb
 
