@@ -1,77 +1,197 @@
-"""Real-time factor of the gripper-and-object scene stepped with the Python control stack.
+"""Real-time factor of the simulated gripper ticked by the full control stack, against the physics.
 
-The stack is the daemon's tick without the clock: ``driver.read()`` -> ProprioceptionFilter ->
-SeaModes (torque mode on every joint, squeezing the big cylinder) -> ``driver.write()``.
-Prints the real-time factor at each control rate, and the physics-only figure for comparison.
+The stack is the daemon's tick without the clock, as the experiment runner and the tests run it:
+:func:`~seagrip.controllers.supervisor.run_tick` over a :class:`SimDriver`, i.e. ``driver.read()``
+(quantisation) -> :class:`Supervisor` ``.step`` (sensing, the active controller, the safety
+limits, the state snapshot) -> ``driver.write()`` (servo slew, ``mj_step``). Two figures:
 
-    .venv/bin/python benchmarks/sim_speed.py [--seconds 5] [--rates 1000 500]
+* **sea**: a ``SeaRequest`` puts all four SEAs in torque mode, squeezing the big cylinder
+  (the request is renewed every second, as a streaming client does);
+* **mimo**: a ``GraspRequest`` for a MIMO fingertip grasp of the same cylinder: approach, touch,
+  squeeze, then hold.
+
+The physics-only figure replays the run's actuator commands (``MjData.ctrl``, recorded per tick
+in an untimed first run) through ``mj_step`` alone on a fresh copy of the same scene: the same
+trajectory, the same contacts, no Python control (only the copy of each tick's ``ctrl``).
+``stack / physics`` is the share of the wall time spent in physics (1.0: the control stack is
+free). Each figure is the best of ``--repeat`` runs (the least disturbed by other load on the
+machine); the median of the runs' own stack/physics ratios is printed beside it.
+
+    .venv/bin/python benchmarks/sim_speed.py [--seconds 4] [--rate 1000] [--repeat 9]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
+from collections.abc import Callable
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from seagrip.controllers.sea import SeaModel
-from seagrip.controllers.sea_modes import SeaMode, SeaModes
-from seagrip.controllers.sensing import ProprioceptionFilter
+from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.vocabulary import (
+    Controller,
+    GraspRequest,
+    GraspType,
+    Phase,
+    Request,
+    SeaMode,
+    SeaRequest,
+)
 from seagrip.drivers.sim import SimDriver
 from seagrip.sim.objects import PAPER_OBJECTS
 from seagrip.sim.scene import SceneSpec
 
+SCENE = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"], location=0.12, friction=1.2)
+SQUEEZE_TORQUES = (0.25, 0.1, 0.25, 0.1)  # [N*m] joint torque setpoints of the sea figure
+LEASE_S = 5.0  # [s] the longest lease the default safety settings allow
+RENEW_S = 1.0  # [s] the sea figure re-sends its request this often
 
-def control_stack_rtf(rate_hz: float, sim_seconds: float) -> tuple[float, float]:
-    """(real-time factor, wall time per tick [us]) with the full Python stack."""
-    scene = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"], location=0.12, friction=1.2)
-    with SimDriver(scene, control_period=1.0 / rate_hz) as driver:
-        model = SeaModel(driver.params)
-        sensing = ProprioceptionFilter(model)
-        modes = SeaModes(model)
-        reading = driver.read()
-        sense = sensing.update(reading.t, reading.motor, reading.pulley)
-        modes.reset(sense, driver.open_pose_motor())
-        modes.set_all([SeaMode.TORQUE] * 4, np.array([0.25, 0.1, 0.25, 0.1]))
-        ticks = int(sim_seconds * rate_hz)
+
+def sea_request() -> SeaRequest:
+    return SeaRequest((SeaMode.TORQUE,) * 4, SQUEEZE_TORQUES, lease=LEASE_S)
+
+
+def mimo_request() -> GraspRequest:
+    return GraspRequest(GraspType.FINGERTIP, Controller.MIMO)
+
+
+class StackRun(NamedTuple):
+    """One run of the stack."""
+
+    wall: float  # [s]
+    ticks: int
+    phase: str  # reached at the end
+    in_contact: bool  # at the end
+    last_ctrl: np.ndarray  # [rad] the actuator commands at the end
+    ctrl: np.ndarray | None  # [rad] MjData.ctrl of every tick, if recorded
+
+
+def run_stack(
+    rate_hz: float,
+    sim_seconds: float,
+    request: Callable[[], Request],
+    renew: float | None,
+    record: bool = False,
+) -> StackRun:
+    """``sim_seconds`` of the supervisor over a sim driver via ``run_tick``; ``record``: keep
+    ``MjData.ctrl`` of every tick for the physics replay (untimed runs only)."""
+    with SimDriver(SCENE, control_period=1.0 / rate_hz) as driver:
+        low, high = driver.motor_limits
         dt = driver.control_period
+        supervisor = Supervisor(driver.params, low, high, dt, open_pose=driver.open_pose_motor())
+        now = 0.0
+        supervisor.start(driver.read(), now)
+        ticks = int(round(sim_seconds * rate_hz))
+        renew_every = ticks + 1 if renew is None else max(1, int(round(renew * rate_hz)))
+        ctrl = driver.mj_data.ctrl
+        log = np.empty((ticks, ctrl.size)) if record else None
+        phase = ""
         start = time.perf_counter()
-        for _ in range(ticks):
-            driver.write(modes.step(sense, dt))
-            reading = driver.read()
-            sense = sensing.update(reading.t, reading.motor, reading.pulley)
+        for k in range(ticks):
+            if k % renew_every == 0:
+                reply = supervisor.apply(request(), now)
+                if not reply.ok:
+                    raise RuntimeError(f"the benchmark request was refused: {reply.message}")
+            now += dt
+            out = run_tick(supervisor, driver, now)
+            if log is not None:
+                log[k] = ctrl
+            phase = out.state.phase
         wall = time.perf_counter() - start
-        assert driver.evaluator.contacts(), "the benchmark scene must be in contact"
-    return sim_seconds / wall, wall / ticks * 1e6
+        in_contact = bool(driver.evaluator.contacts())
+        return StackRun(wall, ticks, phase, in_contact, ctrl.copy(), log)
 
 
-def physics_only_rtf(rate_hz: float, sim_seconds: float) -> float:
-    scene = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"], location=0.12, friction=1.2)
-    with SimDriver(scene, control_period=1.0 / rate_hz) as driver:
+def run_physics(rate_hz: float, ctrl: np.ndarray) -> float:
+    """Wall time [s] of ``mj_step`` alone replaying ``ctrl`` (one row per tick)."""
+    with SimDriver(SCENE, control_period=1.0 / rate_hz) as driver:
         m, d = driver.mj_model, driver.mj_data
-        d.ctrl[:] = driver.open_pose_motor() + 0.5
-        steps = int(sim_seconds / m.opt.timestep)
+        nstep = round(driver.control_period / m.opt.timestep)
+        target = d.ctrl
         start = time.perf_counter()
-        mujoco.mj_step(m, d, nstep=steps)
-        return sim_seconds / (time.perf_counter() - start)
+        for row in ctrl:
+            target[:] = row
+            mujoco.mj_step(m, d, nstep)
+        return time.perf_counter() - start
+
+
+def measure(
+    name: str,
+    rate_hz: float,
+    sim_seconds: float,
+    repeat: int,
+    request: Callable[[], Request],
+    renew: float | None,
+) -> dict:
+    """Best-of-``repeat`` stack and physics wall times, interleaved so that load drift hits
+    both. A first, untimed run records the trajectory that the physics runs replay (the sim is
+    noise-free, so every run of the stack follows it exactly: checked)."""
+    recorded = run_stack(rate_hz, sim_seconds, request, renew, record=True)
+    assert recorded.ctrl is not None
+    stack_walls, physics_walls = [], []
+    for _ in range(repeat):
+        run = run_stack(rate_hz, sim_seconds, request, renew)
+        if not np.array_equal(run.last_ctrl, recorded.last_ctrl):
+            raise RuntimeError("the stack is not deterministic: the physics replay would differ")
+        stack_walls.append(run.wall)
+        physics_walls.append(run_physics(rate_hz, recorded.ctrl))
+    stack_best, physics_best = min(stack_walls), min(physics_walls)
+    pair_ratios = [p / s for s, p in zip(stack_walls, physics_walls, strict=True)]
+    ticks = recorded.ticks
+    return {
+        "name": name,
+        "stack_rtf": sim_seconds / stack_best,
+        "physics_rtf": sim_seconds / physics_best,
+        "stack_us": stack_best / ticks * 1e6,
+        "physics_us": physics_best / ticks * 1e6,
+        "median_pair_ratio": float(np.median(pair_ratios)),
+        "phase": recorded.phase,
+        "in_contact": recorded.in_contact,
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=5.0, help="simulated time per run [s]")
-    parser.add_argument("--rates", type=float, nargs="+", default=[1000.0, 500.0])
+    parser.add_argument("--seconds", type=float, default=4.0, help="simulated time per run [s]")
+    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    parser.add_argument("--repeat", type=int, default=9, help="runs per figure (best counts)")
     args = parser.parse_args()
-    versions = f"python {platform.python_version()}, mujoco {mujoco.__version__}"
-    print(f"machine: {platform.machine()}, {versions}")
-    for rate in args.rates:
-        rtf, per_tick = control_stack_rtf(rate, args.seconds)
-        physics = physics_only_rtf(rate, args.seconds)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"machine: {platform.machine()} {platform.processor() or platform.system()}, "
+        f"{os.cpu_count()} cpus, load {load:.2f} | python {platform.python_version()} | "
+        f"mujoco {mujoco.__version__} | numpy {np.__version__}"
+    )
+    print(
+        f"control {args.rate:.0f} Hz, {args.seconds:g} s simulated per run, best of {args.repeat}"
+    )
+    figures = [
+        measure("sea", args.rate, args.seconds, args.repeat, sea_request, RENEW_S),
+        measure("mimo", args.rate, args.seconds, args.repeat, mimo_request, None),
+    ]
+    print(
+        f"{'figure':<6} {'stack':>9} {'physics':>9} {'stack/physics':>14} {'(median)':>9} "
+        f"{'us/tick':>9} {'of which physics':>17}  end"
+    )
+    for f in figures:
+        end = f"{f['phase']}, {'in contact' if f['in_contact'] else 'NO CONTACT'}"
         print(
-            f"control {rate:6.0f} Hz: real-time factor {rtf:6.1f}x  ({per_tick:6.1f} us/tick)  "
-            f"physics alone {physics:6.1f}x"
+            f"{f['name']:<6} {f['stack_rtf']:8.1f}x {f['physics_rtf']:8.1f}x "
+            f"{f['stack_rtf'] / f['physics_rtf']:14.2f} {f['median_pair_ratio']:9.2f} "
+            f"{f['stack_us']:9.1f} {f['physics_us']:17.1f}  {end}"
         )
+    print(
+        "stack/physics: best stack over best physics; (median): of the runs' own ratios, each "
+        "measured back to back"
+    )
+    mimo = figures[1]
+    if mimo["phase"] != Phase.HOLD:
+        print(f"warning: the mimo grasp ended in {mimo['phase']!r}, not hold")
 
 
 if __name__ == "__main__":

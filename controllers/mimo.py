@@ -103,8 +103,11 @@ def gain_matrices(
     Column ``j`` of the angle (and integral) half uses ``b1`` (``b5``) for a proximal joint and
     ``b2`` (``b6``) for a distal one; of the torque half ``b3``/``b4``. The weight is ``w1``
     (``w3`` in the torque half) on the diagonal, where output and input belong to the same joint,
-    and ``w2`` (``w4``) elsewhere. The torque half of ``Ki`` is zero.
+    and ``w2`` (``w4``) elsewhere. The torque half of ``Ki`` is zero. Raises
+    :class:`ConfigError` unless there are 6 baselines and 4 weights, all finite and > 0.
     """
+    _check_vector("mimo.baselines", tuple(baselines), 6)
+    _check_vector("mimo.weights", tuple(weights), 4)
     b1, b2, b3, b4, b5, b6 = baselines
     w1, w2, w3, w4 = weights
     kp = np.zeros((4, 8))
@@ -138,20 +141,22 @@ class MimoController(HandController):
         self.motor_min = servo.min_angle if self.gains.motor_min is None else self.gains.motor_min
         self.motor_max = servo.max_angle if self.gains.motor_max is None else self.gains.motor_max
         self.kp, self.ki = gain_matrices(self.gains.baselines, self.gains.weights)
-        self.q_des = np.asarray(q_des, dtype=float).copy()
-        self.tau_des = np.asarray(tau_des, dtype=float).copy()
-        if self.q_des.shape != (4,) or self.tau_des.shape != (4,):
-            raise ValueError("q_des and tau_des must have 4 entries")
+        self.q_des = _four("q_des", q_des)
+        self.tau_des = _four("tau_des", tau_des)
         self._ff = model.pulley_angle(self.q_des)  # F u through the joint map [motor rad]
         self._tau_start = self.tau_des.copy()
         self._elapsed = 0.0
-        self._last_cmd: np.ndarray | None = None
         self.error = np.zeros(8)  # last e = u - y (for logging and tests)
-        self._stacked = np.vstack([self.kp, self.ki])
+        self._stacked = np.vstack([self.kp, self.ki])  # [Kp; Ki]: one product per tick
         self._tau_span = np.zeros(4)
+        # the per-tick arithmetic runs on these lists (four scalars: numpy's per-call overhead
+        # would dominate); the arrays above are the public view
         self._ff_l = self._ff.tolist()
+        self._q_des_l = self.q_des.tolist()
+        self._tau_start_l = self._tau_start.tolist()
+        self._tau_span_l = [0.0] * 4
         self._integral_l = [0.0] * 4
-        self._last_cmd_l = [0.0] * 4
+        self._last_cmd_l: list[float] | None = None
 
     @property
     def tau_ref(self) -> np.ndarray:
@@ -168,28 +173,34 @@ class MimoController(HandController):
     def set_reference(self, q_des: np.ndarray | None = None, tau_des: np.ndarray | None = None):
         """New reference ``u``: joint angles [rad] at once, torques [N*m] ramped from now."""
         if q_des is not None:
-            self.q_des = np.asarray(q_des, dtype=float).copy()
+            self.q_des = _four("q_des", q_des)
             self._ff = self.model.pulley_angle(self.q_des)
             self._ff_l = self._ff.tolist()
+            self._q_des_l = self.q_des.tolist()
         if tau_des is not None:
-            self._tau_start = self.tau_ref
-            self.tau_des = np.asarray(tau_des, dtype=float).copy()
-            self._tau_span = self.tau_des - self._tau_start
+            tau_des = _four("tau_des", tau_des)
+            self._set_ramp(self.tau_ref, tau_des)
             self._elapsed = 0.0
 
     def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
         """Start at the touch: ramp from the measured torques; first command = ``motor_cmd``."""
         self._elapsed = 0.0
-        self._tau_start = np.asarray(sense.tau, dtype=float).copy()
-        self._tau_span = self.tau_des - self._tau_start
-        self._last_cmd = np.asarray(motor_cmd, dtype=float).copy()
-        self._last_cmd_l = self._last_cmd.tolist()
+        self._set_ramp(_four("sense.tau", sense.tau), self.tau_des)
+        last_cmd = _four("motor_cmd", motor_cmd)
+        self._last_cmd_l = last_cmd.tolist()
         e = self._error(sense)
         # initial condition of the integrator so that c(0) equals the last command sent
-        self._integral_l = (self._last_cmd - (self._ff + self.kp @ e)).tolist()
+        self._integral_l = (last_cmd - (self._ff + self.kp @ e)).tolist()
+
+    def _set_ramp(self, tau_start: np.ndarray, tau_des: np.ndarray) -> None:
+        self._tau_start = tau_start
+        self.tau_des = tau_des
+        self._tau_span = self.tau_des - self._tau_start
+        self._tau_start_l = self._tau_start.tolist()
+        self._tau_span_l = self._tau_span.tolist()
 
     def _error(self, sense: Proprioception) -> np.ndarray:
-        e = self.error
+        e = self.error = np.empty(8)
         e[:4] = self.q_des - sense.q
         e[4:] = self.tau_ref - sense.tau
         return e
@@ -197,36 +208,70 @@ class MimoController(HandController):
     def step(self, sense: Proprioception, dt: float) -> np.ndarray:
         """Eq. 2 for one tick, with the slew/position limits and anti-windup.
 
-        One stacked matrix product ``[Kp; Ki] e``, then the four rows on Python floats (numpy's
+        One stacked matrix product ``[Kp; Ki] e`` in numpy, the rest on Python floats (numpy's
         per-call overhead dominates at this size, and this runs every tick of every trial)."""
-        g = self.gains
-        if self._last_cmd is None:
+        if self._last_cmd_l is None:
             self.reset(sense, sense.motor)
         self._elapsed += dt
-        ramp = g.ramp_time
+        ramp = self.gains.ramp_time
         frac = 1.0 if ramp <= 0 else min(self._elapsed / ramp, 1.0)
-        e = self.error
-        np.subtract(self.q_des, sense.q, out=e[:4])
-        np.subtract(self._tau_start + frac * self._tau_span, sense.tau, out=e[4:])
+        q0, q1, q2, q3 = sense.q.tolist()
+        t0, t1, t2, t3 = sense.tau.tolist()
+        d0, d1, d2, d3 = self._q_des_l
+        s0, s1, s2, s3 = self._tau_start_l  # tau_ref = tau_start + frac * (tau_des - tau_start)
+        r0, r1, r2, r3 = self._tau_span_l
+        e = self.error = np.array(
+            [
+                d0 - q0,
+                d1 - q1,
+                d2 - q2,
+                d3 - q3,
+                s0 + frac * r0 - t0,
+                s1 + frac * r1 - t1,
+                s2 + frac * r2 - t2,
+                s3 + frac * r3 - t3,
+            ]
+        )
         terms = (self._stacked @ e).tolist()  # [Kp e ; Ki e]
         last = self._last_cmd_l
         integral = self._integral_l
         ff = self._ff_l
-        max_step = g.max_command_rate * dt
+        max_step = self.gains.max_command_rate * dt
+        motor_min, motor_max = self.motor_min, self.motor_max
         cmd = [0.0] * 4
+        # plain comparisons, not min()/max(): the same values at a fraction of the cost
         for i in range(4):
             base = ff[i] + terms[i]
             increment = terms[4 + i] * dt
-            low = max(last[i] - max_step, self.motor_min)
-            high = min(last[i] + max_step, self.motor_max)
-            wanted = base + integral[i] + increment
+            previous = last[i]
+            low = previous - max_step
+            if motor_min > low:
+                low = motor_min
+            high = previous + max_step
+            if motor_max < high:
+                high = motor_max
+            held = integral[i]
+            wanted = base + held + increment
             # anti-windup: a row already held at a bound does not integrate further out of it
             if not ((wanted > high and increment > 0) or (wanted < low and increment < 0)):
-                integral[i] += increment
-            cmd[i] = min(max(base + integral[i], low), high)
+                integral[i] = held = held + increment
+            c = base + held
+            if low > c:
+                c = low
+            cmd[i] = high if high < c else c
         self._last_cmd_l = cmd
-        self._last_cmd = np.array(cmd)
-        return self._last_cmd.copy()
+        return np.array(cmd)
+
+
+def _four(field: str, values: np.ndarray) -> np.ndarray:
+    """``values`` as a new float array of shape (4,), or :class:`ConfigError` naming ``field``."""
+    try:
+        out = np.array(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(field, f"expected 4 numbers, got {values!r}") from None
+    if out.shape != (4,):
+        raise ConfigError(field, f"expected 4 numbers, got shape {out.shape}")
+    return out
 
 
 def paper_gain_table(baselines: tuple[float, ...], weights: tuple[float, ...]) -> str:

@@ -17,12 +17,14 @@ The result says which actuators were limited, so the daemon can publish it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from .base import Proprioception
+from .errors import ConfigError
 from .params import DEFAULT_PARAMS, GripperParams
 from .sea import SeaModel
 from .vocabulary import JOINT_NAMES
@@ -53,6 +55,9 @@ class SafetyConfig:
     open_speed: float = 1.5
 
 
+_UNLIMITED = (False, False, False, False)
+
+
 class Limited(NamedTuple):
     cmd: np.ndarray  # [rad] safe motor commands
     limited: np.ndarray  # bool [4]: this actuator's command was changed by a limit
@@ -79,8 +84,8 @@ class SafetyLimits:
         joint_margin: float = JOINT_MARGIN,
     ):
         self.model = model
-        self.motor_min = np.asarray(motor_min, dtype=float)
-        self.motor_max = np.asarray(motor_max, dtype=float)
+        self.motor_min = _four("motor_min", motor_min)  # [rad]
+        self.motor_max = _four("motor_max", motor_max)  # [rad]
         self.max_motor_speed = (
             params.servo.max_speed if max_motor_speed is None else max_motor_speed
         )  # [rad/s]
@@ -91,6 +96,12 @@ class SafetyLimits:
         self._max_deflection = self.max_deflection.tolist()
         self._motor_min = self.motor_min.tolist()
         self._motor_max = self.motor_max.tolist()
+        self._bounds = (  # the four lists above in one tuple, for the tick's fast path
+            *self._max_deflection,
+            *self._motor_min,
+            *self._motor_max,
+            *self._joint_upper,
+        )
 
     def apply(
         self,
@@ -102,37 +113,109 @@ class SafetyLimits:
         slew: bool = True,
     ) -> Limited:
         """Limit ``cmd`` [rad] given the measured state and the previous command."""
-        # Four scalars: plain floats are several times cheaper than a dozen numpy calls.
-        wanted = np.asarray(cmd, dtype=float).tolist()
-        last = np.asarray(last_cmd, dtype=float).tolist()
-        q, motor, pulley = sense.q.tolist(), sense.motor.tolist(), sense.pulley.tolist()
+        out, limited, reasons = self.limit_floats(
+            np.asarray(cmd, dtype=float).tolist(),
+            sense.q.tolist(),
+            sense.motor.tolist(),
+            sense.pulley.tolist(),
+            np.asarray(last_cmd, dtype=float).tolist(),
+            dt,
+            slew,
+        )
+        return Limited(np.array(out), np.array(limited), reasons)
+
+    def limit_floats(
+        self,
+        wanted: list[float],
+        q: list[float],
+        motor: list[float],
+        pulley: list[float],
+        last: list[float],
+        dt: float,
+        slew: bool = True,
+    ) -> tuple[list[float], Sequence[bool], tuple[str, ...]]:
+        """:meth:`apply` on lists of floats (four scalars: plain floats are several times
+        cheaper than a dozen numpy calls): the wanted commands [rad], the measured joint
+        angles ``q``, ``motor`` and ``pulley`` angles [rad], the previous commands [rad] and the
+        tick ``dt`` [s]. Returns ``(cmd, limited, reasons)`` as in :class:`Limited`: a new list
+        of commands, a sequence of four bools (read-only) and the reasons."""
         step = self.max_motor_speed * dt
+        # the common tick: every command inside every limit, returned unchanged (one pass of
+        # comparisons on unpacked floats; any NaN compares False and takes the full path)
+        w0, w1, w2, w3 = wanted
+        l0, l1, l2, l3 = last
+        p0, p1, p2, p3 = pulley
+        d0, d1, d2, d3, lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3, u0, u1, u2, u3 = self._bounds
+        in_slew = not slew or (
+            l0 - step <= w0 <= l0 + step
+            and l1 - step <= w1 <= l1 + step
+            and l2 - step <= w2 <= l2 + step
+            and l3 - step <= w3 <= l3 + step
+        )
+        in_torque = w0 <= p0 + d0 and w1 <= p1 + d1 and w2 <= p2 + d2 and w3 <= p3 + d3
+        in_range = lo0 <= w0 <= hi0 and lo1 <= w1 <= hi1 and lo2 <= w2 <= hi2 and lo3 <= w3 <= hi3
+        joints_in = q[0] <= u0 and q[1] <= u1 and q[2] <= u2 and q[3] <= u3
+        if in_slew and in_torque and in_range and joints_in:
+            return [w0, w1, w2, w3], _UNLIMITED, ()
         out = [0.0] * 4
         limited = [False] * 4
         reasons: list[str] = []
         for i in range(4):
-            c = wanted[i]
-            if not math.isfinite(c):
-                c = last[i]
-                reasons.append(f"non_finite:{JOINT_NAMES[i]}")
-            if slew:
-                bounded = min(max(c, last[i] - step), last[i] + step)
-                if bounded != c:
-                    c = bounded
-                    reasons.append(f"slew:{JOINT_NAMES[i]}")
-            if q[i] > self._joint_upper[i]:
-                blocked = min(c, max(last[i], motor[i]))
-                if blocked != c:
-                    c = blocked
-                    reasons.append(f"joint:{JOINT_NAMES[i]}")
-            cap = pulley[i] + self._max_deflection[i]
-            if c > cap:
-                c = cap
-                reasons.append(f"torque:{JOINT_NAMES[i]}")
-            ranged = min(max(c, self._motor_min[i]), self._motor_max[i])
-            if ranged != c:
-                c = ranged
-                reasons.append(f"range:{JOINT_NAMES[i]}")
+            c = self._limit_one(
+                i, wanted[i], q[i], motor[i], pulley[i], last[i], step, slew, reasons
+            )
             out[i] = c
             limited[i] = not (abs(c - wanted[i]) <= 1e-12)
-        return Limited(np.array(out), np.array(limited), tuple(reasons))
+        return out, limited, tuple(reasons)
+
+    def _limit_one(
+        self,
+        i: int,
+        c: float,
+        q: float,
+        motor: float,
+        pulley: float,
+        previous: float,
+        step: float,
+        slew: bool,
+        reasons: list[str],
+    ) -> float:
+        """Actuator ``i``'s command ``c`` [rad] through the limits, in order; appends the
+        reasons. (Conditional expressions, not min()/max(): the same values, cheaper.)"""
+        if not math.isfinite(c):
+            c = previous
+            reasons.append(f"non_finite:{JOINT_NAMES[i]}")
+        if slew:
+            low, high = previous - step, previous + step
+            bounded = low if low > c else c  # min(max(c, low), high)
+            bounded = high if high < bounded else bounded
+            if bounded != c:
+                c = bounded
+                reasons.append(f"slew:{JOINT_NAMES[i]}")
+        if q > self._joint_upper[i]:
+            blocked = min(c, motor if motor > previous else previous)
+            if blocked != c:
+                c = blocked
+                reasons.append(f"joint:{JOINT_NAMES[i]}")
+        cap = pulley + self._max_deflection[i]
+        if c > cap:
+            c = cap
+            reasons.append(f"torque:{JOINT_NAMES[i]}")
+        low, high = self._motor_min[i], self._motor_max[i]
+        ranged = low if low > c else c
+        ranged = high if high < ranged else ranged
+        if ranged != c:
+            c = ranged
+            reasons.append(f"range:{JOINT_NAMES[i]}")
+        return c
+
+
+def _four(field: str, values: np.ndarray) -> np.ndarray:
+    """``values`` as a float array of shape (4,), or :class:`ConfigError` naming ``field``."""
+    try:
+        out = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(field, f"expected 4 numbers, got {values!r}") from None
+    if out.shape != (4,):
+        raise ConfigError(field, f"expected 4 numbers [rad], got shape {out.shape}")
+    return out

@@ -135,20 +135,31 @@ class _StillWindow:
 
     def __init__(self, dwell: float):
         self.dwell = dwell
-        self._ref: np.ndarray | None = None
+        self._ref: list[float] | None = None
         self._elapsed = 0.0
 
     def restart(self) -> None:
         self._ref = None
         self._elapsed = 0.0
 
-    def update(self, values: np.ndarray, bands: np.ndarray, dt: float) -> bool:
-        if self._ref is None or (np.abs(values - self._ref) > bands).any():
-            self._ref = values.copy()
+    def update(self, values: list[float], bands: list[float], dt: float) -> bool:
+        """``values`` (a list the window may keep) against the reference, each within its
+        band; ``dt`` [s] the tick."""
+        ref = self._ref
+        if ref is None or _moved(values, ref, bands):
+            self._ref = values
             self._elapsed = 0.0
             return False
         self._elapsed += dt
         return self._elapsed >= self.dwell
+
+
+def _moved(values: list[float], ref: list[float], bands: list[float]) -> bool:
+    """Some value left its band around the reference (``any(|values - ref| > bands)``)."""
+    for i, band in enumerate(bands):  # noqa: SIM110 - any(<generator>) costs more here
+        if abs(values[i] - ref[i]) > band:
+            return True
+    return False
 
 
 _ACTIVE = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.RELEASE)
@@ -196,13 +207,10 @@ class GraspSequencer(HandController):
         self._release_at_open = 0.0
         self._tick = 0
         cfg = self.config
-        watched = (0, 1, 2, 3) if self.uses_joint_angles else PROXIMAL
-        self._watched = np.array(watched)
-        n = len(watched)
-        self._touch_bands = np.full(n, cfg.touch_band)
-        self._settle_bands = np.concatenate(
-            [np.full(n, cfg.settle_angle_band), np.full(n, cfg.settle_torque_band)]
-        )
+        n = 4 if self.uses_joint_angles else len(PROXIMAL)  # values watched for stillness
+        self._touch_bands = [cfg.touch_band] * n  # [rad]
+        self._settle_bands = [cfg.settle_angle_band] * n + [cfg.settle_torque_band] * n
+        self._handler = _HANDLERS[self.phase]  # the phase's tick (see _set_phase)
 
     @property
     def open_command(self) -> np.ndarray:
@@ -219,15 +227,12 @@ class GraspSequencer(HandController):
         hand-level controller's name (``mimo``) where it commands the motors directly."""
         ctrl = self._controller
         if self.phase is Phase.APPROACH:
-            modes = self._modes.modes
-        elif isinstance(ctrl, JointTorqueController):  # squeeze, hold, transition
-            modes = ctrl.modes.modes
-        elif isinstance(ctrl, MimoController):
-            return (Controller.MIMO.value,) * 4
-        else:  # idle, release, stopped, fault: motor commands held or moved to the open pose
-            modes = (SeaMode.MOTOR_POSITION,) * 4
-        p1, d1, p2, d2 = (SeaMode(m).value for m in modes)
-        return (p1, d1, p2, d2)
+            return self._modes.mode_values  # type: ignore[return-value]
+        if isinstance(ctrl, JointTorqueController):  # squeeze, hold, transition
+            return ctrl.modes.mode_values  # type: ignore[return-value]
+        if isinstance(ctrl, MimoController):
+            return _MIMO_MODES
+        return _MOTOR_MODES  # idle, release, stopped, fault: motor commands held or moving open
 
     # --- validation ---------------------------------------------------------------------------
     def _check_request(self) -> None:
@@ -306,7 +311,7 @@ class GraspSequencer(HandController):
         self._phase_t += dt
         self._tick += 1
         self._sense = sense
-        cmd = _HANDLERS[self.phase](self, sense, dt)
+        cmd = self._handler(self, sense, dt)
         self._last_cmd = cmd
         return cmd
 
@@ -326,25 +331,28 @@ class GraspSequencer(HandController):
         self._still = _StillWindow(self.config.touch_dwell)
         self._set_phase(Phase.APPROACH)
 
-    def _position(self, sense: Proprioception) -> np.ndarray:
-        """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys."""
+    def _position(self, sense: Proprioception) -> list[float]:
+        """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys
+        [rad], as a new list."""
         if self.uses_joint_angles:
-            return sense.q
-        return sense.pulley[self._watched]
+            return sense.q.tolist()
+        pulley = sense.pulley.tolist()
+        return [pulley[i] for i in PROXIMAL]
 
     def _empty_hand(self, sense: Proprioception) -> bool:
         """Fingers closed onto each other with nothing between them (proprioception only).
 
         Not judged once an enveloping grasp wraps its distal joints: there the fingertips may
         meet around the object."""
-        if not self.uses_joint_angles or self.config.finger_gap_min == 0 or not self._every(10):
+        if not self._every(10) or not self.uses_joint_angles or self.config.finger_gap_min == 0:
             return False
         enveloping = self.request.type is GraspType.ENVELOP
         if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
             return False
         if self._stage == "transition" or self.phase is Phase.TRANSITION:
             return False
-        return fingers_closed(self.params, sense.q, self.config.finger_gap_min)
+        # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
+        return fingers_closed(self.params, sense.q.tolist(), self.config.finger_gap_min)
 
     def _approach(self, sense: Proprioception, dt: float) -> np.ndarray:
         cfg = self.config
@@ -396,7 +404,7 @@ class GraspSequencer(HandController):
     def _cap_wrap(self, sense: Proprioception) -> None:
         """Wrapping distal links that meet each other (not the object) back off and hold: the
         proximal links carry the grasp and the distal links only close the cage."""
-        if not fingers_closed(self.params, sense.q, self.config.finger_gap_min):
+        if not fingers_closed(self.params, sense.q.tolist(), self.config.finger_gap_min):
             return
         for i in DISTAL:
             target = max(sense.q[i] - self.config.envelop_backoff, self.params.distal.lower)
@@ -470,8 +478,12 @@ class GraspSequencer(HandController):
         return cmd
 
     def _settled(self, sense: Proprioception, dt: float) -> bool:
-        w = self._watched
-        values = np.concatenate([self._position(sense), sense.tau[w]])
+        values = self._position(sense)
+        if self.uses_joint_angles:
+            values += sense.tau.tolist()
+        else:
+            tau = sense.tau.tolist()
+            values += [tau[i] for i in PROXIMAL]
         still = self._still.update(values, self._settle_bands, dt)
         ramp = self.config.torque_ramp_time
         if isinstance(self._controller, MimoController):
@@ -522,6 +534,7 @@ class GraspSequencer(HandController):
     def _set_phase(self, phase: Phase, **details: Any) -> None:
         previous = self.phase
         self.phase = phase
+        self._handler = _HANDLERS[phase]
         self._phase_t = 0.0
         info = {"t": self._t, "phase": phase.value, "previous": previous.value, **details}
         self._events.append(Event(EventKind.PHASE, info))
@@ -533,6 +546,9 @@ class GraspSequencer(HandController):
     def _every(self, n: int) -> bool:
         return self._tick % n == 0
 
+
+_MIMO_MODES = (Controller.MIMO.value,) * 4
+_MOTOR_MODES = (SeaMode.MOTOR_POSITION.value,) * 4
 
 _HANDLERS = {
     Phase.IDLE: GraspSequencer._hold_last,

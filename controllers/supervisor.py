@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -34,7 +34,7 @@ from .params import DEFAULT_PARAMS, GripperParams
 from .safety import SafetyConfig, SafetyLimits
 from .sea import SeaModel, open_pose_motor
 from .sea_modes import SeaModes
-from .sensing import ProprioceptionFilter
+from .sensing import ProprioceptionFilter, four_angles
 from .sequencer import GraspConfig, GraspSequencer
 from .underactuated import UnderactuatedGraspSequencer
 from .vocabulary import (
@@ -167,11 +167,14 @@ class Supervisor:
         self.grasp_request: int | None = None
         self.fault: dict[str, str] | None = None
         self.lease_until: float | None = None
-        self.sense: Proprioception | None = None
-        self.last_cmd: np.ndarray | None = None
+        # self.sense as new lists every tick (motor, pulley, q, qd, tau): the tick's arithmetic
+        # reads them, then the snapshot hands them out
+        self._sensed: tuple[list[float], ...] = ()
+        self._last_cmd: np.ndarray | None = None  # [rad] the command last sent ...
+        self._last_cmd_l: list[float] = []  # ... and as a list (see last_cmd)
         self._previous_cmd: np.ndarray | None = None
         self.hold_cmd: np.ndarray | None = None
-        self.limited = np.zeros(4, dtype=bool)
+        self._limited: Sequence[bool] = (False,) * 4
         self.bad_readings = 0
         self.reading_ok = False
         self.next_request_id = 1
@@ -182,7 +185,28 @@ class Supervisor:
 
     @property
     def started(self) -> bool:
-        return self.sense is not None
+        return bool(self._sensed)
+
+    @property
+    def last_cmd(self) -> np.ndarray | None:
+        """The motor command [rad] last sent (``None`` before :meth:`start`)."""
+        return self._last_cmd
+
+    @last_cmd.setter
+    def last_cmd(self, value: np.ndarray | None) -> None:
+        self._last_cmd = value
+        self._last_cmd_l = [] if value is None else value.tolist()
+
+    @property
+    def sense(self) -> Proprioception | None:
+        """What the last healthy reading measured (``None`` before :meth:`start`). Built when
+        asked for: the tick itself computes on :attr:`ProprioceptionFilter.lists`."""
+        return self.filter.proprioception() if self._sensed else None
+
+    @property
+    def limited(self) -> np.ndarray:
+        """bool [4]: a safety limit changed this actuator's command on the last tick."""
+        return np.array(self._limited)
 
     # --- lifecycle ----------------------------------------------------------------------------
     def start(self, reading: Reading, now: float, details: Mapping[str, Any] | None = None) -> None:
@@ -194,7 +218,7 @@ class Supervisor:
         if not _healthy(reading):
             why = ", ".join(reading.status.faults) or "non-finite or stale values"
             raise DriverError(f"no healthy reading from the driver at start ({why})")
-        self.sense = self.filter.update(reading.t, reading.motor, reading.pulley)
+        self._update_sense(reading)
         self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
         self.reading_ok = True
         self._enter_open(self.sense)
@@ -203,37 +227,49 @@ class Supervisor:
     # --- the tick -----------------------------------------------------------------------------
     def step(self, reading: Reading | ReadFailure, now: float) -> TickOutput:
         """One tick: sense ``reading`` (or a failed read), run phases, leases and the active
-        controller, apply the safety limits; return the command, the state and the events."""
-        if self.sense is None or self.last_cmd is None:
+        controller, apply the safety limits; return the command, the state and the events.
+
+        The vectors are four scalars each, so the tick's arithmetic runs on lists of floats
+        (numpy's per-call overhead would dominate); arrays are made only for the outputs."""
+        if not self._sensed or self._last_cmd is None:
             raise SeagripError("Supervisor.step before start()")
-        self._sense(reading, now)
-        sense = self.sense
+        self.seq += 1
+        if not self._healthy_sample(reading):
+            self._bad_reading(reading, now)
+            # no new sample: the last one again, as new lists
+            self._sensed = tuple(x.tolist() for x in self.sense[1:])
         if self.lease_until is not None and now >= self.lease_until:
             self.lease_until = None
             self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": self.controller.value})
-            self._enter_open(sense)
+            self._enter_open(self.sense)
+        last = self._last_cmd_l
         slew = True
         if self.phase in HOLD_PHASES:
-            wanted, slew = self.hold_cmd, False
+            wanted, slew = self.hold_cmd.tolist(), False
         elif not self.reading_ok:
-            wanted = self.last_cmd  # a bad reading: hold until it recovers or faults
+            wanted = last  # a bad reading: hold until it recovers or faults
         else:
             try:
-                wanted = self._controller_step(sense, now)
+                wanted = self._controller_step(now)
             except Exception as exc:  # noqa: BLE001 - any controller failure: hold, fault
                 self._raise_fault(now, "controller_error", f"{type(exc).__name__}: {exc}")
-                wanted, slew = self.hold_cmd, False
-        limited = self.limits.apply(wanted, sense, self.last_cmd, self.period, slew=slew)
+                wanted, slew = self.hold_cmd.tolist(), False
+        motor, pulley, q, qd, tau = self._sensed
+        cmd, self._limited, reasons = self.limits.limit_floats(
+            wanted, q, motor, pulley, last, self.period, slew
+        )
         if (
-            limited.reasons
-            and limited.reasons != self._limit_reasons
-            and any(not r.startswith("slew") for r in limited.reasons)
+            reasons
+            and reasons != self._limit_reasons
+            and any(not r.startswith("slew") for r in reasons)
         ):
-            self._emit(now, EventKind.LIMIT, self.grasp_request, {"limits": list(limited.reasons)})
-        self._limit_reasons = limited.reasons
-        self.limited = limited.limited
-        self._previous_cmd, self.last_cmd = self.last_cmd, limited.cmd
-        return TickOutput(limited.cmd, self.snapshot(now), self.drain_events())
+            self._emit(now, EventKind.LIMIT, self.grasp_request, {"limits": list(reasons)})
+        self._limit_reasons = reasons
+        command = np.array(cmd)
+        self._previous_cmd = self._last_cmd
+        self._last_cmd, self._last_cmd_l = command, cmd
+        state = self._state(now, motor, pulley, q, qd, tau)
+        return TickOutput._make((command, state, self.drain_events() if self._events else ()))
 
     def command_failed(self, message: str, now: float) -> TickOutput:
         """The driver could not write this tick's command: fault, and keep the previous command
@@ -242,23 +278,41 @@ class Supervisor:
         self._raise_fault(now, "driver_error", message)
         return TickOutput(self.last_cmd, self.snapshot(now), self.drain_events())
 
-    def _sense(self, reading: Reading | ReadFailure, now: float) -> None:
+    def _healthy_sample(self, reading: Reading | ReadFailure) -> bool:
+        """A reading that is not flagged and all finite updates the sensing: True."""
+        if isinstance(reading, ReadFailure) or not reading.status.ok:
+            return False
+        motor, pulley = reading.motor, reading.pulley
+        if (  # the drivers' float arrays of shape (4,): no conversion needed
+            type(motor) is np.ndarray
+            and type(pulley) is np.ndarray
+            and motor.dtype is _FLOAT
+            and pulley.dtype is _FLOAT
+            and motor.shape == _FOUR
+            and pulley.shape == _FOUR
+        ):
+            m, p = motor.tolist(), pulley.tolist()
+        else:
+            motor, m = four_angles(motor, "motor")
+            pulley, p = four_angles(pulley, "pulley")
+        if not (all(map(math.isfinite, m)) and all(map(math.isfinite, p))):
+            return False
+        self.reading_ok = True
+        self.bad_readings = 0
+        self._sensed = self.filter.update_lists(reading.t, motor, pulley, m, p)
+        return True
+
+    def _bad_reading(self, reading: Reading | ReadFailure, now: float) -> None:
         """A failed read faults at once, unless it is transient (a timeout after the bus
         driver's retries). A reading the driver flags (stale, missing, device error bits), a
         non-finite one or a transient failure is a *bad reading*: the command is held, and
         ``stale_ticks`` of them in a row fault."""
-        self.seq += 1
         if isinstance(reading, ReadFailure):
             if not reading.transient:
                 self.reading_ok = False
                 self._raise_fault(now, "driver_error", reading.message)
                 return
             why = reading.message
-        elif _healthy(reading):
-            self.reading_ok = True
-            self.bad_readings = 0
-            self.sense = self.filter.update(reading.t, reading.motor, reading.pulley)
-            return
         else:
             stale = [n for n, s in zip(JOINT_NAMES, reading.status.stale, strict=True) if s]
             why = ", ".join(reading.status.faults) or (
@@ -271,24 +325,32 @@ class Supervisor:
                 now, "stale_reading", f"{self.bad_readings} bad readings in a row ({why})"
             )
 
-    def _controller_step(self, sense: Proprioception, now: float) -> np.ndarray:
+    def _update_sense(self, reading: Reading) -> None:
+        self.filter.update(reading.t, reading.motor, reading.pulley)
+        self._sensed = self.filter.lists
+
+    def _controller_step(self, now: float) -> list[float]:
+        """The active controller's motor commands [rad] (a list)."""
         if self.sequencer is not None:
-            cmd = self.sequencer.step(sense, self.period)
+            sense = self.sense
+            cmd = self.sequencer.step(sense, self.period).tolist()
             self._after_sequencer_step(sense, now)
             return cmd
         if self.controller is Controller.OPEN:
             self._ramp_open()
-        return self.modes.step(sense, self.period)
+        motor, pulley, _, _, tau = self._sensed
+        return self.modes.step_floats(motor, pulley, tau, self.period)
 
     def _ramp_open(self) -> None:
         if self._open_reached:
             return
-        current = self.modes.setpoints
-        if np.array_equal(current, self.open_pose):
+        current = self.modes.setpoints.tolist()
+        open_pose = self.open_pose.tolist()
+        if current == open_pose:
             self._open_reached = True
             return
-        step = self.safety_config.open_speed * self.period
-        target = current + np.clip(self.open_pose - current, -step, step)
+        step = self.safety_config.open_speed * self.period  # [rad]
+        target = [c + min(max(o - c, -step), step) for c, o in zip(current, open_pose, strict=True)]
         self.modes.set_all([SeaMode.MOTOR_POSITION] * 4, target)
 
     def _after_sequencer_step(self, sense: Proprioception, now: float) -> None:
@@ -410,6 +472,8 @@ class Supervisor:
 
     def drain_events(self) -> tuple[SupervisorEvent, ...]:
         """The events emitted since the last call (by ticks or requests)."""
+        if not self._events:
+            return ()
         events, self._events = tuple(self._events), []
         return events
 
@@ -516,9 +580,7 @@ class Supervisor:
         streaming = self.controller is Controller.SEA
         if not streaming:
             self.modes.reset(sense, self.last_cmd)
-        modes = [
-            m or current for m, current in zip(request.modes, self.modes.modes, strict=True)
-        ]
+        modes = [m or current for m, current in zip(request.modes, self.modes.modes, strict=True)]
         self._switch_modes(sense, modes, force=not streaming)
         self.controller = Controller.SEA
         for i, (mode, sp) in enumerate(zip(request.modes, request.setpoints, strict=True)):
@@ -537,28 +599,46 @@ class Supervisor:
             return list(self.sequencer.sea_modes)
         if self.controller is Controller.HOLD:
             return [SeaMode.MOTOR_POSITION.value] * 4
-        return [m.value for m in self.modes.modes]
+        return list(self.modes.mode_values)
 
     def snapshot(self, now: float) -> GripperState:
-        """The state of this tick."""
+        """The state now (new lists: the caller may keep or change them)."""
         s = self.sense
-        lease = None if self.lease_until is None else max(0.0, self.lease_until - now)
-        return GripperState(
-            self.seq,
-            now,
-            self.phase.value,
-            self.controller.value,
-            self.sea_modes(),
-            s.q.tolist(),
-            s.qd.tolist(),
-            s.tau.tolist(),
-            s.motor.tolist(),
-            s.pulley.tolist(),
-            self.last_cmd.tolist(),
-            self.limited.tolist(),
-            lease,
-            self.grasp_request,
-            None if self.fault is None else dict(self.fault),
+        vectors = s.motor.tolist(), s.pulley.tolist(), s.q.tolist(), s.qd.tolist(), s.tau.tolist()
+        return self._state(now, *vectors)
+
+    def _state(
+        self,
+        now: float,
+        motor: list[float],
+        pulley: list[float],
+        q: list[float],
+        qd: list[float],
+        tau: list[float],
+    ) -> GripperState:
+        """The state with these sensed vectors (lists the state may own)."""
+        lease = self.lease_until
+        if lease is not None:
+            lease = lease - now if lease > now else 0.0  # [s] left
+        # _make: the fields as one tuple (cheaper than the keyword-capable constructor)
+        return GripperState._make(
+            (
+                self.seq,
+                now,
+                str(self.phase),  # the value: Phase and Controller are StrEnums
+                str(self.controller),
+                self.sea_modes(),
+                q,
+                qd,
+                tau,
+                motor,
+                pulley,
+                list(self._last_cmd_l),
+                list(self._limited),
+                lease,
+                self.grasp_request,
+                None if self.fault is None else dict(self.fault),
+            )
         )
 
     def resting_command(self) -> np.ndarray | None:
@@ -569,12 +649,16 @@ class Supervisor:
         return np.clip(self.sense.motor, self.limits.motor_min, self.limits.motor_max)
 
 
+_FLOAT = np.dtype(float)
+_FOUR = (4,)
+
+
 def _healthy(reading: Reading) -> bool:
     if not reading.status.ok:
         return False
-    return all(math.isfinite(x) for x in reading.motor) and all(
-        math.isfinite(x) for x in reading.pulley
-    )
+    _, motor = four_angles(reading.motor, "motor")
+    _, pulley = four_angles(reading.pulley, "pulley")
+    return all(map(math.isfinite, motor)) and all(map(math.isfinite, pulley))
 
 
 # --- the shells' shared half-tick ---------------------------------------------------------------

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .base import HandController, Proprioception
+from .errors import ConfigError
 from .sea import SeaModel
 from .sea_modes import SeaGains, SeaMode, SeaModes
 from .vocabulary import PROXIMAL
@@ -39,47 +40,55 @@ class JointTorqueController(HandController):
         ramp_time: float = 0.3,
         sea_gains: SeaGains | None = None,
     ):
-        if len(targets) != 4:
-            raise ValueError("targets: expected 4 entries")
+        if isinstance(targets, str | bytes) or len(targets) != 4:
+            raise ConfigError("targets", f"expected 4 entries [N*m] or None, got {targets!r}")
         self.model = model
-        self.ramp_time = float(ramp_time)
+        self.ramp_time = _number("ramp_time", ramp_time)
         self.modes = SeaModes(model, sea_gains)
-        self._active = np.array([t is not None for t in targets])
-        self._target = np.array([0.0 if t is None else float(t) for t in targets])
-        if not np.all(np.isfinite(self._target)):
-            raise ValueError("targets: not finite")
-        self._start = self._target.copy()
+        self._active = [t is not None for t in targets]
+        self._target = [  # [N*m]
+            0.0 if t is None else _number(f"targets[{i}]", t) for i, t in enumerate(targets)
+        ]
+        self._start = list(self._target)  # [N*m]
         self._elapsed = 0.0
         self._started = False
 
     @property
     def targets(self) -> np.ndarray:
         """Target joint torques [N*m] (NaN where the actuator only holds its command)."""
-        return np.where(self._active, self._target, np.nan)
+        pairs = zip(self._target, self._active, strict=True)
+        return np.array([target if active else math.nan for target, active in pairs])
 
     @property
     def setpoints(self) -> np.ndarray:
         """Current (ramped) torque setpoints [N*m]."""
+        return np.array(self._setpoints())
+
+    def _setpoints(self) -> list[float]:
         ramp = self.ramp_time
         s = 1.0 if ramp <= 0 else min(self._elapsed / ramp, 1.0)
-        return self._start + s * (self._target - self._start)
+        return [a + s * (b - a) for a, b in zip(self._start, self._target, strict=True)]
 
     def set_targets(self, targets: Sequence[float | None]) -> None:
         """New targets, ramped from the current setpoints (bumpless)."""
-        now = self.setpoints
-        for i, t in enumerate(targets):
-            if t is None:
-                continue
-            if not math.isfinite(t):
-                raise ValueError(f"targets[{i}]: not finite")
-            self._active[i] = True
-            self._target[i] = float(t)
+        if isinstance(targets, str | bytes) or len(targets) != 4:
+            raise ConfigError("targets", f"expected 4 entries [N*m] or None, got {targets!r}")
+        now = self._setpoints()
+        values = [None if t is None else _number(f"targets[{i}]", t) for i, t in enumerate(targets)]
+        for i, t in enumerate(values):
+            if t is not None:
+                self._active[i] = True
+                self._target[i] = t
         self._start = now
         self._elapsed = 0.0
 
     def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
         self.modes.reset(sense, motor_cmd)
-        self._start = np.where(self._active, np.asarray(sense.tau, dtype=float), self._target)
+        tau = sense.tau.tolist()
+        self._start = [
+            tau[i] if active else target
+            for i, (active, target) in enumerate(zip(self._active, self._target, strict=True))
+        ]
         self._elapsed = 0.0
         for i in range(4):
             if self._active[i]:
@@ -94,10 +103,9 @@ class JointTorqueController(HandController):
         ramping = self._elapsed < self.ramp_time
         self._elapsed += dt
         if ramping:  # after the ramp the setpoints stay put
-            sp = self.setpoints
-            for i in range(4):
+            for i, sp in enumerate(self._setpoints()):
                 if self._active[i]:
-                    self.modes.set(i, SeaMode.TORQUE, sp[i])
+                    self.modes.set(i, SeaMode.TORQUE, sp)
         return self.modes.step(sense, dt)
 
 
@@ -115,15 +123,15 @@ class TorqueRatioController(JointTorqueController):
         ramp_time: float = 0.3,
         sea_gains: SeaGains | None = None,
     ):
-        self.proximal_torque = float(proximal_torque)
-        self.ratio = float(ratio)
+        self.proximal_torque = _number("proximal_torque", proximal_torque)
+        self.ratio = _number("ratio", ratio)
         super().__init__(model, ratio_targets(proximal_torque, ratio), ramp_time, sea_gains)
 
     def set_ratio(self, ratio: float, proximal_torque: float | None = None) -> None:
         """Change the ratio (and optionally the proximal torque) online, ramped."""
         if proximal_torque is not None:
-            self.proximal_torque = float(proximal_torque)
-        self.ratio = float(ratio)
+            self.proximal_torque = _number("proximal_torque", proximal_torque)
+        self.ratio = _number("ratio", ratio)
         self.set_targets(ratio_targets(self.proximal_torque, self.ratio))
 
 
@@ -143,11 +151,25 @@ class ProximalTorqueController(JointTorqueController):
     ):
         targets: list[float | None] = [None] * 4
         for i in PROXIMAL:
-            targets[i] = float(proximal_torque)
+            targets[i] = _number("proximal_torque", proximal_torque)
         super().__init__(model, targets, ramp_time, sea_gains)
 
 
 def ratio_targets(proximal_torque: float, ratio: float) -> list[float]:
     """``[T, ratio*T, T, ratio*T]`` [N*m]."""
-    t = float(proximal_torque)
+    t = _number("proximal_torque", proximal_torque)
+    ratio = _number("ratio", ratio)
     return [t, ratio * t, t, ratio * t]
+
+
+def _number(field: str, value: float) -> float:
+    """``value`` as a finite float, or :class:`ConfigError` naming ``field``."""
+    try:
+        if isinstance(value, str | bytes):
+            raise TypeError(value)
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(field, f"expected a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ConfigError(field, f"not finite: {x}")
+    return x

@@ -15,6 +15,7 @@ position command is rate-limited to its speed limit, as the real servo's profile
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import mujoco
@@ -151,8 +152,13 @@ class SimDriver(Driver):
         self._data: mujoco.MjData | None = None
         self._evaluator: SimEvaluator | None = None
         servo, sea = params.servo, params.sea
-        self._motor_quantum = 2 * math.pi / servo.counts_per_rev
-        self._pulley_quantum = 2 * math.pi / sea.encoder_counts_per_rev
+        motor_count = 2 * math.pi / servo.counts_per_rev  # [rad]
+        pulley_count = 2 * math.pi / sea.encoder_counts_per_rev  # [rad]
+        # per motor count [1/rad], a motor count [rad], the same for the pulley encoder
+        self._quanta = (1.0 / motor_count, motor_count, 1.0 / pulley_count, pulley_count)
+        self._noise_std = (0.5 * motor_count, 0.5 * pulley_count)  # [rad] half a count
+        self._servo_step = servo.max_speed * self.control_period  # [rad] slew per write
+        self._pulley_radius = sea.pulley_radius  # [m]
         self._description = HardwareDescription(
             driver=self.name,
             actuators=tuple(
@@ -199,19 +205,48 @@ class SimDriver(Driver):
         """[rad] motor commands of the open pose: each tendon just slack at the open limit."""
         return open_pose_motor(self.params, self.scene)
 
+    # --- I/O ----------------------------------------------------------------------------------
+    def read(self) -> Reading:
+        """:meth:`Driver.read` (the open check inlined: this runs every tick)."""
+        return self._read() if self._is_open else super().read()
+
+    def write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
+        """:meth:`Driver.write`: four motor position commands [rad], rejected (not clipped)
+        outside the actuator limits. The checks run on plain floats; anything but four
+        in-range numbers takes the base class's path, which raises its :class:`DriverError`."""
+        if (
+            self._is_open
+            and type(motor_cmd) is np.ndarray
+            and motor_cmd.dtype is _FLOAT
+            and motor_cmd.shape == (4,)
+        ):
+            cmd = motor_cmd.tolist()
+            c0, c1, c2, c3 = cmd
+            lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3 = self._range
+            if lo0 <= c0 <= hi0 and lo1 <= c1 <= hi1 and lo2 <= c2 <= hi2 and lo3 <= c3 <= hi3:
+                self._write(cmd)  # (every comparison is False for NaN)
+                return
+        super().write(motor_cmd)
+
     # --- backend hooks ------------------------------------------------------------------------
     def _open(self) -> None:
         self._model = build_model(self.params, self.scene)
         self._model.opt.timestep = self.physics_timestep
         self._data = mujoco.MjData(self._model)
         m, d = self._model, self._data
-        self._motor_qpos = np.array([m.joint(f"motor_{n}").qposadr[0] for n in JOINT_NAMES])
-        self._joint_qpos = np.array([m.joint(n).qposadr[0] for n in JOINT_NAMES])
-        tendon_ids = np.array(
-            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, f"tendon_{n}") for n in JOINT_NAMES]
-        )
-        self._has_tendon = (tendon_ids >= 0).astype(float)  # the UA distal SEAs drive nothing
-        self._tendon_index = np.maximum(tendon_ids, 0)
+        self._motor_qpos = [m.joint(f"motor_{n}").qposadr[0].item() for n in JOINT_NAMES]
+        self._joint_qpos = [m.joint(n).qposadr[0].item() for n in JOINT_NAMES]
+        tendon_ids = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, f"tendon_{n}") for n in JOINT_NAMES
+        ]
+        # each SEA's tendon; the UA variant's distal SEAs drive none and read the extra slot,
+        # a tendon length of 0 (no stretch: the pulley follows the motor)
+        self._tendon_slot = [t if t >= 0 else m.ntendon for t in tendon_ids]
+        # views into MjData (its buffers never move): the per-tick reads and writes
+        self._qpos, self._ten_length, self._ctrl = d.qpos, d.ten_length, d.ctrl
+        self._ids = (*self._motor_qpos, *self._tendon_slot)  # the per-tick read's indices
+        low, high = self.motor_limits
+        self._range = (*low.tolist(), *high.tolist())  # [rad] accepted commands: 4 low, 4 high
         d.qpos[self._joint_qpos] = self.params.joint_lower
         open_motor = self.open_pose_motor()
         d.qpos[self._motor_qpos] = open_motor
@@ -223,24 +258,74 @@ class SimDriver(Driver):
         self._model = self._data = self._evaluator = None
 
     def _read(self) -> Reading:
-        d = self._data
-        motor = d.qpos[self._motor_qpos]
-        stretch = np.maximum(0.0, d.ten_length[self._tendon_index]) * self._has_tendon
-        pulley = motor - stretch / self.params.sea.pulley_radius
-        motor = self._sense(motor, self._motor_quantum)
-        pulley = self._sense(pulley, self._pulley_quantum)
-        return Reading(t=float(d.time), motor=motor, pulley=pulley, status=HEALTHY)
+        """Quantised (and optionally noisy) motor and pulley angles.
 
-    def _write(self, motor_cmd: np.ndarray) -> None:
-        m, d = self._model, self._data
-        max_step = self.params.servo.max_speed * self.control_period
-        d.ctrl[:] = np.minimum(np.maximum(motor_cmd, d.ctrl - max_step), d.ctrl + max_step)
-        mujoco.mj_step(m, d, nstep=self._nstep)
+        Unrolled over the four SEAs on plain floats (a comprehension or a numpy call costs more
+        than its arithmetic here)."""
+        qpos, ten_length = self._qpos.tolist(), self._ten_length.tolist()
+        ten_length.append(0.0)  # the slot of an SEA without a tendon
+        a, b, c, e, ta, tb, tc, te = self._ids
+        m0, m1, m2, m3 = qpos[a], qpos[b], qpos[c], qpos[e]
+        s0, s1, s2, s3 = ten_length[ta], ten_length[tb], ten_length[tc], ten_length[te]
+        r = self._pulley_radius  # [m]
+        # pulley = motor - max(0, tendon length) / R_pulley (slack: no stretch; NaN propagates)
+        p0 = m0 - (0.0 if s0 <= 0.0 else s0) / r
+        p1 = m1 - (0.0 if s1 <= 0.0 else s1) / r
+        p2 = m2 - (0.0 if s2 <= 0.0 else s2) / r
+        p3 = m3 - (0.0 if s3 <= 0.0 else s3) / r
+        if self._noise:  # std 0.5 count: one draw of 8 normals, motor then pulley
+            n = self._rng.standard_normal(8).tolist()
+            sm, sp = self._noise_std
+            m0, m1, m2, m3 = m0 + sm * n[0], m1 + sm * n[1], m2 + sm * n[2], m3 + sm * n[3]
+            p0, p1, p2, p3 = p0 + sp * n[4], p1 + sp * n[5], p2 + sp * n[6], p3 + sp * n[7]
+        # whole counts, half to even as np.rint (see _ROUND; NaN and inf stay what they are)
+        mk, mq, pk, pq = self._quanta
+        motor = [
+            (m0 * mk + _ROUND - _ROUND) * mq,
+            (m1 * mk + _ROUND - _ROUND) * mq,
+            (m2 * mk + _ROUND - _ROUND) * mq,
+            (m3 * mk + _ROUND - _ROUND) * mq,
+        ]
+        pulley = [
+            (p0 * pk + _ROUND - _ROUND) * pq,
+            (p1 * pk + _ROUND - _ROUND) * pq,
+            (p2 * pk + _ROUND - _ROUND) * pq,
+            (p3 * pk + _ROUND - _ROUND) * pq,
+        ]
+        return Reading._make((self._data.time, np.array(motor), np.array(pulley), HEALTHY))
 
-    def _sense(self, angle: np.ndarray, quantum: float) -> np.ndarray:
-        if self._noise:
-            angle = angle + self._rng.normal(0.0, 0.5 * quantum, size=angle.shape)
-        return np.rint(angle * (1.0 / quantum)) * quantum
+    def _write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
+        """Rate-limit the servo command to its speed, then advance one control period."""
+        c0, c1, c2, c3 = motor_cmd  # four floats (or numpy scalars: the same arithmetic)
+        p0, p1, p2, p3 = self._ctrl.tolist()
+        s = self._servo_step  # [rad] per control period
+        # min(max(cmd, previous - s), previous + s), unrolled on floats
+        if c0 < p0 - s:
+            c0 = p0 - s
+        if c1 < p1 - s:
+            c1 = p1 - s
+        if c2 < p2 - s:
+            c2 = p2 - s
+        if c3 < p3 - s:
+            c3 = p3 - s
+        ctrl = self._ctrl
+        ctrl[0] = p0 + s if p0 + s < c0 else c0
+        ctrl[1] = p1 + s if p1 + s < c1 else c1
+        ctrl[2] = p2 + s if p2 + s < c2 else c2
+        ctrl[3] = p3 + s if p3 + s < c3 else c3
+        if self._nstep == 1:
+            mujoco.mj_step(self._model, self._data)
+        else:
+            mujoco.mj_step(self._model, self._data, self._nstep)
+
+
+_FLOAT = np.dtype(float)
+
+
+_ROUND = 1.5 * 2.0**52
+"""``x + _ROUND - _ROUND`` is ``x`` rounded to an integer, half to even (IEEE round-to-nearest:
+above 2**52 the doubles are the integers), the same value as ``np.rint(x)`` for
+``|x| < 2**51`` (a count here is below 2**15), without a function call per value."""
 
 
 def make_sim_driver(
