@@ -4,8 +4,11 @@ Client commands (status, watch, info, grasp, ...) talk to seagripd over zenoh. T
 live with their code and are imported only when called, so the client stays thin:
 
 * ``experiment``, ``sim``  -> :mod:`seagrip.sim.cli`
-* ``emulate``, ``calibrate`` -> :mod:`seagrip.drivers.cli`
+* ``emulate``, ``calibrate``, ``scan``, ``servo`` -> :mod:`seagrip.drivers.cli`
 * ``demo`` -> :mod:`seagrip.clients.demo` (starts seagripd as a subprocess; imports no daemon code)
+* ``record``, ``dump`` -> :mod:`seagrip.clients.record_cli` (MCAP recordings; needs mcap)
+* ``foxglove`` -> :mod:`seagrip.clients.foxglove_bridge` (live view; the foxglove extra)
+* ``plot`` -> :mod:`seagrip.sim.recording_plot` (a figure of a recording; matplotlib)
 
 Each of those modules exposes ``main(argv: list[str]) -> int`` with its own argparse.
 """
@@ -13,6 +16,7 @@ Each of those modules exposes ``main(argv: list[str]) -> int`` with its own argp
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 LAZY_COMMANDS: dict[str, str] = {
@@ -20,12 +24,50 @@ LAZY_COMMANDS: dict[str, str] = {
     "sim": "seagrip.sim.cli",
     "emulate": "seagrip.drivers.cli",
     "calibrate": "seagrip.drivers.cli",
+    "scan": "seagrip.drivers.cli",
+    "servo": "seagrip.drivers.cli",
     "demo": "seagrip.clients.demo",
+    "record": "seagrip.clients.record_cli",
+    "dump": "seagrip.clients.record_cli",
+    "foxglove": "seagrip.clients.foxglove_bridge",
+    "plot": "seagrip.sim.recording_plot",
 }
+
+# one line per lazy command for the main help (which must not import them)
+COMMAND_HELP: dict[str, str] = {
+    "experiment": "run a paper sweep or a scenario file in simulation",
+    "tune": "tune controller gains in simulation",
+    "sim": "simulation tools: snapshot of a scene or of a running daemon",
+    "emulate": "servo-bus and encoder-board emulators on ptys, backed by the sim",
+    "calibrate": "zero offsets and spring stiffness -> calibration file",
+    "scan": "find the servos on a bus: model, id and firmware at each baud rate",
+    "servo": "servo bring-up: set-id, set-baud, status, reboot",
+    "demo": "the main job on the MuJoCo sim, end to end",
+    "record": "record state, events and stats to an MCAP file",
+    "dump": "save the daemon's flight recorder to an MCAP file",
+    "plot": "a figure of a recording",
+    "foxglove": "live view in Foxglove",
+}
+
+SIGPIPE_STATUS = 141  # 128 + SIGPIPE, what a shell shows for a command ended by SIGPIPE
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one ``seagrip`` command; its exit status (2: a usage error naming the argument)."""
+    """Run one ``seagrip`` command; its exit status (2: a usage error naming the argument).
+    A closed stdout (``seagrip watch --json | head``) ends it quietly."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # the reader went away: no traceback, and no second error when Python flushes stdout
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return SIGPIPE_STATUS
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in LAZY_COMMANDS:
         module = importlib.import_module(LAZY_COMMANDS[argv[0]])

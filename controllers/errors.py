@@ -11,6 +11,7 @@ that every layer, the thin client included, shares it without importing anything
     +-- ConfigError (ValueError)          a config, scenario, calibration file or argument
     +-- RequestRejected                   a request refused, with a wire ``code``
     |   +-- InvalidPhase                  ... because of the current phase (``wrong_phase``)
+    |   +-- Unsupported                   ... because the driver cannot do it (``unsupported``)
     +-- RequestTimeout (TimeoutError)     no reply or outcome in time (client)
     +-- NotConnected (ConnectionError)    no daemon answers, or a driver/device is not open
     +-- DriverError                       talking to the actuators went wrong
@@ -67,6 +68,13 @@ class InvalidPhase(RequestRejected):  # noqa: N818 (the name says what is wrong)
         super().__init__(
             "wrong_phase", f"{action} is not allowed in phase {self.phase!r} (only in: {names})"
         )
+
+
+class Unsupported(RequestRejected):  # noqa: N818 (the name says what is wrong)
+    """The driver cannot do what the request asks (code ``unsupported``)."""
+
+    def __init__(self, message: str):
+        super().__init__("unsupported", message)
 
 
 class RequestTimeout(SeagripError, TimeoutError):

@@ -29,7 +29,8 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from .base import Proprioception, ReadFailure, Reading
-from .errors import DriverError, DriverTimeout, RequestRejected, SeagripError
+from .errors import ConfigError, DriverError, DriverTimeout, RequestRejected, SeagripError
+from .hand_state import aperture, fingertips, grip_force, holding_torques, preshape_angles
 from .params import DEFAULT_PARAMS, GripperParams
 from .safety import SafetyConfig, SafetyLimits
 from .sea import SeaModel, open_pose_motor
@@ -45,15 +46,23 @@ from .vocabulary import (
     Controller,
     EventKind,
     GraspRequest,
+    MoveRequest,
     Outcome,
     Phase,
     ReleaseRequest,
     Request,
+    ResetRequest,
     SeaMode,
     SeaRequest,
     StopRequest,
     TransitionRequest,
 )
+
+GRASPED_PHASES = (Phase.HOLD, Phase.TRANSITION)
+"""Phases in which a grasp holds an object (``state.grasped``)."""
+POSE_TOLERANCE = 0.02  # [rad] a joint this close to the open controller's pose ...
+POSE_STILL = 0.05  # [rad/s] ... and this slow is there; one still off ...
+POSE_SETTLE_S = 1.0  # [s] ... this long after its command arrived is stalled
 
 
 class SupervisorEvent(NamedTuple):
@@ -85,6 +94,10 @@ class GripperState(NamedTuple):
     lease: float | None  # [s] left of the streamed setpoints' lease
     request: int | None  # the grasp in progress
     fault: dict[str, str] | None  # {"code", "message"} while in fault
+    aperture: float  # [m] between the fingertip pads (forward kinematics of q)
+    fingertips: list[list[float]]  # [[x, y], [x, y]] [m] the pads in the palm frame
+    grip_force: float  # [N] estimated squeeze force (see controllers.hand_state.grip_force)
+    grasped: bool  # a grasp holds an object (phase hold or transition)
 
 
 class TickOutput(NamedTuple):
@@ -114,6 +127,8 @@ class DriverPort(Protocol):
     def write(self, motor_cmd: np.ndarray) -> None: ...
 
     def clear_faults(self) -> None: ...
+
+    def reset_scene(self, request: ResetRequest, *, keep_hand: bool) -> None: ...
 
 
 class Supervisor:
@@ -181,7 +196,15 @@ class Supervisor:
         self._events: list[SupervisorEvent] = []
         self._limit_reasons: tuple[str, ...] = ()
         self._outcomes_sent = 0
+        # the open controller's pose: the open pose, or a move's pre-shape
+        self._pose_target = self.open_pose.tolist()  # [rad] motor commands
+        self._pose_q: list[float] = list(params.joint_lower)  # [rad] the joints it should give
+        self._pose_rates = [self.safety_config.open_speed] * 4  # [rad/s] per motor
+        self._pose_request: int | None = None  # the request that asked for it
+        self._pose_settling = -1.0  # [s] since the commands arrived (-1: not yet)
         self._open_reached = False
+        self._grasped = False
+        self._release_requested = False
 
     @property
     def started(self) -> bool:
@@ -337,29 +360,53 @@ class Supervisor:
             self._after_sequencer_step(sense, now)
             return cmd
         if self.controller is Controller.OPEN:
-            self._ramp_open()
+            self._ramp_open(now)
         motor, pulley, _, _, tau = self._sensed
         return self.modes.step_floats(motor, pulley, tau, self.period)
 
-    def _ramp_open(self) -> None:
+    def _ramp_open(self, now: float) -> None:
+        """Move the motor setpoints toward the pose at its rates; once they are there, watch
+        the joints arrive: ``pose_reached``, or ``stalled`` when something stops them."""
         if self._open_reached:
             return
         current = self.modes.setpoints.tolist()
-        open_pose = self.open_pose.tolist()
-        if current == open_pose:
-            self._open_reached = True
+        pose = self._pose_target
+        if current != pose:
+            dt = self.period
+            target = [
+                c + min(max(o - c, -r * dt), r * dt)
+                for c, o, r in zip(current, pose, self._pose_rates, strict=True)
+            ]
+            self.modes.set_all([SeaMode.MOTOR_POSITION] * 4, target)
             return
-        step = self.safety_config.open_speed * self.period  # [rad]
-        target = [c + min(max(o - c, -step), step) for c, o in zip(current, open_pose, strict=True)]
-        self.modes.set_all([SeaMode.MOTOR_POSITION] * 4, target)
+        self._pose_settling = 0.0 if self._pose_settling < 0 else self._pose_settling + self.period
+        q, qd = self._sensed[2], self._sensed[3]
+        off = [
+            n
+            for n, qi, want in zip(JOINT_NAMES, q, self._pose_q, strict=True)
+            if abs(qi - want) > POSE_TOLERANCE
+        ]
+        if not off and max(map(abs, qd)) < POSE_STILL:
+            self._open_reached = True
+            ap = aperture(self.params, fingertips(self.params, q))
+            self._emit(now, EventKind.POSE_REACHED, self._pose_request, {"aperture": ap})
+        elif self._pose_settling >= POSE_SETTLE_S:
+            self._open_reached = True
+            self._emit(now, EventKind.STALLED, self._pose_request, {"joints": off})
 
     def _after_sequencer_step(self, sense: Proprioception, now: float) -> None:
         self._pass_sequencer_events(now)
         self._set_phase(self.sequencer.phase, now)
+        grasped = self.phase in GRASPED_PHASES
+        if self._grasped and not grasped and not self._release_requested:
+            reason = self.sequencer.reason or "the fingers closed: nothing between them"
+            self._emit(now, EventKind.OBJECT_LOST, self.grasp_request, {"reason": reason})
+        self._grasped = grasped
         if self.phase is Phase.IDLE:
+            rid = self.grasp_request
             self.sequencer = None
             self.grasp_request = None
-            self._enter_open(sense)
+            self._enter_open(sense, request=rid)
 
     def _pass_sequencer_events(self, now: float) -> None:
         """Emit the sequencer's events under the grasp's request id.
@@ -378,10 +425,29 @@ class Supervisor:
             self._emit(now, event.kind, self.grasp_request, details)
 
     # --- modes and phases ---------------------------------------------------------------------
-    def _enter_open(self, sense: Proprioception) -> None:
+    def _enter_open(
+        self,
+        sense: Proprioception,
+        request: int | None = None,
+        pose: tuple[list[float], list[float], list[float]] | None = None,
+    ) -> None:
+        """The open controller from the last command: to the open pose, or to ``pose``
+        (motor targets [rad], the joint angles they give [rad], motor rates [rad/s]);
+        ``request``: the id its ``pose_reached`` or ``stalled`` event carries."""
         self.modes.reset(sense, self.last_cmd)
         self._switch_modes(sense, [SeaMode.MOTOR_POSITION] * 4, force=True)
+        if pose is None:
+            pose = (
+                self.open_pose.tolist(),
+                list(self.params.joint_lower),
+                [self.safety_config.open_speed] * 4,
+            )
+        self._pose_target, self._pose_q, self._pose_rates = pose
+        self._pose_request = request
+        self._pose_settling = -1.0
         self._open_reached = False
+        self._grasped = False
+        self._release_requested = False
         self.controller = Controller.OPEN
         self.lease_until = None
 
@@ -485,7 +551,12 @@ class Supervisor:
             TransitionRequest: self._apply_transition,
             ReleaseRequest: self._apply_release,
             SeaRequest: self._apply_sea,
+            MoveRequest: self._apply_move,
+            ResetRequest: self._apply_reset,
         }
+
+    def _apply_reset(self, request: ResetRequest, now: float) -> dict[str, Any]:
+        raise RequestRejected(Code.UNSUPPORTED, "reset: the driver has no scene to set up")
 
     def _new_request(self, verb: str, now: float, details: Mapping[str, Any]) -> int:
         rid = self.next_request_id
@@ -540,6 +611,7 @@ class Supervisor:
         self.sequencer = sequencer
         self.grasp_request = rid
         self._outcomes_sent = 0
+        self._grasped = self._release_requested = False
         self.lease_until = None
         self.controller = Controller(request.controller)
         self._set_phase(sequencer.phase, now, rid)
@@ -554,15 +626,57 @@ class Supervisor:
         return {"request": self.grasp_request}
 
     def _apply_release(self, request: ReleaseRequest, now: float) -> dict[str, Any]:
+        """Open the hand; in ``idle`` at the open pose already, a success that changes nothing."""
         self._require_not_held(request.verb)
         if self.sequencer is not None:
             self.sequencer.request_release()
+            self._release_requested = True
             return {"request": self.grasp_request}
-        if self.controller is Controller.SEA:
-            rid = self._new_request(request.verb, now, {})
-            self._enter_open(self.sense)
-            return {"request": rid}
-        raise RequestRejected(Code.WRONG_PHASE, "release: the gripper is already open")
+        at_open = self._pose_target == self.open_pose.tolist()
+        if self.controller is Controller.OPEN and at_open:
+            return {"request": None, "already_open": True}
+        rid = self._new_request(request.verb, now, {})
+        self._enter_open(self.sense, request=rid)
+        return {"request": rid}
+
+    def _apply_move(self, request: MoveRequest, now: float) -> dict[str, Any]:
+        """Pre-shape the open hand: symmetric, distal joints straight, pads ``aperture`` apart."""
+        self._require_not_held(request.verb)
+        if self.sequencer is not None or self.phase is not Phase.IDLE:
+            raise RequestRejected(Code.WRONG_PHASE, f"move: a grasp is in progress ({self.phase})")
+        if self.underactuated_ratio is not None:
+            raise RequestRejected(Code.UNSUPPORTED, "move: not on the underactuated variant")
+        q, reached = preshape_angles(self.params, request.aperture)
+        hold = holding_torques(self.params, q)
+        motor = self.model.motor_for_joint(np.array(q), np.array(hold))
+        # a joint at its open limit keeps the open pose's slack tendon
+        motor = np.where(np.array(q) <= np.array(self.params.joint_lower), self.open_pose, motor)
+        motor = np.clip(motor, self.limits.motor_min, self.limits.motor_max).tolist()
+        now_ap = aperture(self.params, fingertips(self.params, self._sensed[2]))
+        duration = max(abs(now_ap - reached) / request.speed, self.period)  # [s]
+        top = self.safety_config.max_motor_speed
+        rates = [
+            min(max(abs(m - c) / duration, 1e-6), top)
+            for m, c in zip(motor, self.modes.setpoints.tolist(), strict=True)
+        ]
+        rid = self._new_request(request.verb, now, request.to_fields())
+        self._enter_open(self.sense, request=rid, pose=(motor, q, rates))
+        return {"request": rid, "aperture": reached}
+
+    def restart(self, reading: Reading, now: float, request: ResetRequest) -> Reply:
+        """The driver set its scene up again (``reset``): start over from ``reading``, with a
+        ``reset`` event. Or, when the hand was kept (an object taken out of a grasp), only the
+        event."""
+        rid = self._new_request(request.verb, now, request.to_fields())
+        if self.sequencer is None:
+            self.filter.reset()
+            self._update_sense(reading)
+            self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
+            self.reading_ok = True
+            self.bad_readings = 0
+            self._enter_open(self.sense, request=rid)
+        self._emit(now, EventKind.RESET, rid, {"hand": "kept" if self.sequencer else "open"})
+        return Reply(True, {"applied_seq": self.seq + 1, "phase": self.phase.value, "request": rid})
 
     def _apply_sea(self, request: SeaRequest, now: float) -> dict[str, Any]:
         self._require_not_held(request.verb)
@@ -617,6 +731,8 @@ class Supervisor:
         tau: list[float],
     ) -> GripperState:
         """The state with these sensed vectors (lists the state may own)."""
+        params = self.params
+        tips = fingertips(params, q)
         lease = self.lease_until
         if lease is not None:
             lease = lease - now if lease > now else 0.0  # [s] left
@@ -638,6 +754,10 @@ class Supervisor:
                 lease,
                 self.grasp_request,
                 None if self.fault is None else dict(self.fault),
+                aperture(params, tips),
+                [list(tips[0]), list(tips[1])],
+                grip_force(params, q, tau, tips),
+                self.phase in GRASPED_PHASES,
             )
         )
 
@@ -684,11 +804,44 @@ def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutp
 def apply_request(
     supervisor: Supervisor, driver: DriverPort, request: Request, now: float
 ) -> Reply:
-    """:meth:`Supervisor.apply`, plus the device reset a ``clear_fault`` needs (for example a
-    servo reboot after an overload); a reset that fails refuses the request."""
+    """:meth:`Supervisor.apply`, plus what needs the driver: the device reset a ``clear_fault``
+    needs (for example a servo reboot after an overload; a reset that fails refuses the
+    request), and the scene a sim driver sets up again for ``reset``."""
+    if isinstance(request, ResetRequest):
+        return _reset_scene(supervisor, driver, request, now)
     if isinstance(request, ClearFaultRequest) and supervisor.can_clear_fault():
         try:
             driver.clear_faults()
         except DriverError as exc:
             return Reply(False, {}, Code.FAULT_PERSISTS, f"clear_fault: {exc}")
     return supervisor.apply(request, now)
+
+
+def _reset_scene(
+    supervisor: Supervisor, driver: DriverPort, request: ResetRequest, now: float
+) -> Reply:
+    """``reset``: in ``idle`` the whole scene (the hand opens); during a grasp only
+    ``object = "none"``, which takes the object out of the hand."""
+    phase = supervisor.phase
+    if phase in HOLD_PHASES:
+        return Reply(False, {}, Code.WRONG_PHASE, f"reset: in phase {phase}; clear_fault first")
+    keep_hand = supervisor.sequencer is not None
+    if keep_hand and (
+        request.object != "none" or request.location is not None or request.friction is not None
+    ):
+        return Reply(
+            False,
+            {},
+            Code.WRONG_PHASE,
+            f"reset: a grasp is in progress ({phase}); only object = 'none' (take it away)",
+        )
+    try:
+        driver.reset_scene(request, keep_hand=keep_hand)
+        reading = driver.read()
+    except RequestRejected as exc:
+        return Reply(False, {}, exc.code, exc.message)
+    except ConfigError as exc:
+        return Reply(False, {}, Code.OUT_OF_RANGE, f"reset: {exc}")
+    except DriverError as exc:
+        return Reply(False, {}, Code.FAULT, f"reset: {exc}")
+    return supervisor.restart(reading, now, request)

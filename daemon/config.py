@@ -38,6 +38,8 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     [hil]                        # passed verbatim to the hil driver factory
     [grasp]                      # grasp sequencer thresholds, timeouts and gains
                                  # (controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO)
+    [recorder]                   # the flight recorder; see seagrip.daemon.ecosystem_config
+    [ros2]                       # ROS 2 over rmw_zenoh (--ros2); seagrip.daemon.ecosystem_config
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.safety import SafetyConfig
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.vocabulary import LEASE
+
+from .ecosystem_config import RecorderConfig, Ros2Config
 
 DRIVER_NAMES = ("sim", "hardware", "hil")
 
@@ -97,6 +101,8 @@ class DaemonConfig:
     hardware: Mapping[str, Any] = field(default_factory=dict)
     hil: Mapping[str, Any] = field(default_factory=dict)
     grasp: Mapping[str, Any] = field(default_factory=dict)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    ros2: Ros2Config = field(default_factory=Ros2Config)
 
     def driver_section(self) -> Mapping[str, Any]:
         return {"sim": self.sim, "hardware": self.hardware, "hil": self.hil}[self.driver]
@@ -129,6 +135,8 @@ class DaemonConfig:
                 if not isinstance(ep, str) or "/" not in ep:
                     raise ConfigError(name, f"{ep!r} is not an endpoint like tcp/127.0.0.1:7447")
         GraspConfig.from_mapping(dict(self.grasp))  # raises ConfigError("grasp.<key>", ...)
+        self.recorder.validate()  # raises ConfigError("recorder.<key>", ...)
+        self.ros2.validate(self.loop.rate_hz)  # raises ConfigError("ros2.<key>", ...)
         if self.zenoh.config_file and not Path(self.zenoh.config_file).is_file():
             raise ConfigError("zenoh.config_file", f"{self.zenoh.config_file}: no such file")
         return self
@@ -172,7 +180,13 @@ def from_mapping(data: Mapping[str, Any]) -> DaemonConfig:
     """Build and validate a config from a parsed TOML document."""
     base = DaemonConfig()
     values: dict[str, Any] = {}
-    sections = {"loop": LoopConfig, "zenoh": ZenohConfig, "safety": SafetyConfig}
+    sections = {
+        "loop": LoopConfig,
+        "zenoh": ZenohConfig,
+        "safety": SafetyConfig,
+        "recorder": RecorderConfig,
+        "ros2": Ros2Config,
+    }
     for k, v in data.items():
         if k in ("id", "driver"):
             if not isinstance(v, str):
@@ -187,7 +201,8 @@ def from_mapping(data: Mapping[str, Any]) -> DaemonConfig:
         else:
             raise ConfigError(
                 k,
-                "unknown key (known: id, driver, loop, zenoh, safety, sim, hardware, hil, grasp)",
+                "unknown key (known: id, driver, loop, zenoh, safety, sim, hardware, hil, grasp, "
+                "recorder, ros2)",
             )
     return replace(base, **values).validate()
 
@@ -215,6 +230,7 @@ def with_overrides(
     connect: list[str] | None = None,
     rate_hz: float | None = None,
     zenoh_config: str | None = None,
+    ros2: bool | None = None,
 ) -> DaemonConfig:
     """Apply command-line flags on top of the file (flags win)."""
     zenoh = config.zenoh
@@ -231,4 +247,5 @@ def with_overrides(
         id=gripper_id or config.id,
         zenoh=zenoh,
         loop=loop,
+        ros2=config.ros2 if ros2 is None else replace(config.ros2, enabled=ros2),
     ).validate()

@@ -1,7 +1,7 @@
 """``seagripd``: the gripper daemon.
 
     seagripd [--config FILE] [--sim | --driver sim|hardware|hil] [--id ID]
-             [--listen EP]... [--connect EP]... [--rate HZ] [--zenoh-config FILE]
+             [--listen EP]... [--connect EP]... [--rate HZ] [--zenoh-config FILE] [--ros2]
 
 With no arguments it runs the MuJoCo sim (the big cylinder on the table), listening on
 ``tcp/127.0.0.1:7447`` with multicast scouting off, ready to grasp.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import logging
 import os
 import signal
@@ -34,8 +35,9 @@ from seagrip.drivers.base import Driver
 from seagrip.drivers.registry import make_driver
 
 from . import config as configuration
-from . import wire
+from . import journal, wire
 from .config import DaemonConfig
+from .ecosystem import Ecosystem
 from .notify import SystemdNotifier
 from .service import ZenohService
 from .timing import DeadlineClock, LoopStats
@@ -160,9 +162,15 @@ class Daemon:
         with driver:
             supervisor = build_supervisor(cfg, driver)
             service = ZenohService(cfg.id, cfg.zenoh, build_info(cfg, driver, supervisor))
+            ecosystem = Ecosystem()
             try:
                 service.open()
                 start_supervisor(supervisor, driver, time.monotonic())
+                ecosystem = Ecosystem.start(cfg, service, supervisor, driver, VERSION)
+                # what start-up built (modules, the sim model, the ROS 2 type store) lives as long
+                # as the daemon: keep the collector's full passes from walking it inside a tick
+                gc.collect()
+                gc.freeze()
                 if threading.current_thread() is threading.main_thread():
                     self.install_signal_handlers()
                 self._ready_status = (
@@ -176,19 +184,29 @@ class Daemon:
                     cfg.id,
                     ",".join(cfg.zenoh.listen),
                 )
-                self._loop(supervisor, driver, service)
+                self._loop(supervisor, driver, service, ecosystem)
             finally:
                 self.notifier.stopping()
+                journal.stopping(supervisor.phase, "signal" if self.stop_requested.is_set() else "")
                 resting = supervisor.resting_command()
                 if resting is not None and driver.is_open:
                     with contextlib.suppress(DriverError):
                         driver.write(resting)  # leave the motors where they are: no motion
+                ecosystem.close()
                 service.close()
                 self.notifier.close()
+        log.info("stopped")
         return 0
 
-    def _loop(self, supervisor: Supervisor, driver: Driver, service: ZenohService) -> None:
+    def _loop(
+        self,
+        supervisor: Supervisor,
+        driver: Driver,
+        service: ZenohService,
+        ecosystem: Ecosystem | None = None,
+    ) -> None:
         cfg = self.cfg.loop
+        hand_over = ecosystem.tick if ecosystem is not None and ecosystem.active else None
         clock = DeadlineClock(cfg.period, cfg.spin_us * 1e-6)
         stats = LoopStats(window=max(10, int(cfg.rate_hz * cfg.stats_period_s)))
         state_every = (
@@ -211,12 +229,19 @@ class Daemon:
                 reply = apply_request(supervisor, driver, pending.request, now)
                 service.reply(pending, wire.reply_message(reply))
                 applied += 1
+                if not reply.ok:
+                    journal.refused(pending.request.verb, reply.code, reply.message)
             stats.record(start, time.perf_counter(), lateness)
             seq = out.state.seq
             if seq % state_every == 0:
                 service.publish_state(wire.state_message(out.state))
-            for event in out.events:
-                service.publish_event(wire.event_message(event))
+            events = [wire.event_message(e) for e in out.events] if out.events else ()
+            for event in events:
+                service.publish_event(event)
+            if out.events:
+                journal.events(out.events)
+            if hand_over is not None:  # flight recorder, ROS 2: appends only
+                hand_over(out.state, events)
             if now >= next_stats:
                 next_stats += cfg.stats_period_s
                 service.publish_stats(
@@ -292,6 +317,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="zenoh JSON5 config (TLS, user/password, access control)",
     )
     parser.add_argument(
+        "--ros2",
+        action="store_true",
+        default=None,
+        help="also speak ROS 2 over rmw_zenoh: <ns>/joint_states and the GripperCommand action "
+        "<ns>/gripper_cmd (needs the ros2 extra; see docs/ros2.md)",
+    )
+    parser.add_argument(
         "--log-level", default="INFO", type=str.upper,
         choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="log verbosity",
     )  # fmt: skip
@@ -316,6 +348,7 @@ def main(argv: list[str] | None = None) -> int:
             connect=args.connect,
             rate_hz=args.rate,
             zenoh_config=args.zenoh_config,
+            ros2=args.ros2,
         )
     except ConfigError as exc:
         print(f"seagripd: config error: {exc}", file=sys.stderr)

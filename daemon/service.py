@@ -14,6 +14,7 @@ import queue
 import struct
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,9 +53,10 @@ def session_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
 @dataclass
 class PendingRequest:
     request: Request
-    query: Any  # zenoh.Query, replied to by the publisher thread
+    query: Any  # zenoh.Query, replied to by the publisher thread (None: an internal request)
     reply_key: str
     received: float  # [s] monotonic
+    on_reply: Callable[[dict[str, Any]], None] | None = None  # internal: gets the reply map
 
 
 class ZenohService:
@@ -136,7 +138,28 @@ class ZenohService:
         self._outbox.put(("stats", stats))
 
     def reply(self, pending: PendingRequest, reply: dict[str, Any]) -> None:
-        self._outbox.put(("reply", pending.query, pending.reply_key, reply))
+        if pending.on_reply is not None:
+            self._outbox.put(("callback", pending.on_reply, reply))
+        else:
+            self._outbox.put(("reply", pending.query, pending.reply_key, reply))
+
+    # --- from inside the daemon (the ROS 2 action server) -------------------------------------
+    @property
+    def session(self) -> zenoh.Session:
+        """The daemon's zenoh session (open)."""
+        if self._session is None:
+            raise RuntimeError("the zenoh service is not open")
+        return self._session
+
+    def submit(self, request: Request, on_reply: Callable[[dict[str, Any]], None]) -> None:
+        """Queue a typed request as a wire request is queued; ``on_reply(reply map)`` runs on the
+        publisher thread once the loop applied it (or refused it: ``busy``, ``shutting_down``)."""
+        if self._closing:
+            on_reply(protocol.error_reply(Code.SHUTTING_DOWN, "seagripd is stopping"))
+        elif self.requests.qsize() >= MAX_PENDING:
+            on_reply(protocol.error_reply(Code.BUSY, f"more than {MAX_PENDING} requests queued"))
+        else:
+            self.requests.put(PendingRequest(request, None, "", time.monotonic(), on_reply))
 
     # --- zenoh threads ------------------------------------------------------------------------
     def _on_info(self, query: zenoh.Query) -> None:
@@ -172,6 +195,7 @@ class ZenohService:
     def _refuse(self, query: zenoh.Query, reply_key: str, exc: RequestRejected) -> None:
         with self._lock:
             self.rejected += 1
+        log.info("refused %s: %s: %s", reply_key.rsplit("/", 1)[-1], exc.code, exc.message)
         query.reply(reply_key, protocol.encode(protocol.error_reply(exc.code, exc.message)))
 
     def _publisher_loop(self) -> None:
@@ -193,6 +217,8 @@ class ZenohService:
                     _, query, reply_key, reply = item
                     query.reply(reply_key, protocol.encode(reply))
                     query.drop()
+                elif kind == "callback":
+                    item[1](item[2])
                 elif kind == "stop":
                     return
             except Exception:  # a failed put must not kill the publisher thread

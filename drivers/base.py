@@ -14,8 +14,9 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from seagrip.controllers.base import HEALTHY, DriverStatus, Reading
-from seagrip.controllers.errors import DeviceNotConnected, DriverError
+from seagrip.controllers.errors import DeviceNotConnected, DriverError, Unsupported
 from seagrip.controllers.params import GripperParams
+from seagrip.controllers.vocabulary import ResetRequest
 
 __all__ = [
     "HEALTHY",
@@ -117,6 +118,13 @@ class Driver(ABC):
         """[rad] motor commands of this hardware's open pose (fingers open, tendons just slack),
         or ``None``: the supervisor derives it from the parameter set."""
         return None
+
+    def reset_scene(self, request: ResetRequest, *, keep_hand: bool) -> None:
+        """Set the scene up again (a simulation's object, place and friction; see
+        :class:`~seagrip.controllers.vocabulary.ResetRequest`); ``keep_hand``: leave the
+        fingers as they are and only take the object away. Real hardware has no scene:
+        the default raises :class:`Unsupported`."""
+        raise Unsupported(f"reset: the {self.name or 'this'} driver has no scene to set up")
 
     def calibrated_params(self, params: GripperParams) -> GripperParams:
         """``params`` with what this driver's calibration identified (spring rates); the

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NamedTuple
 
 import mujoco
@@ -23,7 +24,7 @@ import numpy as np
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
-from seagrip.controllers.vocabulary import JOINT_NAMES
+from seagrip.controllers.vocabulary import JOINT_NAMES, ResetRequest
 from seagrip.sim.scene import (
     MAX_TIMESTEP,
     OBJECT_BODY,
@@ -227,6 +228,45 @@ class SimDriver(Driver):
                 self._write(cmd)  # (every comparison is False for NaN)
                 return
         super().write(motor_cmd)
+
+    def reset_scene(self, request: ResetRequest, *, keep_hand: bool) -> None:
+        """Set the scene up again from ``request`` (what it leaves ``None`` stays): the model is
+        rebuilt with the fingers open, the object at its place, at rest. With ``keep_hand``
+        only ``object = "none"`` is possible: the object is taken out of the hand (moved 1 m
+        away), the fingers are not touched."""
+        self._require_open()
+        if keep_hand:
+            if request.object != "none":
+                raise DriverConfigError("object", "only 'none' while the hand is kept")
+            self._take_object_away()
+            return
+        obj = self.scene.obj
+        if isinstance(request.object, str):
+            obj = scene_from_options(request.object).obj
+        elif request.object is not None:
+            from seagrip.sim.scenario import parse_object
+
+            obj = parse_object(request.object, "object")
+        scene = replace(
+            self.scene,
+            obj=obj,
+            location=self.scene.location if request.location is None else request.location,
+            friction=self.scene.friction if request.friction is None else request.friction,
+        )
+        self.scene = scene
+        self._open()
+
+    def _take_object_away(self) -> None:
+        m, d = self._model, self._data
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+        if body < 0:
+            return
+        start, count = m.body_jntadr[body], m.body_jntnum[body]
+        for j in range(start, start + count):  # slide x, slide y, hinge z
+            if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and m.jnt_axis[j][1] > 0.5:
+                d.qpos[m.jnt_qposadr[j]] += 1.0  # [m] out along y, away from the palm
+            d.qvel[m.jnt_dofadr[j]] = 0.0
+        mujoco.mj_forward(m, d)
 
     # --- backend hooks ------------------------------------------------------------------------
     def _open(self) -> None:

@@ -145,7 +145,12 @@ def _number_list(data: dict, key: str, where: str, low: float, high: float) -> t
 
 
 def _parse_object(data: Any, i: int) -> ObjectSpec:
-    where = f"objects[{i}]"
+    return parse_object(data, f"objects[{i}]")
+
+
+def parse_object(data: Any, where: str = "object") -> ObjectSpec:
+    """An object from a scenario-file table (a paper object's name alone, or ``shape`` and its
+    sizes); errors name ``<where>.<key>``."""
     if not isinstance(data, dict):
         raise ConfigError(where, "must be a table")
     for key in data:

@@ -65,8 +65,8 @@ def test_sea_stop_clear_and_rejections(daemon):
     rejected = run("grasp", *common(daemon))
     assert rejected.returncode == 1 and "wrong_phase" in rejected.stderr
     assert run("clear-fault", *common(daemon)).returncode == 0
-    release = run("release", *common(daemon))
-    assert release.returncode == 1 and "already open" in release.stderr
+    release = run("release", *common(daemon))  # nothing to release: a success
+    assert release.returncode == 0, release.stderr
 
 
 def test_no_daemon_is_exit_2():

@@ -139,7 +139,8 @@ BAD_REQUESTS = [
     ),
     ("sea", msgpack.packb({"v": 1}), "missing_field"),
     ("transition", msgpack.packb({"v": 1, "ratio": 0.5}), "wrong_phase"),  # nothing held
-    ("release", msgpack.packb({"v": 1}), "wrong_phase"),  # already open
+    ("move", msgpack.packb({"v": 1, "aperture": 0.5}), "out_of_range"),  # wider than 0.3 m
+    ("reset", msgpack.packb({"v": 1, "object": {"colour": "red"}}), "unknown_field"),
     ("clear_fault", msgpack.packb({"v": 1}), "wrong_phase"),  # no fault
     ("stop", msgpack.packb({"v": 1, "now": True}), "unknown_field"),
 ]
@@ -258,5 +259,7 @@ def test_info_and_liveliness(daemon, gripper):
     assert info["joint_names"] == ["p1", "d1", "p2", "d2"]
     assert len(info["limits"]["torque_max"]) == 4
     assert all(math.isfinite(x) for x in info["limits"]["joint_upper"])
-    assert set(info["verbs"]) == {"grasp", "transition", "release", "stop", "sea", "clear_fault"}
+    assert set(info["verbs"]) == {
+        "grasp", "transition", "release", "stop", "sea", "clear_fault", "move", "reset"
+    }
     assert gripper.alive()

@@ -1,0 +1,177 @@
+"""MCAP recordings of a gripper: the one writer of the daemon's flight recorder, ``seagrip
+record`` and ``seagrip dump``.
+
+A recording holds, per gripper id, the channels ``/seagrip/<id>/state`` and ``/seagrip/<id>/event``
+(and ``/seagrip/<id>/stats`` when recorded live): every message is the wire map of
+``docs/protocol.md`` as JSON (message encoding ``json``, schema encoding ``jsonschema``), so
+Foxglove, the ``mcap`` CLI and any MCAP reader open it without seagrip's code. The log time of a
+message is its ``t`` converted to the UNIX epoch [ns]; a ``seagrip`` metadata record names the
+gripper, the reason (``fault``, ``dump``, ``record``) and the clock offset used.
+
+Imports the standard library and ``mcap`` only (``pip install 'seagrip[record]'``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+PROFILE = ""  # plain JSON messages: no ROS profile
+CHUNK_SIZE = 64 * 1024  # [bytes] of messages per compressed chunk
+_VEC4 = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
+_NULLABLE_NUMBER = {"type": ["number", "null"]}
+
+STATE_SCHEMA: dict[str, Any] = {
+    "title": "seagrip.State",
+    "description": "One control tick of seagripd (docs/protocol.md, State); SI units, vectors "
+    "[p1, d1, p2, d2]",
+    "type": "object",
+    "properties": {
+        "seq": {"type": "integer", "description": "tick counter"},
+        "t": {"type": "number", "description": "monotonic time of the tick [s]"},
+        "phase": {"type": "string"},
+        "controller": {"type": "string"},
+        "sea_modes": {"type": "array", "items": {"type": "string"}},
+        "q": {**_VEC4, "description": "joint angles [rad]"},
+        "qd": {**_VEC4, "description": "joint velocities [rad/s]"},
+        "tau": {**_VEC4, "description": "joint torques [N*m]"},
+        "motor": {**_VEC4, "description": "motor angles [rad]"},
+        "pulley": {**_VEC4, "description": "pulley angles [rad]"},
+        "cmd": {**_VEC4, "description": "motor commands [rad]"},
+        "limited": {"type": "array", "items": {"type": "boolean"}},
+        "lease": {**_NULLABLE_NUMBER, "description": "lease left [s]"},
+        "request": {"type": ["integer", "null"]},
+        "fault": {"type": ["object", "null"]},
+    },
+    "additionalProperties": True,
+}
+EVENT_SCHEMA: dict[str, Any] = {
+    "title": "seagrip.Event",
+    "description": "A seagripd event (docs/protocol.md, Events): kind and its details",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number"},
+        "seq": {"type": "integer"},
+        "kind": {"type": "string"},
+        "request": {"type": ["integer", "null"]},
+    },
+    "additionalProperties": True,
+}
+STATS_SCHEMA: dict[str, Any] = {
+    "title": "seagrip.Stats",
+    "description": "seagripd loop statistics (docs/protocol.md, Stats)",
+    "type": "object",
+    "additionalProperties": True,
+}
+SCHEMAS = {"state": STATE_SCHEMA, "event": EVENT_SCHEMA, "stats": STATS_SCHEMA}
+
+
+def topic(gripper_id: str, kind: str) -> str:
+    """The channel of ``kind`` (state, event, stats): ``/seagrip/<id>/<kind>``."""
+    return f"/seagrip/{gripper_id}/{kind}"
+
+
+def epoch_offset() -> float:
+    """Seconds to add to ``CLOCK_MONOTONIC`` for the UNIX epoch (now)."""
+    return time.time() - time.monotonic()
+
+
+def _plain(value: Any) -> Any:
+    """JSON-safe: non-finite floats become null (JSON has no NaN)."""
+    if isinstance(value, float) and (value != value or value in (float("inf"), float("-inf"))):
+        return None
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+class RecordingWriter:
+    """Writes one MCAP recording (zstd-compressed chunks). Not thread-safe; ``close()`` ends it.
+
+    output: a path or a binary file. gripper_id: the ``<id>`` of the channels. reason: stored in
+    the ``seagrip`` metadata. offset: seconds from ``t`` (monotonic) to the epoch.
+    """
+
+    def __init__(
+        self,
+        output: str | IO[bytes],
+        gripper_id: str,
+        *,
+        reason: str,
+        offset: float | None = None,
+        metadata: Mapping[str, str] | None = None,
+    ):
+        self._own = isinstance(output, str)
+        self._file: IO[bytes] = open(output, "wb") if isinstance(output, str) else output  # noqa: SIM115
+        self.gripper_id = gripper_id
+        self.offset = epoch_offset() if offset is None else offset
+        # small chunks: compressing one holds the GIL briefly (the daemon's loop shares it)
+        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library="seagrip")
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.counts: dict[str, int] = {}
+        info = {"id": gripper_id, "reason": reason, "epoch_offset_s": repr(self.offset)}
+        self._writer.add_metadata("seagrip", {**info, **(metadata or {})})
+        self._closed = False
+
+    def _channel(self, kind: str) -> int:
+        channel = self._channels.get(kind)
+        if channel is None:
+            schema = self._writer.register_schema(
+                name=SCHEMAS[kind]["title"],
+                encoding="jsonschema",
+                data=json.dumps(SCHEMAS[kind]).encode(),
+            )
+            channel = self._writer.register_channel(
+                topic=topic(self.gripper_id, kind), message_encoding="json", schema_id=schema
+            )
+            self._channels[kind] = channel
+            self._seq[kind] = 0
+            self.counts[kind] = 0
+        return channel
+
+    def write(self, kind: str, message: Mapping[str, Any], t: float | None = None) -> None:
+        """Add one wire map of ``kind`` (``state``, ``event``, ``stats``); ``t`` [s monotonic]
+        defaults to the message's own ``t``."""
+        channel = self._channel(kind)
+        stamp = message.get("t") if t is None else t
+        log_ns = int(
+            ((stamp if isinstance(stamp, int | float) else time.monotonic()) + self.offset) * 1e9
+        )
+        try:
+            data = json.dumps(message, allow_nan=False, separators=(",", ":"))
+        except ValueError:
+            data = json.dumps(_plain(dict(message)), separators=(",", ":"))
+        self._seq[kind] += 1
+        self.counts[kind] += 1
+        self._writer.add_message(
+            channel_id=channel,
+            log_time=log_ns,
+            publish_time=log_ns,
+            data=data.encode(),
+            sequence=self._seq[kind] & 0xFFFFFFFF,
+        )
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        if self._own:
+            self._file.close()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = ["RecordingWriter", "SCHEMAS", "epoch_offset", "topic"]

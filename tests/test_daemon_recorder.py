@@ -1,0 +1,135 @@
+"""The flight recorder and the MCAP tools: every recording is read back with the ``mcap``
+library's reader and plain ``json``, not with seagrip's writer."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+from mcap.reader import make_reader
+
+from seagrip.clients.cli import main as seagrip
+from seagrip.clients.launch import DaemonProcess
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.supervisor import GripperState
+from seagrip.daemon import config as configuration
+from seagrip.daemon.ecosystem_config import RecorderConfig, recordings_dir
+from seagrip.daemon.recorder import FlightRecorder
+
+
+def read_mcap(path) -> dict:
+    """{topic: [messages]} plus the metadata and the channel encodings, via mcap's reader."""
+    out: dict = {"messages": {}, "encodings": set(), "metadata": {}}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            out["encodings"].add((channel.message_encoding, schema.encoding))
+            out["messages"].setdefault(channel.topic, []).append(json.loads(message.data))
+        for record in reader.iter_metadata():
+            out["metadata"][record.name] = dict(record.metadata)
+    return out
+
+
+def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(tmp_path, capsys):
+    with DaemonProcess("--rate", "500", "--log-level", "WARNING") as d:
+        time.sleep(2.5)
+        out = tmp_path / "dump.mcap"
+        assert seagrip(["dump", "--connect", d.endpoint, "--last", "2", "--out", str(out)]) == 0
+        live = tmp_path / "live.mcap"
+        assert seagrip(["record", "--connect", d.endpoint, "--out", str(live),
+                        "--seconds", "1.0"]) == 0  # fmt: skip
+    recording = read_mcap(out)
+    states = recording["messages"]["/seagrip/gripper/state"]
+    seqs = [s["seq"] for s in states]
+    assert 1.9 <= states[-1]["t"] - states[0]["t"] <= 2.0  # the last 2 s ...
+    assert len(seqs) >= 600  # ... at 500 Hz (fewer ticks when a busy host makes the loop skip)
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every tick, no gap
+    assert {"q", "tau", "phase", "cmd"} <= set(states[0])
+    assert recording["encodings"] == {("json", "jsonschema")}
+    assert recording["metadata"]["seagrip"]["reason"] == "dump"
+
+    live_rec = read_mcap(live)
+    assert len(live_rec["messages"]["/seagrip/gripper/state"]) > 300
+    assert live_rec["messages"]["/seagrip/gripper/stats"]
+
+    png = tmp_path / "dump.png"
+    assert seagrip(["plot", str(out), "--out", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+    assert "states" in capsys.readouterr().out
+
+
+def _state(seq: int, t: float, phase: str = "idle", fault=None) -> GripperState:
+    values = {name: None for name in GripperState._fields}
+    values.update(
+        seq=seq, t=t, phase=phase, controller="open", sea_modes=["motor_position"] * 4,
+        q=[0.1, 0.0, 0.1, 0.0], qd=[0.0] * 4, tau=[0.0] * 4, motor=[0.0] * 4, pulley=[0.0] * 4,
+        cmd=[0.0] * 4, limited=[False] * 4, lease=None, request=None, fault=fault,
+    )  # fmt: skip
+    return GripperState(**values)
+
+
+def test_a_fault_writes_a_recording_by_itself(tmp_path):
+    cfg = RecorderConfig(seconds=2.0, fault_post_s=0.05, dir=str(tmp_path / "rec"), max_files=2)
+    recorder = FlightRecorder("left", cfg, rate_hz=500.0, metadata={"driver": "test"})
+    recorder.start()
+    try:
+        t0 = time.monotonic()
+        for i in range(1500):  # 3 s at 500 Hz: the ring keeps the last 2 s
+            fault = i == 1400
+            events = [{"t": t0 + i / 500, "seq": i, "kind": "fault", "request": None,
+                       "code": "driver_error", "message": "bus"}] if fault else ()  # fmt: skip
+            recorder.append(_state(i, t0 + i / 500, "fault" if i >= 1400 else "idle"), events)
+        deadline = time.monotonic() + 5
+        while not recorder.written and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        recorder.close()
+    assert len(recorder.written) == 1
+    path = recorder.written[0]
+    assert path.parent == tmp_path / "rec" and path.name.startswith("left-")
+    assert path.name.endswith("-fault.mcap")
+    recording = read_mcap(path)
+    seqs = [s["seq"] for s in recording["messages"]["/seagrip/left/state"]]
+    assert seqs == list(range(1500 - 1001, 1500))  # the ring: 2 s at 500 Hz, + 1
+    events = recording["messages"]["/seagrip/left/event"]
+    assert [e["kind"] for e in events] == ["fault"] and events[0]["code"] == "driver_error"
+    assert recording["metadata"]["seagrip"]["reason"] == "fault"
+    assert recording["metadata"]["seagrip"]["driver"] == "test"
+
+
+def test_recordings_directory():
+    assert str(recordings_dir("/data/rec", {})) == "/data/rec"
+    assert str(recordings_dir("", {"STATE_DIRECTORY": "/var/lib/seagrip"})) == (
+        "/var/lib/seagrip/recordings"
+    )
+    assert str(recordings_dir("", {"XDG_STATE_HOME": "/home/u/.st"})) == (
+        "/home/u/.st/seagrip/recordings"
+    )
+    assert recordings_dir("", {}).parts[-4:] == (".local", "state", "seagrip", "recordings")
+
+
+@pytest.mark.parametrize(
+    ("section", "field", "value"),
+    [
+        ("recorder", "seconds", 0.5),
+        ("recorder", "max_files", 1.5),
+        ("ros2", "domain_id", 300),
+        ("ros2", "namespace", "no-slash"),
+        ("ros2", "open_position", -0.1),
+        ("ros2", "unknown", 1),
+    ],
+)
+def test_config_sections_name_the_field(section, field, value):
+    with pytest.raises(ConfigError) as err:
+        configuration.from_mapping({section: {field: value}})
+    assert err.value.field == f"{section}.{field}"
+
+
+def test_config_defaults_and_the_flag():
+    cfg = configuration.from_mapping({"ros2": {"domain_id": 7, "namespace": "/left"}})
+    assert (cfg.ros2.domain_id, cfg.ros2.resolved_namespace("x"), cfg.ros2.enabled) == (
+        7, "/left", False)  # fmt: skip
+    assert configuration.with_overrides(cfg, ros2=True).ros2.enabled
+    assert configuration.DaemonConfig().ros2.resolved_namespace("my-gripper") == "/my_gripper"
+    assert configuration.DaemonConfig().recorder.seconds == 30.0
