@@ -94,10 +94,23 @@ class GripperState(NamedTuple):
     lease: float | None  # [s] left of the streamed setpoints' lease
     request: int | None  # the grasp in progress
     fault: dict[str, str] | None  # {"code", "message"} while in fault
-    aperture: float  # [m] between the fingertip pads (forward kinematics of q)
-    fingertips: list[list[float]]  # [[x, y], [x, y]] [m] the pads in the palm frame
-    grip_force: float  # [N] estimated squeeze force (see controllers.hand_state.grip_force)
     grasped: bool  # a grasp holds an object (phase hold or transition)
+
+
+def gripper_fields(
+    params: GripperParams, q: Sequence[float], tau: Sequence[float]
+) -> dict[str, Any]:
+    """The gripper-level fields that follow from a state's joint angles ``q`` [rad] and torques
+    ``tau`` [N*m]:
+    ``aperture`` [m] between the fingertip pads, ``fingertips`` [[x, y], [x, y]] [m] in the palm
+    frame, ``grip_force`` [N] (see :func:`~seagrip.controllers.hand_state.grip_force`).
+    Computed where they are published, not in the tick."""
+    tips = fingertips(params, q)
+    return {
+        "aperture": aperture(params, tips),
+        "fingertips": [list(tips[0]), list(tips[1])],
+        "grip_force": grip_force(params, q, tau, tips),
+    }
 
 
 class TickOutput(NamedTuple):
@@ -731,8 +744,6 @@ class Supervisor:
         tau: list[float],
     ) -> GripperState:
         """The state with these sensed vectors (lists the state may own)."""
-        params = self.params
-        tips = fingertips(params, q)
         lease = self.lease_until
         if lease is not None:
             lease = lease - now if lease > now else 0.0  # [s] left
@@ -754,9 +765,6 @@ class Supervisor:
                 lease,
                 self.grasp_request,
                 None if self.fault is None else dict(self.fault),
-                aperture(params, tips),
-                [list(tips[0]), list(tips[1])],
-                grip_force(params, q, tau, tips),
                 self.phase in GRASPED_PHASES,
             )
         )

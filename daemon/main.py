@@ -161,7 +161,12 @@ class Daemon:
         driver = build_driver(cfg)
         with driver:
             supervisor = build_supervisor(cfg, driver)
-            service = ZenohService(cfg.id, cfg.zenoh, build_info(cfg, driver, supervisor))
+            service = ZenohService(
+                cfg.id,
+                cfg.zenoh,
+                build_info(cfg, driver, supervisor),
+                complete_state=wire.GripperFields(supervisor.params),
+            )
             ecosystem = Ecosystem()
             try:
                 service.open()

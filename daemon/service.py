@@ -62,7 +62,15 @@ class PendingRequest:
 class ZenohService:
     """Declares the v1 keys of one gripper and moves data between zenoh and the loop."""
 
-    def __init__(self, gripper_id: str, cfg: ZenohConfig, info: dict[str, Any]):
+    def __init__(
+        self,
+        gripper_id: str,
+        cfg: ZenohConfig,
+        info: dict[str, Any],
+        complete_state: Callable[[dict[str, Any]], None] | None = None,
+    ):
+        """complete_state: adds derived fields to each state map on the publisher thread."""
+        self._complete_state = complete_state
         self.gripper_id = gripper_id
         self.cfg = cfg
         self._info_payload = protocol.encode(info)
@@ -206,6 +214,8 @@ class ZenohService:
                 if kind == "state":
                     with self._state_lock:
                         snapshot, self._latest_state = self._latest_state, None
+                    if self._complete_state is not None:
+                        self._complete_state(snapshot)
                     payload = protocol.encode(snapshot)
                     # attachment: publish time, float64 little-endian monotonic [s]
                     self._pub_state.put(payload, attachment=_PUB_TIME.pack(time.monotonic()))

@@ -9,12 +9,25 @@ import numpy as np
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import F
-from seagrip.controllers.supervisor import GripperState, Reply, SupervisorEvent
+from seagrip.controllers.params import GripperParams
+from seagrip.controllers.supervisor import GripperState, Reply, SupervisorEvent, gripper_fields
 
 
 def state_message(state: GripperState) -> dict[str, Any]:
-    """The state map (without ``v``)."""
+    """The state map (without ``v``), still without the gripper-level fields that
+    :class:`GripperFields` adds where it is published."""
     return state._asdict()
+
+
+class GripperFields:
+    """Adds ``aperture``, ``fingertips`` and ``grip_force`` to a state map, on the thread that
+    publishes it (they follow from ``q`` and ``tau``: the tick need not compute them)."""
+
+    def __init__(self, params: GripperParams):
+        self.params = params
+
+    def __call__(self, message: dict[str, Any]) -> None:
+        message.update(gripper_fields(self.params, message["q"], message["tau"]))
 
 
 def event_message(event: SupervisorEvent) -> dict[str, Any]:
