@@ -16,75 +16,33 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import queue
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
+from loopstats import MeasuredDaemon, print_loop_table
+
 from seagrip.clients import protocol
-from seagrip.clients.launch import DaemonProcess
-from seagrip.clients.protocol import F, Key
+from seagrip.clients.protocol import Key
 
 GRASP_AFTER = 1.0  # [s] after the daemon serves
-COUNTERS = (F.TICKS, F.OVERRUNS, F.MISSED)
 
 
 def run_rate(rate: float, seconds: float, subscriber: bool) -> dict[str, Any]:
-    """One daemon at ``rate`` for one stats window of ``seconds``; the figures of that window."""
-    gid = "bench"
-    with tempfile.TemporaryDirectory(prefix="seagrip-bench-") as tmp:
-        config = Path(tmp) / "seagrip.toml"
-        config.write_text(f"[loop]\nstats_period_s = {seconds}\n")
-        daemon = DaemonProcess(
-            "--config", str(config), "--rate", str(rate), "--log-level", "WARNING",
-            gripper_id=gid, capture=False,
-        )  # fmt: skip
-        with daemon, daemon.session() as session:
-            windows: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
-            session.declare_subscriber(
-                protocol.key(gid, Key.STATS),
-                lambda s: windows.put(protocol.decode(s.payload.to_bytes())),
-            )
-            states = [0]
-            if subscriber:
+    """One run: idle, then a MIMO grasp of the big cylinder from ``GRASP_AFTER`` on."""
+    with MeasuredDaemon(rate, seconds) as run:
+        states = [0]
+        if subscriber:
 
-                def count(sample) -> None:
-                    protocol.decode(sample.payload.to_bytes())
-                    states[0] += 1
+            def count(sample) -> None:
+                protocol.decode(sample.payload.to_bytes())
+                states[0] += 1
 
-                session.declare_subscriber(protocol.key(gid, Key.STATE), count)
-            time.sleep(GRASP_AFTER)
-            with daemon.gripper(timeout=3.0) as g:
-                g.grasp(type="fingertip", controller="mimo")
-            window, base = _window(windows, seconds)
-    ticks, overruns, missed = (window[k] - (base[k] if base else 0) for k in COUNTERS)
-    deadlines = ticks + missed
-    return {
-        "rate_hz": rate,
-        "seconds": window[F.WINDOW_S],
-        "ticks": ticks,
-        "period_us": window[F.PERIOD_US],
-        "lateness_us": window[F.LATENESS_US],
-        "exec_us": window[F.EXEC_US],
-        "overruns": overruns,
-        "missed_deadlines": missed,
-        "miss_rate": missed / deadlines if deadlines else 0.0,
-        "measured_rate_hz": window[F.MEASURED_RATE_HZ],
-        "states_received": states[0] if subscriber else None,
-    }
-
-
-def _window(
-    windows: queue.SimpleQueue, seconds: float
-) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The first stats message whose window is the whole run, and the message before it if the
-    counters (cumulative since the start) need a base: the first window closes ``seconds`` after
-    the loop started, possibly before this process subscribed."""
-    first = windows.get(timeout=seconds + 30.0)
-    if first[F.UPTIME_S] < 1.5 * seconds:
-        return first, None
-    return windows.get(timeout=seconds + 30.0), first
+            run.session.declare_subscriber(protocol.key(run.daemon.gripper_id, Key.STATE), count)
+        time.sleep(GRASP_AFTER)
+        with run.daemon.gripper(timeout=3.0) as g:
+            g.grasp(type="fingertip", controller="mimo")
+        window = run.window()
+    return {"rate_hz": rate, **window, "states_received": states[0] if subscriber else None}
 
 
 def main() -> int:
@@ -101,19 +59,8 @@ def main() -> int:
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
-    print(
-        f"{'rate':>6} {'ticks':>6} | {'period p50/p99/max [us]':>26} | "
-        f"{'lateness p50/p99/max [us]':>26} | {'exec p50/p99 [us]':>17} | "
-        f"{'overruns':>8} {'missed':>6} {'miss rate':>9}"
-    )
+    print_loop_table(results, "rate_hz", 8)
     for r in results:
-        p, lt, e = r["period_us"], r["lateness_us"], r["exec_us"]
-        print(
-            f"{r['rate_hz']:6.0f} {r['ticks']:6d} | {p['p50']:8.1f} {p['p99']:8.1f} "
-            f"{p['max']:8.1f} | {lt['p50']:8.1f} {lt['p99']:8.1f} {lt['max']:8.1f} | "
-            f"{e['p50']:8.1f} {e['p99']:8.1f} | {r['overruns']:8d} {r['missed_deadlines']:6d} "
-            f"{100 * r['miss_rate']:8.2f}%"
-        )
         if r["states_received"] is not None:
             print(f"       states decoded by this process: {r['states_received']}")
     print(f"load average after: {os.getloadavg()}")

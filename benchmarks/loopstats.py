@@ -1,0 +1,93 @@
+"""Shared by the loop benchmarks: the table of a daemon's own loop statistics (one
+``seagrip/<id>/stats`` window per run), printed the same way by every script."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+
+def print_loop_table(rows: Iterable[Mapping[str, Any]], label: str, width: int) -> None:
+    """One line per run: ``row[label]``, period, lateness and exec p50/p99/max [us], overruns,
+    missed deadlines (and their rate when the row has ``miss_rate``)."""
+    rows = list(rows)
+    print(
+        f"{label:{width}} | {'period p50/p99/max [us]':>26} | "
+        f"{'lateness p50/p99/max [us]':>26} | {'exec p50/p99 [us]':>17} | "
+        f"{'overruns':>8} {'missed':>6} {'miss rate':>9}"
+    )
+    for r in rows:
+        p, lt, e = r["period_us"], r["lateness_us"], r["exec_us"]
+        rate = f"{100 * r['miss_rate']:8.2f}%" if "miss_rate" in r else ""
+        print(
+            f"{str(r[label]):{width}} | {p['p50']:8.1f} {p['p99']:8.1f} {p['max']:8.1f} | "
+            f"{lt['p50']:8.1f} {lt['p99']:8.1f} {lt['max']:8.1f} | {e['p50']:8.1f} "
+            f"{e['p99']:8.1f} | {r['overruns']:8d} {r['missed']:6d} {rate}"
+        )
+
+
+COUNTERS = ("ticks", "overruns", "missed")  # cumulative since the daemon started
+
+
+class MeasuredDaemon:
+    """``seagripd`` at ``rate`` [Hz] whose stats window is the whole run of ``seconds``, with a
+    zenoh session of this process subscribed to its stats; :meth:`window` waits for that window
+    and returns the run's figures. A context manager.
+
+    args: more seagripd arguments; extra_toml: more config file lines."""
+
+    def __init__(self, rate: float, seconds: float, *args: str, extra_toml: str = ""):
+        import queue
+        import tempfile
+        from pathlib import Path
+
+        from seagrip.clients.launch import DaemonProcess
+
+        self.seconds = seconds
+        self._tmp = tempfile.TemporaryDirectory(prefix="seagrip-bench-")
+        config = Path(self._tmp.name) / "seagrip.toml"
+        config.write_text(f"[loop]\nstats_period_s = {seconds}\n{extra_toml}")
+        self.daemon = DaemonProcess(
+            "--config", str(config), "--rate", str(rate), "--log-level", "WARNING", *args,
+            gripper_id="bench", capture=False,
+        )  # fmt: skip
+        self._windows: queue.SimpleQueue = queue.SimpleQueue()
+
+    def __enter__(self) -> MeasuredDaemon:
+        from seagrip.clients import protocol
+        from seagrip.clients.protocol import Key
+
+        self.daemon.start()
+        self.session = self.daemon.session()
+        self.session.declare_subscriber(
+            protocol.key(self.daemon.gripper_id, Key.STATS),
+            lambda s: self._windows.put(protocol.decode(s.payload.to_bytes())),
+        )
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.session.close()
+        self.daemon.close()
+        self._tmp.cleanup()
+
+    def window(self) -> dict[str, Any]:
+        """The run's figures: period/lateness/exec summaries [us], ticks, overruns, missed
+        deadlines and their rate, from the first stats window that covers the whole run (the
+        counters less those of the window before, if this process subscribed late)."""
+        first = self._windows.get(timeout=self.seconds + 30.0)
+        base = None
+        if first["uptime_s"] >= 1.5 * self.seconds:
+            base, first = first, self._windows.get(timeout=self.seconds + 30.0)
+        ticks, overruns, missed = (first[k] - (base[k] if base else 0) for k in COUNTERS)
+        deadlines = ticks + missed
+        return {
+            "seconds": first["window_s"],
+            "ticks": ticks,
+            "period_us": first["period_us"],
+            "lateness_us": first["lateness_us"],
+            "exec_us": first["exec_us"],
+            "overruns": overruns,
+            "missed": missed,
+            "miss_rate": missed / deadlines if deadlines else 0.0,
+            "measured_rate_hz": first["measured_rate_hz"],
+        }
