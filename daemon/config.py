@@ -29,7 +29,8 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     [sim]                        # passed to SimDriver
     seed = 0
     noise = true
-    object = "big_cylinder"      # "" = empty scene; a name from PAPER_OBJECTS
+    object = "big_cylinder"      # "" = empty scene; a name from PAPER_OBJECTS, or a table
+                                 # { name, shape, diameter | size_x, size_y | sides, mass, yaw_deg }
     location = 0.12              # [m] from the palm
     friction = 1.2               # fingertip friction
     # control_period = 0.002     # physics time per tick [s]; default 1/rate_hz (real time)

@@ -369,17 +369,23 @@ above 2**52 the doubles are the integers), the same value as ``np.rint(x)`` for
 
 
 def make_sim_driver(
-    object: str | None = "big_cylinder",  # noqa: A002 - config key
+    object: str | dict | None = "big_cylinder",  # noqa: A002 - config key
     location: float | None = None,
     friction: float | None = None,
     control_period: float = 0.002,
     seed: int | None = None,
     noise: bool = False,
 ) -> SimDriver:
-    """The registry's ``sim`` factory: the scene by name (``"none"`` or ``""``: empty table),
-    object location [m] and pad friction, then the driver options of :class:`SimDriver`."""
+    """The registry's ``sim`` factory: the object by name (``"none"`` or ``""``: empty table) or
+    as a table like a scenario file's ``[[objects]]`` (``name``, ``shape``, sizes), its location
+    [m] and the pad friction, then the driver options of :class:`SimDriver`."""
     try:
-        scene = scene_from_options(object, location, friction)
+        if isinstance(object, dict):
+            from seagrip.sim.scenario import parse_object
+
+            scene = replace(scene_from_options(None, location, friction), obj=parse_object(object))
+        else:
+            scene = scene_from_options(object, location, friction)
     except ConfigError as exc:
         raise DriverConfigError(exc.field, exc.reason) from None
     return SimDriver(scene, control_period=control_period, seed=seed, noise=noise)

@@ -124,3 +124,16 @@ def test_snapshot_command_writes_a_png(tmp_path):
     )  # fmt: skip
     data = out.read_bytes()
     assert data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 1000
+
+
+def test_the_sim_section_takes_a_custom_shape_and_names_bad_fields():
+    from seagrip.drivers.errors import DriverConfigError
+    from seagrip.drivers.registry import make_driver
+
+    hexagon = {"name": "hexagon", "shape": "prism", "sides": 6, "diameter": 0.05}
+    driver = make_driver("sim", {"object": hexagon, "location": 0.11})
+    assert driver.scene.obj.shape == "prism" and driver.scene.obj.sides == 6
+    assert driver.scene.location == 0.11
+    with pytest.raises(DriverConfigError) as err:
+        make_driver("sim", {"object": {**hexagon, "sides": 2}})
+    assert err.value.field == "object.sides"
