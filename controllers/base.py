@@ -27,11 +27,15 @@ HEALTHY = DriverStatus(ok=True)
 
 
 class Reading(NamedTuple):
-    """One sample of the four SEAs, ordered ``[p1, d1, p2, d2]``: what a driver measures."""
+    """One sample of the four SEAs, ordered ``[p1, d1, p2, d2]``: what a driver measures.
+
+    ``motor`` and ``pulley`` are float arrays of shape (4,) (what ``Driver.read`` returns), or,
+    from ``Driver.read_floats``, possibly tuples of four Python floats (the sim driver's form:
+    the tick computes on floats)."""
 
     t: float  # [s] monotonic time the sample was taken
-    motor: np.ndarray  # [rad] servo output shaft angles, shape (4,)
-    pulley: np.ndarray  # [rad] pulley angles, shape (4,)
+    motor: np.ndarray | tuple[float, float, float, float]  # [rad] servo output shaft angles
+    pulley: np.ndarray | tuple[float, float, float, float]  # [rad] pulley angles
     status: DriverStatus
 
 

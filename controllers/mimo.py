@@ -22,6 +22,7 @@ whose command is held at a limit (position or slew) in the direction it would pu
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -212,11 +213,23 @@ class MimoController(HandController):
         per-call overhead dominates at this size, and this runs every tick of every trial)."""
         if self._last_cmd_l is None:
             self.reset(sense, sense.motor)
+        return np.array(self._step(sense.q.tolist(), sense.tau.tolist(), dt))
+
+    def step_floats(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+        """:meth:`step` on lists of floats, ``sensed`` as in :attr:`ProprioceptionFilter.lists`
+        ``(motor, pulley, q, qd, tau)``; returns the motor commands [rad] as a new list.
+        :meth:`reset` first."""
+        if self._last_cmd_l is None:
+            raise ConfigError("sense", "MimoController.step_floats before reset()")
+        return list(self._step(sensed[2], sensed[4], dt))
+
+    def _step(self, q: list[float], tau: list[float], dt: float) -> list[float]:
+        """One tick on the joint angles ``q`` [rad] and torques ``tau`` [N*m]."""
         self._elapsed += dt
         ramp = self.gains.ramp_time
         frac = 1.0 if ramp <= 0 else min(self._elapsed / ramp, 1.0)
-        q0, q1, q2, q3 = sense.q.tolist()
-        t0, t1, t2, t3 = sense.tau.tolist()
+        q0, q1, q2, q3 = q
+        t0, t1, t2, t3 = tau
         d0, d1, d2, d3 = self._q_des_l
         s0, s1, s2, s3 = self._tau_start_l  # tau_ref = tau_start + frac * (tau_des - tau_start)
         r0, r1, r2, r3 = self._tau_span_l
@@ -232,7 +245,9 @@ class MimoController(HandController):
                 s3 + frac * r3 - t3,
             ]
         )
-        terms = (self._stacked @ e).tolist()  # [Kp e ; Ki e]
+        # [Kp e ; Ki e]; ndarray.dot reaches the same BLAS gemv as ``@`` (the same values, as
+        # tests/test_tick_arithmetic.py checks) at half the call overhead
+        terms = self._stacked.dot(e).tolist()
         last = self._last_cmd_l
         integral = self._integral_l
         ff = self._ff_l
@@ -260,7 +275,7 @@ class MimoController(HandController):
                 c = low
             cmd[i] = high if high < c else c
         self._last_cmd_l = cmd
-        return np.array(cmd)
+        return cmd
 
 
 def _four(field: str, values: np.ndarray) -> np.ndarray:

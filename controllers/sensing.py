@@ -58,12 +58,17 @@ class ProprioceptionFilter:
         return self.proprioception()
 
     def update_lists(
-        self, t: float, motor: np.ndarray, pulley: np.ndarray, m: list[float], p: list[float]
+        self,
+        t: float,
+        motor: np.ndarray | tuple[float, ...],
+        pulley: np.ndarray | tuple[float, ...],
+        m: list[float],
+        p: list[float],
     ) -> tuple[list[float], ...]:
         """:meth:`update` for a caller that holds the angles both as float arrays of shape (4,)
-        ``motor``, ``pulley`` and as lists of the same values ``m``, ``p`` [rad] (no checks, no
-        conversions): builds no arrays, returns (and sets) :attr:`lists` (``m`` and ``p`` become
-        part of it)."""
+        (or tuples of four floats) ``motor``, ``pulley`` and as lists of the same values ``m``,
+        ``p`` [rad] (no checks, no conversions): builds no arrays, returns (and sets)
+        :attr:`lists` (``m`` and ``p`` become part of it)."""
         # unrolled over the four actuators: a comprehension costs more than its arithmetic here
         m0, m1, m2, m3 = m
         p0, p1, p2, p3 = p
@@ -99,6 +104,8 @@ class ProprioceptionFilter:
             if self._sample is None:
                 raise ConfigError("proprioception", "no sample yet: update() first")
             t, motor, pulley, q, qd, tau = self._sample
+            if type(motor) is not np.ndarray:  # a reading's tuples (arrays pass through)
+                motor, pulley = np.array(motor), np.array(pulley)
             self._proprioception = Proprioception(
                 t, motor, pulley, np.array(q), np.array(qd), np.array(tau)
             )

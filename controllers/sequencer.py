@@ -31,6 +31,7 @@ for the last three), announced by a ``grasp_done`` event.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -194,10 +195,13 @@ class GraspSequencer(HandController):
         self.touch_tau: np.ndarray | None = None  # [N*m] joint torques at touch
         self._events: list[Event] = []
         self._modes = SeaModes(self.model, self.config.sea)
-        self._controller: HandController | None = None
+        self._controller: JointTorqueController | MimoController | None = None
         self._open_cmd = open_pose_motor(params, self.config.open_slack)
-        self._last_cmd: np.ndarray | None = None
+        self._last_cmd: list[float] | None = None  # [rad]
+        # the tick's sensing as Proprioception: given, or built only when asked for (a
+        # controller starting) by the callable that step_floats got
         self._sense: Proprioception | None = None
+        self._sense_of: Callable[[], Proprioception] | None = None
         self._t = 0.0  # [s] time since reset
         self._phase_t = 0.0  # [s] time in the current phase
         self._stage = "grasp"
@@ -226,7 +230,7 @@ class GraspSequencer(HandController):
         transition, underactuated) and the motor-position moves of release, idle and stop; the
         hand-level controller's name (``mimo``) where it commands the motors directly."""
         ctrl = self._controller
-        if self.phase is Phase.APPROACH:
+        if self.phase is _APPROACH:
             return self._modes.mode_values  # type: ignore[return-value]
         if isinstance(ctrl, JointTorqueController):  # squeeze, hold, transition
             return ctrl.modes.mode_values  # type: ignore[return-value]
@@ -285,6 +289,11 @@ class GraspSequencer(HandController):
         self._finish(Outcome.ABORTED, str(reason))
         self._set_phase(Phase.STOPPED, reason=str(reason))
 
+    @property
+    def has_events(self) -> bool:
+        """:meth:`drain_events` would return some."""
+        return bool(self._events)
+
     def drain_events(self) -> list[Event]:
         events, self._events = self._events, []
         return events
@@ -294,7 +303,7 @@ class GraspSequencer(HandController):
         """Start the grasp from ``sense`` and the last command sent (normally the open pose)."""
         if self.phase is not Phase.IDLE:
             raise InvalidPhase("reset", self.phase, (Phase.IDLE,))
-        self._last_cmd = np.asarray(motor_cmd, dtype=float).copy()
+        self._last_cmd = np.asarray(motor_cmd, dtype=float).tolist()
         self._sense = sense
         self._t = 0.0
         self.outcome = None
@@ -307,13 +316,44 @@ class GraspSequencer(HandController):
     def step(self, sense: Proprioception, dt: float) -> np.ndarray:
         if self._last_cmd is None:
             self.reset(sense, sense.motor)
+        self._sense = sense
+        sensed = (
+            sense.motor.tolist(),
+            sense.pulley.tolist(),
+            sense.q.tolist(),
+            sense.qd.tolist(),
+            sense.tau.tolist(),
+        )
+        return np.array(self._step(sensed, dt))
+
+    def step_floats(
+        self,
+        sensed: Sequence[list[float]],
+        dt: float,
+        proprioception: Callable[[], Proprioception],
+    ) -> list[float]:
+        """:meth:`step` on lists of floats: ``sensed`` is ``(motor, pulley, q, qd, tau)`` as in
+        :attr:`ProprioceptionFilter.lists` (read, not kept); ``proprioception()`` returns the
+        same sample as a :class:`Proprioception`, called only when one is needed (a controller
+        starting: the tick itself builds no arrays). Returns the motor commands [rad]."""
+        self._sense, self._sense_of = None, proprioception
+        if self._last_cmd is None:
+            self.reset(proprioception(), sensed[0])
+        return list(self._step(sensed, dt))
+
+    def _step(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         self._t += dt
         self._phase_t += dt
         self._tick += 1
-        self._sense = sense
-        cmd = self._handler(self, sense, dt)
+        cmd = self._handler(self, sensed, dt)
         self._last_cmd = cmd
         return cmd
+
+    def _current_sense(self) -> Proprioception:
+        """The last tick's sensing as :class:`Proprioception`."""
+        if self._sense is None:
+            self._sense = self._sense_of()
+        return self._sense
 
     # --- approach and touch -------------------------------------------------------------------
     def _begin_approach(self, sense: Proprioception) -> None:
@@ -331,20 +371,21 @@ class GraspSequencer(HandController):
         self._still = _StillWindow(self.config.touch_dwell)
         self._set_phase(Phase.APPROACH)
 
-    def _position(self, sense: Proprioception) -> list[float]:
+    def _position(self, sensed: Sequence[list[float]]) -> list[float]:
         """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys
         [rad], as a new list."""
         if self.uses_joint_angles:
-            return sense.q.tolist()
-        pulley = sense.pulley.tolist()
+            return list(sensed[2])
+        pulley = sensed[1]
         return [pulley[i] for i in PROXIMAL]
 
-    def _empty_hand(self, sense: Proprioception) -> bool:
+    def _empty_hand(self, q: list[float]) -> bool:
         """Fingers closed onto each other with nothing between them (proprioception only).
 
         Not judged once an enveloping grasp wraps its distal joints: there the fingertips may
         meet around the object."""
-        if not self._every(10) or not self.uses_joint_angles or self.config.finger_gap_min == 0:
+        # judged every 10th tick (self._every(10), inlined)
+        if self._tick % 10 or not self.uses_joint_angles or self.config.finger_gap_min == 0:
             return False
         enveloping = self.request.type is GraspType.ENVELOP
         if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
@@ -352,39 +393,36 @@ class GraspSequencer(HandController):
         if self._stage == "transition" or self.phase is Phase.TRANSITION:
             return False
         # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
-        return fingers_closed(self.params, sense.q.tolist(), self.config.finger_gap_min)
+        return fingers_closed(self.params, q, self.config.finger_gap_min)
 
-    def _approach(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def _approach(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         cfg = self.config
-        cmd = self._modes.step(sense, dt)
+        motor, pulley, q, _, tau = sensed
+        cmd = self._modes.step_floats(motor, pulley, tau, dt)
         if self._phase_t > cfg.approach_timeout:
             self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
-        if self._empty_hand(sense):
+        if self._empty_hand(q):
             self._fail(Outcome.FAILED, "fingers closed on each other: nothing held between them")
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
-            self._cap_wrap(sense)
-        still = self._still.update(self._position(sense), self._touch_bands, dt)
+            self._cap_wrap(q)
+        still = self._still.update(self._position(sensed), self._touch_bands, dt)
         if self._phase_t < cfg.min_approach_time or not still:
             return cmd
         pulling = cfg.touch_torque_fraction * cfg.approach_torque
-        if sense.tau[0] < pulling or sense.tau[2] < pulling:
+        if tau[0] < pulling or tau[2] < pulling:
             return cmd  # tendons still slack: the fingers have not started closing
         wrap_pull = cfg.touch_torque_fraction * cfg.envelop_distal_torque
-        if (
-            self._wrapping
-            and not self._wrap_capped
-            and (sense.tau[1] < wrap_pull or sense.tau[3] < wrap_pull)
-        ):
+        if self._wrapping and not self._wrap_capped and (tau[1] < wrap_pull or tau[3] < wrap_pull):
             return cmd
         if self.uses_joint_angles:
             if not self._wrapping and any(
-                abs(sense.q[i] - self.request.distal_angle) > cfg.distal_tolerance for i in DISTAL
+                abs(q[i] - self.request.distal_angle) > cfg.distal_tolerance for i in DISTAL
             ):
                 return cmd
             upper = self.params.proximal.upper - cfg.limit_margin
-            if sense.q[0] >= upper or sense.q[2] >= upper:
+            if q[0] >= upper or q[2] >= upper:
                 self._fail(Outcome.FAILED, "a finger closed to its joint limit: nothing to grasp")
                 return cmd
             if self.request.type is GraspType.ENVELOP and not self._wrapping:
@@ -395,27 +433,27 @@ class GraspSequencer(HandController):
                 self._wrapping = True
                 self._still = _StillWindow(cfg.touch_dwell)
                 return cmd
-        self._touch(sense)
+        self._touch(q, tau)
         self._last_cmd = cmd
         self._start_controller(self._make_squeeze_controller())
         self._set_phase(Phase.SQUEEZE, controller=self.request.controller)
         return cmd
 
-    def _cap_wrap(self, sense: Proprioception) -> None:
+    def _cap_wrap(self, q: list[float]) -> None:
         """Wrapping distal links that meet each other (not the object) back off and hold: the
         proximal links carry the grasp and the distal links only close the cage."""
-        if not fingers_closed(self.params, sense.q.tolist(), self.config.finger_gap_min):
+        if not fingers_closed(self.params, q, self.config.finger_gap_min):
             return
         for i in DISTAL:
-            target = max(sense.q[i] - self.config.envelop_backoff, self.params.distal.lower)
+            target = max(q[i] - self.config.envelop_backoff, self.params.distal.lower)
             pulley = float(self.model.pulley_angle(np.full(4, target))[i])
             self._modes.set(i, SeaMode.PULLEY_POSITION, pulley)
         self._wrap_capped = True
         self._still = _StillWindow(self.config.touch_dwell)
 
-    def _touch(self, sense: Proprioception) -> None:
-        self.touch_q = np.asarray(sense.q, dtype=float).copy()
-        self.touch_tau = np.asarray(sense.tau, dtype=float).copy()
+    def _touch(self, q: list[float], tau: list[float]) -> None:
+        self.touch_q = np.array(q)
+        self.touch_tau = np.array(tau)
         self._events.append(
             Event(
                 EventKind.TOUCH,
@@ -450,19 +488,19 @@ class GraspSequencer(HandController):
             self.model, self._squeeze_torque(), req.ratio, cfg.torque_ramp_time, cfg.sea
         )
 
-    def _start_controller(self, ctrl: HandController) -> None:
-        ctrl.reset(self._sense, self._last_cmd)
+    def _start_controller(self, ctrl: JointTorqueController | MimoController) -> None:
+        ctrl.reset(self._current_sense(), self._last_cmd)
         self._controller = ctrl
         self._still = _StillWindow(self.config.settle_dwell)
 
-    def _squeeze(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def _squeeze(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         cfg = self.config
-        cmd = self._controller.step(sense, dt)
-        squeezing = self.phase is Phase.SQUEEZE
-        if self._empty_hand(sense):
+        cmd = self._controller.step_floats(sensed, dt)
+        squeezing = self.phase is _SQUEEZE
+        if self._empty_hand(sensed[2]):
             self._fail(Outcome.FAILED, "object lost: fingers closed on each other")
             return cmd
-        if self._settled(sense, dt):
+        if self._settled(sensed, dt):
             self._finish(Outcome.HOLDING, None)
             self._set_phase(Phase.HOLD)
             return cmd
@@ -477,12 +515,12 @@ class GraspSequencer(HandController):
                 self._set_phase(Phase.HOLD)
         return cmd
 
-    def _settled(self, sense: Proprioception, dt: float) -> bool:
-        values = self._position(sense)
+    def _settled(self, sensed: Sequence[list[float]], dt: float) -> bool:
+        values = self._position(sensed)
+        tau = sensed[4]
         if self.uses_joint_angles:
-            values += sense.tau.tolist()
+            values += tau
         else:
-            tau = sense.tau.tolist()
             values += [tau[i] for i in PROXIMAL]
         still = self._still.update(values, self._settle_bands, dt)
         ramp = self.config.torque_ramp_time
@@ -490,9 +528,9 @@ class GraspSequencer(HandController):
             ramp = self.config.mimo.ramp_time
         return still and self._phase_t >= ramp
 
-    def _hold(self, sense: Proprioception, dt: float) -> np.ndarray:
-        cmd = self._controller.step(sense, dt)
-        if self._empty_hand(sense):
+    def _hold(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+        cmd = self._controller.step_floats(sensed, dt)
+        if self._empty_hand(sensed[2]):
             self._stage = "hold"
             self._fail(Outcome.FAILED, "object lost during hold: fingers closed on each other")
         return cmd
@@ -503,11 +541,19 @@ class GraspSequencer(HandController):
         self._release_at_open = 0.0
         self._set_phase(Phase.RELEASE)
 
-    def _release(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def _release(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         """Motor position control to the open pose at the servo's speed limit."""
         max_step = self.config.sea.max_command_rate * dt
-        cmd = self._last_cmd + np.clip(self._open_cmd - self._last_cmd, -max_step, max_step)
-        if np.max(np.abs(cmd - self._open_cmd)) < 1e-9:
+        low = -max_step
+        cmd = []
+        at_open = True  # every |cmd - open| < 1e-9 (False for NaN, as np.max's would be)
+        for last, target in zip(self._last_cmd, self._open_cmd.tolist(), strict=True):
+            move = target - last  # clipped into [-max_step, max_step] (NaN stays NaN)
+            move = low if move < low else (max_step if move > max_step else move)
+            c = last + move
+            cmd.append(c)
+            at_open = at_open and abs(c - target) < 1e-9
+        if at_open:
             self._release_at_open += dt
         if self._release_at_open >= self.config.release_dwell:
             self._set_phase(Phase.IDLE)
@@ -515,9 +561,9 @@ class GraspSequencer(HandController):
             self._set_phase(Phase.IDLE, reason="release timed out")
         return cmd
 
-    def _hold_last(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def _hold_last(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         """Idle and stopped: keep the last motor command."""
-        return self._last_cmd.copy()
+        return list(self._last_cmd)
 
     # --- helpers ------------------------------------------------------------------------------
     def _fail(self, outcome: str, reason: str) -> None:
@@ -547,6 +593,9 @@ class GraspSequencer(HandController):
         return self._tick % n == 0
 
 
+# what the tick compares with, as module constants (an Enum member's lookup on its class costs
+# several times the comparison)
+_APPROACH, _SQUEEZE = Phase.APPROACH, Phase.SQUEEZE
 _MIMO_MODES = (Controller.MIMO.value,) * 4
 _MOTOR_MODES = (SeaMode.MOTOR_POSITION.value,) * 4
 

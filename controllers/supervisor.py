@@ -137,7 +137,11 @@ class DriverPort(Protocol):
 
     def read(self) -> Reading: ...
 
+    def read_floats(self) -> Reading: ...
+
     def write(self, motor_cmd: np.ndarray) -> None: ...
+
+    def write_floats(self, motor_cmd: list[float]) -> None: ...
 
     def clear_faults(self) -> None: ...
 
@@ -305,7 +309,7 @@ class Supervisor:
         self._previous_cmd = self._last_cmd
         self._last_cmd, self._last_cmd_l = command, cmd
         state = self._state(now, motor, pulley, q, qd, tau)
-        return TickOutput._make((command, state, self.drain_events() if self._events else ()))
+        return _new_tuple(TickOutput, (command, state, self.drain_events() if self._events else ()))
 
     def command_failed(self, message: str, now: float) -> TickOutput:
         """The driver could not write this tick's command: fault, and keep the previous command
@@ -319,7 +323,9 @@ class Supervisor:
         if isinstance(reading, ReadFailure) or not reading.status.ok:
             return False
         motor, pulley = reading.motor, reading.pulley
-        if (  # the drivers' float arrays of shape (4,): no conversion needed
+        if type(motor) is tuple and type(pulley) is tuple and len(motor) == len(pulley) == 4:
+            m, p = list(motor), list(pulley)  # a driver's tuples of floats (the sim's read_floats)
+        elif (  # the drivers' float arrays of shape (4,): no conversion needed
             type(motor) is np.ndarray
             and type(pulley) is np.ndarray
             and motor.dtype is _FLOAT
@@ -368,11 +374,12 @@ class Supervisor:
     def _controller_step(self, now: float) -> list[float]:
         """The active controller's motor commands [rad] (a list)."""
         if self.sequencer is not None:
-            sense = self.sense
-            cmd = self.sequencer.step(sense, self.period).tolist()
-            self._after_sequencer_step(sense, now)
+            # the sequencer computes on the lists; it asks for the Proprioception (arrays) only
+            # when a controller starts
+            cmd = self.sequencer.step_floats(self._sensed, self.period, self.filter.proprioception)
+            self._after_sequencer_step(now)
             return cmd
-        if self.controller is Controller.OPEN:
+        if self.controller is _OPEN:
             self._ramp_open(now)
         motor, pulley, _, _, tau = self._sensed
         return self.modes.step_floats(motor, pulley, tau, self.period)
@@ -407,19 +414,21 @@ class Supervisor:
             self._open_reached = True
             self._emit(now, EventKind.STALLED, self._pose_request, {"joints": off})
 
-    def _after_sequencer_step(self, sense: Proprioception, now: float) -> None:
-        self._pass_sequencer_events(now)
-        self._set_phase(self.sequencer.phase, now)
+    def _after_sequencer_step(self, now: float) -> None:
+        if self.sequencer.has_events:
+            self._pass_sequencer_events(now)
+        if self.sequencer.phase is not self.phase:
+            self._set_phase(self.sequencer.phase, now)
         grasped = self.phase in GRASPED_PHASES
         if self._grasped and not grasped and not self._release_requested:
             reason = self.sequencer.reason or "the fingers closed: nothing between them"
             self._emit(now, EventKind.OBJECT_LOST, self.grasp_request, {"reason": reason})
         self._grasped = grasped
-        if self.phase is Phase.IDLE:
+        if self.phase is _IDLE:
             rid = self.grasp_request
             self.sequencer = None
             self.grasp_request = None
-            self._enter_open(sense, request=rid)
+            self._enter_open(self.sense, request=rid)
 
     def _pass_sequencer_events(self, now: float) -> None:
         """Emit the sequencer's events under the grasp's request id.
@@ -724,8 +733,8 @@ class Supervisor:
         """What drives each actuator: a SEA mode, or the hand-level controller's name."""
         if self.sequencer is not None:
             return list(self.sequencer.sea_modes)
-        if self.controller is Controller.HOLD:
-            return [SeaMode.MOTOR_POSITION.value] * 4
+        if self.controller is _HOLD:
+            return [_MOTOR_POSITION] * 4
         return list(self.modes.mode_values)
 
     def snapshot(self, now: float) -> GripperState:
@@ -747,12 +756,15 @@ class Supervisor:
         lease = self.lease_until
         if lease is not None:
             lease = lease - now if lease > now else 0.0  # [s] left
-        # _make: the fields as one tuple (cheaper than the keyword-capable constructor)
-        return GripperState._make(
+        phase = self.phase
+        # tuple.__new__: the fields as one tuple, in order (what GripperState._make does, without
+        # its Python-level call and length check: this runs every tick)
+        return _new_tuple(
+            GripperState,
             (
                 self.seq,
                 now,
-                str(self.phase),  # the value: Phase and Controller are StrEnums
+                str(phase),  # the value: Phase and Controller are StrEnums
                 str(self.controller),
                 self.sea_modes(),
                 q,
@@ -765,8 +777,8 @@ class Supervisor:
                 lease,
                 self.grasp_request,
                 None if self.fault is None else dict(self.fault),
-                self.phase in GRASPED_PHASES,
-            )
+                phase in GRASPED_PHASES,
+            ),
         )
 
     def resting_command(self) -> np.ndarray | None:
@@ -779,6 +791,11 @@ class Supervisor:
 
 _FLOAT = np.dtype(float)
 _FOUR = (4,)
+_new_tuple = tuple.__new__
+# what the tick compares with, as module constants (an Enum member's lookup on its class costs
+# several times the comparison)
+_OPEN, _HOLD, _IDLE = Controller.OPEN, Controller.HOLD, Phase.IDLE
+_MOTOR_POSITION = SeaMode.MOTOR_POSITION.value
 
 
 def _healthy(reading: Reading) -> bool:
@@ -791,18 +808,19 @@ def _healthy(reading: Reading) -> bool:
 
 # --- the shells' shared half-tick ---------------------------------------------------------------
 def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutput:
-    """``driver.read()`` -> :meth:`Supervisor.step` -> ``driver.write()``, with driver errors
-    handed to the supervisor as faults (the daemon loop and the experiment runner both tick
-    through this)."""
+    """``driver.read_floats()`` -> :meth:`Supervisor.step` -> ``driver.write_floats()`` (the
+    float forms of ``read`` and ``write``, see :class:`~seagrip.drivers.base.Driver`), with
+    driver errors handed to the supervisor as faults (the daemon loop and the experiment runner
+    both tick through this)."""
     try:
-        reading: Reading | ReadFailure = driver.read()
+        reading: Reading | ReadFailure = driver.read_floats()
     except DriverTimeout as exc:
         reading = ReadFailure(f"read timed out: {exc}", transient=True)
     except DriverError as exc:
         reading = ReadFailure(f"read: {exc}", transient=False)
     out = supervisor.step(reading, now)
     try:
-        driver.write(out.command)
+        driver.write_floats(supervisor._last_cmd_l)  # out.command as the list it was made from
     except DriverError as exc:
         failed = supervisor.command_failed(f"write: {exc}", now)
         return TickOutput(failed.command, failed.state, out.events + failed.events)

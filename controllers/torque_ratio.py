@@ -100,13 +100,25 @@ class JointTorqueController(HandController):
     def step(self, sense: Proprioception, dt: float) -> np.ndarray:
         if not self._started:
             self.reset(sense, sense.motor)
+        self._ramp(dt)
+        return self.modes.step(sense, dt)
+
+    def step_floats(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+        """:meth:`step` on lists of floats, ``sensed`` as in :attr:`ProprioceptionFilter.lists`
+        ``(motor, pulley, q, qd, tau)``; returns the motor commands [rad] as a new list.
+        :meth:`reset` first."""
+        if not self._started:
+            raise ConfigError("sense", f"{type(self).__name__}.step_floats before reset()")
+        self._ramp(dt)
+        return self.modes.step_floats(sensed[0], sensed[1], sensed[4], dt)
+
+    def _ramp(self, dt: float) -> None:
         ramping = self._elapsed < self.ramp_time
         self._elapsed += dt
         if ramping:  # after the ramp the setpoints stay put
             for i, sp in enumerate(self._setpoints()):
                 if self._active[i]:
                     self.modes.set(i, SeaMode.TORQUE, sp)
-        return self.modes.step(sense, dt)
 
 
 class TorqueRatioController(JointTorqueController):

@@ -108,6 +108,19 @@ class Driver(ABC):
             )
         self._write(cmd)
 
+    # the tick's I/O (:func:`~seagrip.controllers.supervisor.run_tick`): four floats each way, so
+    # a backend that has them as floats (the sim) need not build arrays only to have them undone
+    def read_floats(self) -> Reading:
+        """:meth:`read` for a caller that computes on floats: the reading's ``motor`` and
+        ``pulley`` may be tuples of four floats instead of arrays (see :class:`Reading`). The
+        default is :meth:`read`."""
+        return self.read()
+
+    def write_floats(self, motor_cmd: list[float]) -> None:
+        """:meth:`write` of four motor commands [rad] given as a list of floats (the same
+        checks). The default is :meth:`write`."""
+        self.write(motor_cmd)
+
     def clear_faults(self) -> None:
         """Clear faults latched in the devices (e.g. reboot a servo in hardware error)."""
         self._require_open()

@@ -208,24 +208,32 @@ class SimDriver(Driver):
 
     # --- I/O ----------------------------------------------------------------------------------
     def read(self) -> Reading:
-        """:meth:`Driver.read` (the open check inlined: this runs every tick)."""
+        """:meth:`Driver.read`: the angles as float arrays (from :meth:`read_floats`)."""
+        t, motor, pulley, status = self.read_floats()
+        return Reading._make((t, np.array(motor), np.array(pulley), status))
+
+    def read_floats(self) -> Reading:
+        """:meth:`Driver.read_floats`: the angles as tuples of four floats, as measured (the
+        open check inlined: this runs every tick)."""
         return self._read() if self._is_open else super().read()
 
     def write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
         """:meth:`Driver.write`: four motor position commands [rad], rejected (not clipped)
-        outside the actuator limits. The checks run on plain floats; anything but four
-        in-range numbers takes the base class's path, which raises its :class:`DriverError`."""
-        if (
-            self._is_open
-            and type(motor_cmd) is np.ndarray
-            and motor_cmd.dtype is _FLOAT
-            and motor_cmd.shape == (4,)
-        ):
-            cmd = motor_cmd.tolist()
-            c0, c1, c2, c3 = cmd
+        outside the actuator limits. A float array of shape (4,) takes :meth:`write_floats`;
+        anything else the base class's path, which raises its :class:`DriverError`."""
+        if type(motor_cmd) is np.ndarray and motor_cmd.dtype is _FLOAT and motor_cmd.shape == (4,):
+            self.write_floats(motor_cmd.tolist())
+        else:
+            super().write(motor_cmd)
+
+    def write_floats(self, motor_cmd: list[float]) -> None:
+        """:meth:`Driver.write_floats`: the checks on plain floats; anything but four in-range
+        floats takes the base class's path, which raises its :class:`DriverError`."""
+        if self._is_open and len(motor_cmd) == 4:
+            c0, c1, c2, c3 = motor_cmd
             lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3 = self._range
             if lo0 <= c0 <= hi0 and lo1 <= c1 <= hi1 and lo2 <= c2 <= hi2 and lo3 <= c3 <= hi3:
-                self._write(cmd)  # (every comparison is False for NaN)
+                self._write(motor_cmd)  # (every comparison is False for NaN)
                 return
         super().write(motor_cmd)
 
@@ -298,7 +306,7 @@ class SimDriver(Driver):
         self._model = self._data = self._evaluator = None
 
     def _read(self) -> Reading:
-        """Quantised (and optionally noisy) motor and pulley angles.
+        """Quantised (and optionally noisy) motor and pulley angles, as tuples of floats.
 
         Unrolled over the four SEAs on plain floats (a comprehension or a numpy call costs more
         than its arithmetic here)."""
@@ -320,19 +328,20 @@ class SimDriver(Driver):
             p0, p1, p2, p3 = p0 + sp * n[4], p1 + sp * n[5], p2 + sp * n[6], p3 + sp * n[7]
         # whole counts, half to even as np.rint (see _ROUND; NaN and inf stay what they are)
         mk, mq, pk, pq = self._quanta
-        motor = [
+        motor = (
             (m0 * mk + _ROUND - _ROUND) * mq,
             (m1 * mk + _ROUND - _ROUND) * mq,
             (m2 * mk + _ROUND - _ROUND) * mq,
             (m3 * mk + _ROUND - _ROUND) * mq,
-        ]
-        pulley = [
+        )
+        pulley = (
             (p0 * pk + _ROUND - _ROUND) * pq,
             (p1 * pk + _ROUND - _ROUND) * pq,
             (p2 * pk + _ROUND - _ROUND) * pq,
             (p3 * pk + _ROUND - _ROUND) * pq,
-        ]
-        return Reading._make((self._data.time, np.array(motor), np.array(pulley), HEALTHY))
+        )
+        # tuple.__new__: Reading._make without its Python-level call and length check
+        return _new_tuple(Reading, (self._data.time, motor, pulley, HEALTHY))
 
     def _write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
         """Rate-limit the servo command to its speed, then advance one control period."""
@@ -360,6 +369,7 @@ class SimDriver(Driver):
 
 
 _FLOAT = np.dtype(float)
+_new_tuple = tuple.__new__
 
 
 _ROUND = 1.5 * 2.0**52

@@ -4,6 +4,8 @@ The tick's controllers, filter, limits and the sim driver's sensor model compute
 floats (four scalars: numpy's per-call overhead dominated). Each reference below is the plain
 numpy formulation of the same law; on random inputs the results must be equal (the same IEEE
 operations in the same order: no tolerance), and bad arguments raise the project's ConfigError.
+The float entry points (``step_floats``, ``read_floats``, ``write_floats``, readings of tuples)
+must give what the array ones give, and the touch test what its straightforward form gives.
 """
 
 from __future__ import annotations
@@ -233,6 +235,43 @@ def test_mimo_matches_reference():
         np.testing.assert_array_equal(ctrl.integral, ref.integral)
 
 
+def test_mimo_float_step_matches_reference():
+    rng = np.random.default_rng(14)
+    q_des, tau_des = rng.uniform(0.0, 0.8, 4), np.full(4, 0.9)
+    ctrl, ref = MimoController(MODEL, q_des, tau_des), MimoReference(q_des, tau_des)
+    sense = _sense(rng)
+    with pytest.raises(ConfigError):
+        ctrl.step_floats((sense.motor.tolist(),) * 5, DT)  # before reset
+    ctrl.reset(sense, sense.motor)
+    ref.reset(sense, sense.motor)
+    for k in range(2000):
+        sense = _sense(rng, k * DT)
+        lists = tuple(x.tolist() for x in sense[1:])
+        assert ctrl.step_floats(lists, DT) == ref.step(sense, DT).tolist()
+
+
+def test_mimo_product_dot_is_matmul():
+    """MimoController takes ``[Kp; Ki] e`` with ``ndarray.dot`` (less overhead than ``@``):
+    the same BLAS routine, the same values."""
+    rng = np.random.default_rng(17)
+    stacked = MimoController(MODEL, np.zeros(4), np.full(4, 0.9))._stacked
+    for _ in range(20000):
+        e = rng.normal(0.0, float(rng.choice([1e-3, 0.1, 1.0, 10.0])), 8)
+        assert stacked.dot(e).tolist() == (stacked @ e).tolist()
+
+
+def test_joint_torque_float_step_is_the_array_step():
+    rng = np.random.default_rng(15)
+    sense = _sense(rng)
+    arrays, floats = (TorqueRatioController(MODEL, 0.4, 0.3, ramp_time=0.2) for _ in range(2))
+    arrays.reset(sense, sense.motor)
+    floats.reset(sense, sense.motor)
+    for k in range(300):
+        sense = _sense(rng, k * DT)
+        lists = tuple(x.tolist() for x in sense[1:])
+        assert floats.step_floats(lists, DT) == arrays.step(sense, DT).tolist()
+
+
 def test_joint_torque_setpoints_ramp_like_the_reference():
     ctrl = TorqueRatioController(MODEL, 0.4, 0.3, ramp_time=0.2)
     rng = np.random.default_rng(5)
@@ -275,6 +314,110 @@ def test_sim_driver_reading_is_the_numpy_sensor_model():
                 reading = drv.read()
                 np.testing.assert_array_equal(reading.motor, np.rint(motor * (1.0 / mq)) * mq)
                 np.testing.assert_array_equal(reading.pulley, np.rint(pulley * (1.0 / pq)) * pq)
+
+
+def test_sim_driver_float_io_is_the_array_io():
+    from seagrip.drivers.errors import DriverError
+    from seagrip.drivers.sim import SimDriver
+
+    with SimDriver(seed=3, noise=True) as arrays, SimDriver(seed=3, noise=True) as floats:
+        for k in range(200):
+            a, f = arrays.read(), floats.read_floats()
+            assert type(f.motor) is tuple and type(f.pulley) is tuple
+            assert (a.t, a.motor.tolist(), a.pulley.tolist(), a.status) == (
+                f.t,
+                list(f.motor),
+                list(f.pulley),
+                f.status,
+            )
+            cmd = arrays.open_pose_motor() + 0.4 * min(k / 80, 1.0)
+            arrays.write(cmd)
+            floats.write_floats(cmd.tolist())
+        assert arrays.mj_data.qpos.tolist() == floats.mj_data.qpos.tolist()
+        for bad in ([math.nan, 0.0, 0.0, 0.0], [10.0, 0.0, 0.0, 0.0], [0.0] * 3):
+            with pytest.raises(DriverError):
+                floats.write_floats(bad)
+
+
+def test_supervisor_takes_readings_of_tuples_and_of_arrays_alike():
+    """A MIMO grasp through the supervisor, one fed the sim's tuples and one the same values as
+    arrays; beside them a sequencer stepped with Proprioception arrays (``step``) where the
+    supervisor's runs on lists (``step_floats``): the same commands, states and events."""
+    from seagrip.controllers.sequencer import GraspSequencer
+    from seagrip.controllers.supervisor import Supervisor
+    from seagrip.controllers.vocabulary import Controller, GraspRequest, GraspType
+    from seagrip.drivers.sim import SimDriver
+
+    request = GraspRequest(GraspType.FINGERTIP, Controller.MIMO)
+    with SimDriver(seed=4, noise=True, control_period=DT) as drv:
+        low, high = drv.motor_limits
+        sups = [
+            Supervisor(drv.params, low, high, DT, open_pose=drv.open_pose_motor()) for _ in range(2)
+        ]
+        start = drv.read()
+        for sup in sups:
+            sup.start(start, 0.0)
+            assert sup.apply(request, 0.0).ok
+        twin = GraspSequencer(drv.params, request, sups[0].grasp_config)
+        twin.reset(sups[0].sense, sups[0].last_cmd)
+        for k in range(1, 1500):
+            reading = drv.read_floats()
+            arrays = reading._replace(
+                motor=np.array(reading.motor), pulley=np.array(reading.pulley)
+            )
+            a, b = sups[0].step(reading, k * DT), sups[1].step(arrays, k * DT)
+            assert a.command.tolist() == b.command.tolist()
+            assert a.state == b.state and a.events == b.events
+            if sups[0].sequencer is not None:
+                assert twin.step(sups[0].sense, DT).tolist() == sups[0].sequencer._last_cmd
+            drv.write_floats(a.command.tolist())
+        assert sups[0].phase == "hold"
+
+
+def _segment_distance_reference(s1, s2) -> float:
+    """The touch test's segment distance as first written (min/max, a closure per call)."""
+    (p1, p2), (p3, p4) = s1, s2
+
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+    if orient(p3, p4, p1) * orient(p3, p4, p2) < 0 and orient(p1, p2, p3) * orient(p1, p2, p4) < 0:
+        return 0.0
+
+    def point(p, a, b):
+        ax, ay = b[0] - a[0], b[1] - a[1]
+        px, py = p[0] - a[0], p[1] - a[1]
+        length2 = ax * ax + ay * ay
+        s = 0.0 if length2 == 0 else min(max((px * ax + py * ay) / length2, 0.0), 1.0)
+        return math.hypot(px - s * ax, py - s * ay)
+
+    return min(point(p1, p3, p4), point(p2, p3, p4), point(p3, p1, p2), point(p4, p1, p2))
+
+
+def test_touch_test_matches_reference():
+    from seagrip.controllers import touch_geometry as tg
+
+    rng = np.random.default_rng(16)
+    for k in range(20000):
+        q = rng.uniform(-0.5, 2.0, 4).tolist()
+        gap = float(rng.choice([0.0, 0.002, 0.01]))
+        f1, f2 = tg.finger_segments(DEFAULT_PARAMS, q)
+        limit = gap + DEFAULT_PARAMS.geometry.link_width
+        pairs = ((f1[1], f2[1]), (f1[0], f2[1]), (f1[1], f2[0]), (f1[0], f2[0]))
+        expected = any(_segment_distance_reference(a, b) < limit for a, b in pairs)
+        assert tg.fingers_closed(DEFAULT_PARAMS, q, gap) == expected
+        # segments whose bounding boxes are about the limit apart: the shortcut's edge
+        (x1, y1), (x2, y2) = f1[1]
+        off = limit + float(rng.choice([0.0, 1e-12, -1e-12, 1e-9, 2e-9, 1e-6]))
+        shifted = tuple((x + max(x1, x2) - min(x1, x2) + off, y) for x, y in f1[1])
+        if k % 2:
+            shifted = tuple((y, x) for x, y in shifted)
+            seg = tuple((y, x) for x, y in f1[1])
+        else:
+            seg = f1[1]
+        expected = _segment_distance_reference(seg, shifted) < limit
+        assert tg._segments_within(seg, shifted, limit) == expected
+        assert tg._segment_distance(seg, shifted) == _segment_distance_reference(seg, shifted)
 
 
 def test_rounding_trick_is_rint():
