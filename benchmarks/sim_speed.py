@@ -1,9 +1,9 @@
 """Real-time factor of the simulated gripper ticked by the full control stack, against the physics.
 
 The stack is the daemon's tick without the clock, as the experiment runner and the tests run it:
-:func:`~seagrip.controllers.supervisor.run_tick` over a :class:`SimDriver`, i.e. ``driver.read()``
-(quantisation) -> :class:`Supervisor` ``.step`` (sensing, the active controller, the safety
-limits, the state snapshot) -> ``driver.write()`` (servo slew, ``mj_step``). Two figures:
+:func:`~seagrip.controllers.supervisor.run_tick` over a :class:`SimDriver`, i.e. the driver's
+read (quantisation) -> :class:`Supervisor` ``.step`` (sensing, the active controller, the safety
+limits, the state snapshot) -> the driver's write (servo slew, ``mj_step``). Two figures:
 
 * **sea**: a ``SeaRequest`` puts all four SEAs in torque mode, squeezing the big cylinder
   (the request is renewed every second, as a streaming client does);

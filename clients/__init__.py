@@ -1,22 +1,55 @@
 """Thin clients of seagripd: wire protocol, Python client API and CLI.
 
-Importing this package pulls in only zenoh and msgpack. ``Gripper`` is loaded on first use, so
-``seagrip.clients.errors`` (imported by every layer) does not drag zenoh into pure code.
+    from seagrip.clients import Gripper, NotConnected, RequestRejected
+
+Importing this package pulls in nothing; ``Gripper`` and the typed ``State`` and ``Event`` are
+loaded (with zenoh and msgpack) on first use, so ``seagrip.clients.errors`` (imported by every
+layer) does not drag zenoh into pure code. The exceptions are the one error tree of seagrip.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-if TYPE_CHECKING:
-    from .client import GraspHandle, Gripper
+from .errors import (
+    ConfigError,
+    InvalidPhase,
+    NotConnected,
+    RequestRejected,
+    RequestTimeout,
+    SeagripError,
+)
 
-__all__ = ["GraspHandle", "Gripper"]
+if TYPE_CHECKING:
+    from .aio import AsyncGripper
+    from .client import Event, GraspHandle, Gripper, PoseHandle, RequestHandle, State
+
+_CLIENT = ("Event", "GraspHandle", "Gripper", "PoseHandle", "RequestHandle", "State")
+
+__all__ = [
+    "AsyncGripper",
+    "ConfigError",
+    "Event",
+    "GraspHandle",
+    "Gripper",
+    "InvalidPhase",
+    "NotConnected",
+    "PoseHandle",
+    "RequestHandle",
+    "RequestRejected",
+    "RequestTimeout",
+    "SeagripError",
+    "State",
+]
 
 
 def __getattr__(name: str) -> Any:
-    if name in __all__:
+    if name in _CLIENT:
         from . import client
 
         return getattr(client, name)
+    if name == "AsyncGripper":
+        from . import aio
+
+        return aio.AsyncGripper
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -45,15 +45,21 @@ class _Printer:
         elif kind == "grasp_done":
             reason = f" ({event['reason']})" if event.get("reason") else ""
             print(f"  {t:6.2f} s  {event.get('stage', 'grasp')} done: {event['outcome']}{reason}")
-        elif kind in ("fault", "estop", "lease_expired"):
+        elif kind == "pose_reached":
+            print(f"  {t:6.2f} s  open: aperture {event['aperture'] * 1e3:.1f} mm")
+        elif kind in ("object_lost", "stalled", "fault", "estop", "lease_expired"):
             print(f"  {t:6.2f} s  {kind}: {event}")
 
 
 def _report(g: Gripper, what: str) -> None:
     s = g.state()
-    print(f"  {what}: phase {s['phase']}, controller {s['controller']}")
-    print(f"    joint angles  q   = {_deg(s['q'])}   ([p1, d1, p2, d2])")
-    print(f"    joint torques tau = {_torques(s['tau'])}")
+    print(f"  {what}: phase {s.phase}, controller {s.controller}")
+    print(f"    joint angles  q   = {_deg(s.q)}   ([p1, d1, p2, d2])")
+    print(f"    joint torques tau = {_torques(s.tau)}")
+    if s.aperture is not None:
+        force = "-" if s.grip_force is None else f"{s.grip_force:.2f} N"
+        held = "holding an object" if s.grasped else "empty"
+        print(f"    aperture {s.aperture * 1e3:.1f} mm, grip force {force}, {held}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,12 +88,12 @@ def _demo(g: Gripper, daemon: DaemonProcess) -> int:
         f"seagripd {info['version']} up: driver {info['driver']}, {info['rate_hz']:g} Hz,"
         f" joints {' '.join(info['joint_names'])}"
     )
-    g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
+    g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
     _report(g, "before")
     printer = _Printer(time.monotonic())
     print("\ngrasp: fingertip, MIMO controller, distal angle 0 deg")
     handle = g.grasp(type="fingertip", controller="mimo", distal_angle=0.0)
-    handle.listen(printer)
+    g.on_event(printer)
     outcome = handle.wait(timeout=30.0)
     _report(g, f"grasp outcome {outcome!r}")
     if outcome != "holding":
@@ -99,9 +105,7 @@ def _demo(g: Gripper, daemon: DaemonProcess) -> int:
     outcome = trans.wait(timeout=30.0)
     _report(g, f"transition outcome {outcome!r}")
     print("\nrelease")
-    g.release()
-    g.wait_state(lambda s: s["phase"] == "idle", timeout=15.0)
-    time.sleep(0.2)
+    g.release().wait(timeout=15.0)  # returns once the hand is open
     _report(g, "after")
     stats = g.info()  # still answering
     print(
@@ -113,9 +117,7 @@ def _demo(g: Gripper, daemon: DaemonProcess) -> int:
 
 def _release(g: Gripper) -> None:
     with contextlib.suppress(SeagripError):
-        g.release()
-    with contextlib.suppress(SeagripError):
-        g.wait_state(lambda s: s["phase"] == "idle", timeout=15.0)
+        g.release().wait(timeout=15.0)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -115,16 +115,23 @@ class F(StrEnum):
     LEASE = "lease"
     FAULT = "fault"
     REQUEST = "request"
+    APERTURE = "aperture"  # [m] between the fingertip pads
+    FINGERTIPS = "fingertips"  # [[x, y], [x, y]] [m], palm frame
+    GRIP_FORCE = "grip_force"  # [N] squeeze force estimate
+    GRASPED = "grasped"  # the supervisor holds an object
     # event
     KIND = "kind"
     OUTCOME = "outcome"
     REASON = "reason"
+    STAGE = "stage"
+    JOINTS = "joints"
     # replies and errors
     OK = "ok"
     ERROR = "error"
     CODE = "code"
     MESSAGE = "message"
     APPLIED_SEQ = "applied_seq"
+    ALREADY_OPEN = "already_open"
     # grasp request
     TYPE = "type"
     RATIO = "ratio"
@@ -133,6 +140,11 @@ class F(StrEnum):
     # sea request
     MODES = "modes"
     SETPOINTS = "setpoints"
+    # move and reset requests
+    SPEED = "speed"
+    OBJECT = "object"
+    LOCATION = "location"
+    FRICTION = "friction"
     # stats
     RATE_HZ = "rate_hz"
     MEASURED_RATE_HZ = "measured_rate_hz"

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import queue
 import signal
 import sys
@@ -24,37 +25,23 @@ import zenoh
 
 from . import protocol
 from .client import client_config
+from .client_cli import USER_ENV, common_options, password
 from .errors import ConfigError, RequestRejected
 from .protocol import F, Key
 
 RECORDER = "recorder"  # seagrip/<id>/recorder
 
 
-def common_options() -> argparse.ArgumentParser:
-    """The client options every command takes."""
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--id", default=protocol.DEFAULT_ID, help="gripper id (default gripper)")
-    common.add_argument(
-        "--connect",
-        action="append",
-        metavar="EP",
-        help=f"zenoh endpoint (default {protocol.DEFAULT_ENDPOINT}); repeatable",
-    )
-    common.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 client config")
-    common.add_argument("--user", help="zenoh user (user/password authentication)")
-    common.add_argument("--password", help="zenoh password")
-    common.add_argument("--timeout", type=float, default=3.0, help="reply timeout [s]")
-    return common
-
-
 def open_session(args: argparse.Namespace) -> zenoh.Session:
-    """A zenoh client session from the common options."""
+    """A zenoh client session from the client options (:func:`client_cli.common_options`:
+    the password comes from ``$SEAGRIP_PASSWORD`` or ``--password-file``, never the command
+    line)."""
     return zenoh.open(
         client_config(
             args.connect or [protocol.DEFAULT_ENDPOINT],
             config_file=args.zenoh_config,
-            user=args.user,
-            password=args.password,
+            user=args.user or os.environ.get(USER_ENV),
+            password=password(args),
         )
     )
 
@@ -72,7 +59,11 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="seagrip", description="MCAP recordings of a gripper")
     sub = parser.add_subparsers(dest="command", required=True)
     record = sub.add_parser(
-        "record", parents=[common], help="record state, events and stats live to an MCAP file"
+        "record",
+        parents=[common],
+        help="record state, events and stats live to an MCAP file",
+        description="Record the daemon's state, events and stats, live, into an MCAP file "
+        "(JSON channels with JSON schemas, as Foxglove plots them).",
     )
     record.add_argument("--out", required=True, metavar="F.mcap", help="the recording")
     record.add_argument(
@@ -80,7 +71,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     record.add_argument("--no-stats", action="store_true", help="leave out the stats channel")
     dump = sub.add_parser(
-        "dump", parents=[common], help="save the daemon's flight recorder as an MCAP file"
+        "dump",
+        parents=[common],
+        help="save the daemon's flight recorder as an MCAP file",
+        description="Save the daemon's flight recorder (every tick's state and every event of "
+        "the last seconds) as an MCAP file.",
     )
     dump.add_argument(
         "--last", type=float, default=None, metavar="S", help="the last S seconds (default: all)"

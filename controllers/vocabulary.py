@@ -125,7 +125,14 @@ class Code(StrEnum):
     BUSY = "busy"  # request queue full
     SHUTTING_DOWN = "shutting_down"
     UNSUPPORTED = "unsupported"  # the driver cannot do this (reset on real hardware)
-    TRANSPORT = "transport"  # client side: zenoh answered the query with an error
+    # the client's and the CLI's own failures (the daemon never sends these)
+    TRANSPORT = "transport"  # zenoh answered the query with an error
+    NOT_CONNECTED = "not_connected"  # no daemon at the endpoint
+    UNKNOWN_ID = "unknown_id"  # a daemon is there, not with this id
+    TIMEOUT = "timeout"  # no reply, state or outcome in time
+    USAGE = "usage"  # the command line is wrong
+    NOT_HOLDING = "not_holding"  # a grasp or transition ended without holding
+    ERROR = "error"  # any other failure of a command
 
 
 # --- request fields -----------------------------------------------------------------------------

@@ -1,20 +1,38 @@
-"""The ``seagrip`` client CLI against a real seagripd: human output, --json, exit codes."""
+"""The ``seagrip`` client CLI against a real seagripd: the JSON envelope, exit codes, --version,
+the no-daemon and wrong-id messages, SIGPIPE, watch with events and stats, password handling."""
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import time
 
 import pytest
 
 from seagrip.clients.launch import DaemonProcess, free_port
 
+PASSWORD = "SEAGRIP_PASSWORD"
 SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
 
 
-def run(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([*SEAGRIP, *args], capture_output=True, text=True, timeout=timeout)
+def run(*args: str, timeout: float = 30.0, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*SEAGRIP, *args], capture_output=True, text=True, timeout=timeout, env=env
+    )
+
+
+def one_object(out: subprocess.CompletedProcess) -> dict:
+    """The one JSON object on stdout; its ``ok`` agrees with the exit status (0 / 1)."""
+    lines = [line for line in out.stdout.splitlines() if line.strip()]
+    assert len(lines) == 1, out.stdout + out.stderr
+    data = json.loads(lines[0])
+    assert isinstance(data, dict) and isinstance(data["ok"], bool)
+    assert out.returncode == (0 if data["ok"] else 1), (out.returncode, data)
+    if not data["ok"]:
+        assert set(data["error"]) >= {"code", "message"}
+    return data
 
 
 @pytest.fixture(scope="module")
@@ -27,66 +45,183 @@ def common(d) -> list[str]:
     return ["--id", d.gripper_id, "--connect", d.endpoint]
 
 
-def test_status_info_watch(daemon):
+def test_version(capsys):
+    from seagrip.clients.cli import main
+
+    assert main(["--version"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("seagrip ") and len(out.split()) == 2
+
+
+def test_status_and_info_human_and_json(daemon):
     out = run("status", *common(daemon))
     assert out.returncode == 0, out.stderr
     assert "phase idle" in out.stdout and "q      [deg]" in out.stdout
-    state = json.loads(run("status", "--json", *common(daemon)).stdout)
+    state = one_object(run("status", "--json", *common(daemon)))["state"]
     assert state["phase"] == "idle" and len(state["q"]) == 4  # radians on --json
     info = run("info", *common(daemon))
     assert info.returncode == 0 and "driver sim" in info.stdout
-    assert json.loads(run("info", "--json", *common(daemon)).stdout)["rate_hz"] == 500.0
-    watch = run("watch", "--json", "--count", "3", "--rate", "20", *common(daemon))
-    lines = [json.loads(line) for line in watch.stdout.splitlines() if line.strip()]
-    assert len(lines) == 3 and lines[0]["seq"] < lines[-1]["seq"]
+    assert one_object(run("info", "--json", *common(daemon)))["info"]["rate_hz"] == 500.0
 
 
-def test_sea_stop_clear_and_rejections(daemon):
-    out = run(
-        "sea",
-        "--mode",
-        "p1=torque",
-        "--set",
-        "p1=0.1",
-        "--mode",
-        "p2=torque",
-        "--set",
-        "p2=0.1",
-        "--lease",
-        "0.5",
-        *common(daemon),
+def test_every_command_prints_one_json_object_and_its_exit_status(daemon):
+    c = common(daemon)
+    release = one_object(run("release", "--json", *c))  # idle: nothing to release, a success
+    assert release["already_open"] is True and release["request"] is None
+    assert one_object(run("release", "--json", *c))["ok"]  # idempotent
+    sea = one_object(
+        run("sea", "--json", "--mode", "p1=torque", "--set", "p1=0.05", "--lease", "0.3", *c)
     )
-    assert out.returncode == 0, out.stderr
-    assert "torque motor_position torque motor_position" in out.stdout
-    bad = run("sea", "--mode", "p1=warp", "--set", "p1=0.1", *common(daemon))
-    assert bad.returncode == 1 and "out_of_range" in bad.stderr
-    stop = run("stop", "--json", *common(daemon))
-    assert stop.returncode == 0 and json.loads(stop.stdout)["phase"] == "stopped"
-    rejected = run("grasp", *common(daemon))
-    assert rejected.returncode == 1 and "wrong_phase" in rejected.stderr
-    assert run("clear-fault", *common(daemon)).returncode == 0
-    release = run("release", *common(daemon))  # nothing to release: a success
-    assert release.returncode == 0, release.stderr
+    assert sea["sea_modes"][0] == "torque"
+    bad = one_object(run("sea", "--json", "--mode", "p1=warp", "--set", "p1=0.1", *c))
+    assert bad["error"]["code"] == "out_of_range" and "modes[p1]" in bad["error"]["message"]
+    grasp = one_object(run("grasp", "--json", "--ratio", "5", *c))  # refused before sending
+    assert grasp["error"]["code"] == "out_of_range" and "ratio" in grasp["error"]["message"]
+    assert one_object(run("transition", "--json", *c))["error"]["code"] == "wrong_phase"
+    stop = one_object(run("stop", "--json", *c))
+    assert stop["phase"] == "stopped"
+    assert one_object(run("grasp", "--json", *c))["error"]["code"] == "wrong_phase"
+    assert one_object(run("clear-fault", "--json", *c))["ok"]
+    human = run("grasp", *c)  # in idle again? the open pose may still be on its way: either
+    assert human.returncode in (0, 1) and "Traceback" not in human.stderr
+    one_object(run("release", "--json", *c))
 
 
-def test_no_daemon_is_exit_2():
-    out = run("status", "--connect", f"tcp/127.0.0.1:{free_port()}", "--timeout", "1")
+def test_human_errors_name_the_code_on_stderr(daemon):
+    out = run("sea", "--mode", "p1=warp", "--set", "p1=0.1", *common(daemon))
+    assert out.returncode == 1 and "out_of_range" in out.stderr and out.stdout == ""
+
+
+def test_no_daemon_names_the_endpoint_within_the_timeout():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    start = time.monotonic()
+    out = run("status", "--connect", endpoint, "--timeout", "2")
+    assert time.monotonic() - start < 2.0 + 5.0  # interpreter start-up included
+    assert out.returncode == 1
+    assert endpoint in out.stderr and "start seagripd" in out.stderr and "--connect" in out.stderr
+    for internals in ("Traceback", "ZError", "orchestrator", ".rs:"):
+        assert internals not in out.stderr
+    data = one_object(run("grasp", "--json", "--connect", endpoint, "--timeout", "2"))
+    assert data["error"]["code"] == "not_connected" and endpoint in data["error"]["message"]
+
+
+def test_a_wrong_id_is_answered_with_the_ids_that_are_there(daemon):
+    out = run("status", "--id", "nosuch", "--connect", daemon.endpoint, "--timeout", "2")
+    assert out.returncode == 1
+    assert "'nosuch'" in out.stderr and daemon.gripper_id in out.stderr
+    data = one_object(
+        run("watch", "--json", "--id", "nosuch", "--connect", daemon.endpoint, "--timeout", "2")
+    )
+    assert data["error"]["code"] == "unknown_id"
+    assert data["error"]["ids"] == [daemon.gripper_id]
+
+
+def test_watch_json_lines_state_events_and_stats(daemon):
+    c = common(daemon)
+    watch = run("watch", "--json", "--count", "3", "--rate", "20", "--only", "state", *c)
+    lines = [json.loads(line) for line in watch.stdout.splitlines() if line.strip()]
+    assert watch.returncode == 0 and len(lines) == 3
+    assert all(line["ok"] for line in lines)
+    assert lines[0]["state"]["seq"] < lines[-1]["state"]["seq"]
+    proc = subprocess.Popen(
+        [*SEAGRIP, "watch", "--json", "--duration", "2.2", "--rate", "5", *c],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(0.8)
+    assert run("stop", *c).returncode == 0
+    assert run("clear-fault", *c).returncode == 0
+    stdout, stderr = proc.communicate(timeout=20)
+    assert proc.returncode == 0, stderr
+    lines = [json.loads(line) for line in stdout.splitlines()]
+    kinds = {next(k for k in line if k != "ok") for line in lines}
+    assert kinds == {"state", "event", "stats"}, kinds
+    events = [line["event"]["kind"] for line in lines if "event" in line]
+    assert "estop" in events and "fault_cleared" in events
+    stats = next(line["stats"] for line in lines if "stats" in line)
+    assert stats["rate_hz"] == 500.0
+
+
+def test_a_closed_pipe_ends_watch_quietly(daemon):
+    proc = subprocess.Popen(
+        [*SEAGRIP, "watch", "--json", "--rate", "50", *common(daemon)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert json.loads(proc.stdout.readline())["ok"]
+    proc.stdout.close()  # what `| head -1` does
+    _, stderr = proc.communicate(timeout=20)
+    assert proc.returncode == 141  # 128 + SIGPIPE, as a shell reports it
+    assert stderr == b""
+
+
+def test_reset_the_sim_scene(daemon):
+    c = common(daemon)
+    out = one_object(run("reset", "--json", "--object", "small_box", "--location", "0.1", *c))
+    assert out["event"]["kind"] == "reset"
+    custom = run("reset", "--json", "--shape", "prism", "--sides", "6", "--diameter", "0.05", *c)
+    assert one_object(custom)["event"]["kind"] == "reset"
+    bad = one_object(run("reset", "--json", "--friction", "9", *c))
+    assert bad["error"]["code"] == "out_of_range" and "friction" in bad["error"]["message"]
+    back = run("reset", "--object", "big_cylinder", "--location", "0.12", "--friction", "1.2", *c)
+    assert back.returncode == 0 and "reset" in back.stdout
+
+
+def test_move_pre_shapes_the_opening(daemon):
+    c = common(daemon)
+    out = one_object(run("move", "--json", "--aperture", "0.15", "--speed", "0.2", *c))
+    assert out["event"]["kind"] == "pose_reached"
+    assert out["aperture"] == pytest.approx(0.15, abs=0.02)
+    assert one_object(run("move", "--json", "--aperture", "2", *c))["error"]["code"] == (
+        "out_of_range"
+    )
+    assert one_object(run("release", "--json", *c))["ok"]
+
+
+def test_password_is_never_an_argument(tmp_path, daemon):
+    out = run("status", "--password", "secret", *common(daemon))
     assert out.returncode == 2
-    assert "seagrip status" in out.stderr
+    assert "argument --password" in out.stderr and "SEAGRIP_PASSWORD" in out.stderr
+    assert "secret" not in out.stderr
+    missing = run("status", "--password-file", str(tmp_path / "nope"), *common(daemon))
+    assert missing.returncode == 2 and "argument --password-file" in missing.stderr
+    refused = run("status", "--user", "u", *common(daemon), env={**os.environ, PASSWORD: "x"})
+    assert refused.returncode == 1 and "credentials" in refused.stderr  # no ACL on this one
+
+
+def test_the_password_comes_from_a_file_or_the_environment(tmp_path, monkeypatch):
+    from seagrip.clients.client_cli import _parser, password
+
+    secret = tmp_path / "password"
+    secret.write_text("op-secret\n")
+    monkeypatch.setenv(PASSWORD, "from-env")
+    assert password(_parser().parse_args(["status", "--password-file", str(secret)])) == (
+        "op-secret"
+    )
+    assert password(_parser().parse_args(["status"])) == "from-env"
+    monkeypatch.delenv(PASSWORD)
+    assert password(_parser().parse_args(["status"])) is None
 
 
 @pytest.mark.parametrize(
     ("args", "argument"),
     [
         (("status", "--timeout", "soon"), "--timeout"),
+        (("status", "--timeout", "0"), "--timeout"),
         (("grasp", "--type", "pinch"), "--type"),
         (("sea", "--mode", "p9=torque"), "--mode"),
         (("sea", "--set", "p1=abc"), "--set"),
+        (("move",), "--aperture"),
+        (("reset", "--diameter", "0.05"), "--diameter"),
+        (("reset", "--object", "big_box", "--shape", "box"), "--shape"),
         (("status", "--connect", "localhost"), "--connect"),
         (("status", "--id", "a/b"), "--id"),
-        (("squeeze",), "command"),
+        (("squeeze",), "COMMAND"),
         (("demo", "--rate", "fast"), "--rate"),
         (("emulate", "--frame-rate", "fast"), "--frame-rate"),
+        (("scan",), "--port"),
+        (("servo", "set-id", "--port", "/dev/null"), "--new-id"),
     ],
 )
 def test_usage_errors_are_exit_2_naming_the_argument(capsys, args, argument):
@@ -94,7 +229,16 @@ def test_usage_errors_are_exit_2_naming_the_argument(capsys, args, argument):
 
     assert main(list(args)) == 2  # returned, not raised (no SystemExit, no traceback)
     err = capsys.readouterr().err
-    assert f"argument {argument}" in err, err
+    assert argument in err and "error" in err, err
+
+
+def test_a_usage_error_with_json_is_one_object_too(capsys):
+    from seagrip.clients.cli import main
+
+    assert main(["status", "--json", "--timeout", "soon"]) == 2
+    data = json.loads(capsys.readouterr().out)
+    assert data["ok"] is False and data["error"]["code"] == "usage"
+    assert "--timeout" in data["error"]["message"]
 
 
 def test_usage_error_from_the_command_line_has_no_traceback():

@@ -260,6 +260,13 @@ def test_info_and_liveliness(daemon, gripper):
     assert len(info["limits"]["torque_max"]) == 4
     assert all(math.isfinite(x) for x in info["limits"]["joint_upper"])
     assert set(info["verbs"]) == {
-        "grasp", "transition", "release", "stop", "sea", "clear_fault", "move", "reset"
+        "grasp",
+        "transition",
+        "release",
+        "stop",
+        "sea",
+        "clear_fault",
+        "move",
+        "reset",
     }
     assert gripper.alive()

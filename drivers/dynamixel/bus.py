@@ -29,12 +29,21 @@ BITS_PER_BYTE = 10  # 8N1
 
 
 class ServoError(BusFault):
-    """A servo answered with an error number in its status packet."""
+    """A servo answered with an error number in its status packet. With the hardware alert
+    set, the message says how to recover (the alert latches until a reboot)."""
 
-    def __init__(self, device_id: int, error: p2.StatusError, what: str):
+    def __init__(self, device_id: int, error: p2.StatusError, what: str, port: str = "PORT"):
         self.device_id = device_id
         self.error = error
-        super().__init__(f"servo {device_id}: {what}: {error.describe()}")
+        text = f"servo {device_id}: {what}: {error.describe()}"
+        if error.alert:
+            where = f"--port {port} --id {device_id}"
+            text += (
+                f"; the servo has latched a hardware error: read it with `seagrip servo status "
+                f"{where}`, remove its cause, then clear it with `seagrip servo reboot {where}` "
+                "or a power cycle (docs/hardware.md)"
+            )
+        super().__init__(text)
 
 
 @dataclass
@@ -104,6 +113,18 @@ class ServoBus:
                 self.low_latency_active = False
         self._fd = self._serial.fileno()
         self._reader.clear()
+
+    def set_baudrate(self, baudrate: int) -> None:
+        """Switch the port to ``baudrate`` [baud] (at once when open)."""
+        if baudrate <= 0:
+            raise DriverConfigError("baud", f"must be positive, got {baudrate}")
+        if self._serial is not None:
+            try:
+                self._serial.baudrate = baudrate
+            except (ValueError, OSError) as exc:
+                raise DriverConfigError("baud", f"{baudrate}: {exc}") from None
+            self._reader.clear()
+        self.baudrate = baudrate
 
     def close(self) -> None:
         if self._serial is not None:
@@ -289,7 +310,7 @@ class ServoBus:
                     if reply_params is not None and len(reply.params) != reply_params:
                         err = reply.status_error
                         if err.number:
-                            raise ServoError(device_id, err, what)
+                            raise ServoError(device_id, err, what, self.port)
                         got.pop(device_id, None)  # wait for a well-formed one
                         raise p2.LengthError(
                             f"status from id {device_id}: {len(reply.params)} parameter bytes, "
@@ -313,7 +334,7 @@ class ServoBus:
                 else:
                     self.alerts.discard(device_id)
                 if err.number:
-                    raise ServoError(device_id, err, what)
+                    raise ServoError(device_id, err, what, self.port)
             return replies
         self.stats.failures += 1
         assert last is not None
@@ -330,6 +351,45 @@ class ServoBus:
         reply = self._transact(p2.ping(device_id), [device_id], 3, f"ping id {device_id}")
         params = reply[device_id].params
         return params[0] | (params[1] << 8), params[2]
+
+    def broadcast_ping(self, window: float) -> dict[int, tuple[int, int, bool]]:
+        """Every servo that answers a broadcast ping within ``window`` [s]: id -> (model number,
+        firmware version, hardware alert). Servos answer one after the other (by id), so the
+        whole window is waited; a corrupt answer is skipped (and counted)."""
+        self.stats.transactions += 1
+        self._send(p2.ping(p2.BROADCAST_ID))
+        found: dict[int, tuple[int, int, bool]] = {}
+        deadline = time.perf_counter() + window
+        while True:
+            try:
+                raw = self._reader.next_packet()
+            except p2.ProtocolError:
+                self.stats.corrupt += 1
+                continue
+            if raw is None:
+                remaining = deadline - time.perf_counter()
+                if remaining <= 0:
+                    return found
+                ready, _, _ = select.select([self._fd], [], [], remaining)
+                if ready:
+                    try:
+                        self._reader.feed(os.read(self._fd, 4096))
+                    except (BlockingIOError, InterruptedError):
+                        pass
+                    except OSError as exc:
+                        raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
+                continue
+            try:
+                packet = p2.decode(raw)
+            except p2.ProtocolError:
+                self.stats.corrupt += 1
+                continue
+            if packet.error is None or len(packet.params) != 3:
+                self.stats.unexpected += 1
+                continue
+            params = packet.params
+            alert = packet.status_error.alert
+            found[packet.id] = (params[0] | params[1] << 8, params[2], alert)
 
     def read(self, device_id: int, address: int, size: int) -> bytes:
         packet = p2.read(device_id, address, size)

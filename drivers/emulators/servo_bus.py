@@ -11,6 +11,9 @@ as X-series firmware does with the default Shutdown setting. The physics link
 from __future__ import annotations
 
 import collections
+import fcntl
+import struct
+import termios
 import threading
 import time
 from collections.abc import Mapping
@@ -174,6 +177,8 @@ class EmulatedServo:
             return p2.ErrorNumber.DATA_RANGE
         if name == "baud_rate" and value not in self.model.baud_rates.values():
             return p2.ErrorNumber.DATA_RANGE
+        if name == "id" and not 0 <= value <= p2.MAX_ID:
+            return p2.ErrorNumber.DATA_RANGE
         if name in ("torque_enable", "led") and value not in (0, 1):
             return p2.ErrorNumber.DATA_RANGE
         lo, hi = self.get("min_position_limit"), self.get("max_position_limit")
@@ -191,6 +196,12 @@ class EmulatedServo:
 
     def reboot(self) -> None:
         self.reset_ram()
+
+    @property
+    def baud(self) -> int:
+        """[baud] the line rate its Baud Rate item selects."""
+        value = self.get("baud_rate")
+        return next(b for b, v in self.model.baud_rates.items() if v == value)
 
     # --- physics link -------------------------------------------------------------------------
     def goal_counts(self) -> int:
@@ -211,14 +222,28 @@ class ServoBusEmulator:
         self,
         servos: Mapping[int, str],
         faults: ServoFaults | None = None,
+        *,
+        check_baud: bool = False,
+        bauds: Mapping[int, int] | None = None,
     ):
-        """servos: id -> model name (e.g. ``{1: "XM430-W350", ...}``)."""
+        """servos: id -> model name (e.g. ``{1: "XM430-W350", ...}``).
+
+        check_baud: a servo hears only packets sent at its own Baud Rate (the line rate the
+        driver set on the pty), as on a real bus; off, every servo answers at any rate.
+        bauds: id -> initial line rate [baud] (default: the factory 57600).
+        """
         for model_name in servos.values():
             if model_name not in MODELS:
                 raise DriverConfigError(
                     "servo_model", f"{model_name!r}; choose one of {sorted(MODELS)}"
                 )
         self.servos = {i: EmulatedServo(i, MODELS[m]) for i, m in servos.items()}
+        for i, baud in (bauds or {}).items():
+            rates = self.servos[i].model.baud_rates
+            if baud not in rates:
+                raise DriverConfigError("bauds", f"id {i}: {baud} is not one of {list(rates)}")
+            self.servos[i]._set("baud_rate", rates[baud])
+        self.check_baud = check_baud
         self.faults = faults or ServoFaults()
         self.lock = threading.Lock()  # guards servo memory against the physics thread
         self._pty = PtyPair()
@@ -300,13 +325,38 @@ class ServoBusEmulator:
             time.sleep(self.faults.latency)
         self._dispatch(packet)
 
+    def line_baud(self) -> int | None:
+        """[baud] the rate the driver set on the pty (None: unknown)."""
+        try:
+            attrs = termios.tcgetattr(self._pty.master)
+        except (termios.error, OSError):
+            return None
+        speed = attrs[5]
+        if speed == getattr(termios, "BOTHER", 0o010000):  # a custom rate: ask termios2
+            try:
+                buf = fcntl.ioctl(self._pty.master, _TCGETS2, bytes(44))
+            except OSError:
+                return None
+            return struct.unpack_from("I", buf, 40)[0]
+        return _SPEEDS.get(speed)
+
+    def _listening(self) -> dict[int, EmulatedServo]:
+        """The servos that hear the line now: all of them, or those at the line's baud."""
+        if not self.check_baud:
+            return self.servos
+        baud = self.line_baud()
+        if baud is None:
+            return self.servos
+        return {i: s for i, s in self.servos.items() if s.baud == baud}
+
     def _dispatch(self, packet: p2.Packet) -> None:
         inst, params, target = packet.instruction, packet.params, packet.id
-        servo = self.servos.get(target)
+        servos = self._listening()
+        servo = servos.get(target)
         if inst == p2.Instruction.PING:
-            ids = sorted(self.servos) if target == p2.BROADCAST_ID else [target] if servo else []
+            ids = sorted(servos) if target == p2.BROADCAST_ID else [target] if servo else []
             for i in ids:
-                s = self.servos[i]
+                s = servos[i]
                 payload = p2.u16(s.model.number) + bytes([FIRMWARE_VERSION])
                 self._reply(i, s.error_byte(), payload)
             return
@@ -316,7 +366,7 @@ class ServoBusEmulator:
             address = params[0] | params[1] << 8
             size = params[2] | params[3] << 8
             for i in params[4:]:
-                s = self.servos.get(i)
+                s = servos.get(i)
                 if s is None:
                     continue  # the chain waits for it, then the rest answer late: not modelled
                 with self.lock:
@@ -333,7 +383,7 @@ class ServoBusEmulator:
                 return
             with self.lock:
                 for k in range(0, len(body), size + 1):
-                    s = self.servos.get(body[k])
+                    s = servos.get(body[k])
                     if s is not None:
                         s.handle_write(address, body[k + 1 : k + 1 + size])
             return
@@ -355,6 +405,12 @@ class ServoBusEmulator:
             with self.lock:
                 err = servo.handle_write(params[0] | params[1] << 8, params[2:])
             self._reply(target, err)
+            new_id = servo.get("id")
+            if new_id != target:  # the ID item changed: the servo answers to its new id
+                with self.lock:
+                    del self.servos[target]
+                    servo.id = new_id
+                    self.servos[new_id] = servo
         elif inst == p2.Instruction.REBOOT:
             self._reply(target, servo.error_byte())
             with self.lock:
@@ -363,7 +419,9 @@ class ServoBusEmulator:
             self._reply(target, servo.error_byte(p2.ErrorNumber.INSTRUCTION))
 
     def _reply(self, device_id: int, error: int, params: bytes = b"", delay: bool = True) -> None:
-        servo = self.servos[device_id]
+        servo = self.servos.get(device_id)
+        if servo is None:
+            return
         if delay:
             wait = servo.get("return_delay_time") * servo.model.return_delay_unit
             if wait > 0:
@@ -373,6 +431,15 @@ class ServoBusEmulator:
             self.corrupted += 1
             packet = self.faults.corrupt(packet)
         self._pty.write_all(packet)
+
+
+_TCGETS2 = 0x802C542A  # Linux ioctl: struct termios2, whose c_ospeed (offset 40) is the rate
+_SPEEDS = {
+    getattr(termios, f"B{b}"): b
+    for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+              1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000)
+    if hasattr(termios, f"B{b}")
+}  # fmt: skip
 
 
 def _sleep(seconds: float) -> None:
