@@ -303,8 +303,9 @@ class RequestHandle:
 
 class PoseHandle(RequestHandle):
     """A ``release`` or ``move``: done at the ``pose_reached`` event (the open controller reached
-    its pose). ``already_open``: a release that had nothing to do (``wait()`` returns None at
-    once). ``aperture`` [m]: the target a move actually uses (after clamping)."""
+    its pose), or at ``stalled`` (something stopped the fingers short of it: :attr:`stalled`).
+    ``already_open``: a release that had nothing to do (``wait()`` returns None at once).
+    ``aperture`` [m]: the target a move actually uses (after clamping)."""
 
     done_kind = EventKind.POSE_REACHED
 
@@ -313,6 +314,15 @@ class PoseHandle(RequestHandle):
         self.already_open = bool(reply.get(F.ALREADY_OPEN))
         self.aperture: float | None = reply.get(F.APERTURE)
         super().__init__(reply.get(F.REQUEST), reply, finished=self.already_open)
+
+    def _finishes(self, event: Event) -> bool:
+        return event.kind in (EventKind.POSE_REACHED, EventKind.STALLED)
+
+    @property
+    def stalled(self) -> bool:
+        """The fingers stopped short of the pose (an object in the way): ``wait()`` returned the
+        ``stalled`` event, whose ``joints`` name them."""
+        return self.event is not None and self.event.kind == EventKind.STALLED
 
     def _interrupts(self, event: Event) -> RequestRejected | None:
         error = super()._interrupts(event)

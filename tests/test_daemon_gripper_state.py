@@ -116,7 +116,10 @@ def test_a_move_onto_an_object_stalls(hand):
     reply = g.request("move", {"aperture": 0.02, "speed": 0.2})  # the cylinder is in the way
     stalled = events.wait("stalled", timeout=10.0, request=reply["request"])
     assert set(stalled["joints"]) >= {"p1", "p2"}
-    g.request("release", {})
+    g.release().wait(timeout=10.0)
+    handle = g.move(aperture=0.02, speed=0.2)  # the client's handle ends at the stall too
+    assert handle.wait(timeout=10.0).kind == "stalled" and handle.stalled
+    g.release().wait(timeout=10.0)
 
 
 def test_after_a_push_a_reset_lets_the_next_grasp_hold(hand):
