@@ -229,6 +229,8 @@ class Daemon:
             start = time.perf_counter()
             now = time.monotonic()
             out = run_tick(supervisor, driver, now)
+            if not service.scene_requests.empty():
+                service.serve_scene(driver.scene_description())
             while not requests.empty():  # requests apply at the tick boundary
                 pending = requests.get_nowait()
                 reply = apply_request(supervisor, driver, pending.request, now)

@@ -31,6 +31,8 @@ from .config import ZenohConfig
 log = logging.getLogger("seagripd.service")
 
 _PUB_TIME = struct.Struct("<d")
+SCENE = "scene"  # seagrip/<id>/scene: the simulated scene, for pictures
+SCENE_WAIT_S = 2.0  # [s] a scene query waits this long for the loop
 MAX_PENDING = 64  # queued requests beyond this are refused with `busy`
 
 
@@ -75,6 +77,7 @@ class ZenohService:
         self.cfg = cfg
         self._info_payload = protocol.encode(info)
         self.requests: queue.SimpleQueue[PendingRequest] = queue.SimpleQueue()
+        self.scene_requests: queue.SimpleQueue[queue.SimpleQueue] = queue.SimpleQueue()
         self._outbox: queue.SimpleQueue[tuple] = queue.SimpleQueue()
         # only the newest state is worth sending: a slow publisher never builds a state backlog
         self._latest_state: dict[str, Any] | None = None
@@ -104,6 +107,7 @@ class ZenohService:
         self._cmd_prefix = protocol.key(gid, Key.CMD) + "/"
         self._q_cmd = s.declare_queryable(self._cmd_prefix + "**", self._on_command)
         self._q_info = s.declare_queryable(protocol.key(gid, Key.INFO), self._on_info)
+        self._q_scene = s.declare_queryable(protocol.key(gid, SCENE), self._on_scene)
         self._thread = threading.Thread(
             target=self._publisher_loop, name="seagripd-pub", daemon=True
         )
@@ -170,6 +174,27 @@ class ZenohService:
             self.requests.put(PendingRequest(request, None, "", time.monotonic(), on_reply))
 
     # --- zenoh threads ------------------------------------------------------------------------
+    def _on_scene(self, query: zenoh.Query) -> None:
+        """``seagrip/<id>/scene``: the loop copies the driver's scene at a tick boundary (its
+        physics is not to be read from another thread); this thread waits for the copy."""
+        wanted: queue.SimpleQueue = queue.SimpleQueue()
+        self.scene_requests.put(wanted)
+        try:
+            scene = wanted.get(timeout=SCENE_WAIT_S)
+        except queue.Empty:
+            scene = protocol.error_reply(Code.BUSY, "scene: the loop did not answer")
+        query.reply(protocol.key(self.gripper_id, SCENE), protocol.encode(scene))
+
+    def serve_scene(self, description: dict[str, Any] | None) -> None:
+        """From the loop: answer the waiting scene queries with ``description`` (``None``: the
+        driver has no scene)."""
+        if description is None:
+            reply = protocol.error_reply(Code.UNSUPPORTED, "scene: the driver has no scene")
+        else:
+            reply = protocol.ok_reply(scene=description)
+        while not self.scene_requests.empty():
+            self.scene_requests.get_nowait().put(reply)
+
     def _on_info(self, query: zenoh.Query) -> None:
         query.reply(protocol.key(self.gripper_id, Key.INFO), self._info_payload)
 

@@ -139,6 +139,11 @@ class Driver(ABC):
         the default raises :class:`Unsupported`."""
         raise Unsupported(f"reset: the {self.name or 'this'} driver has no scene to set up")
 
+    def scene_description(self) -> dict[str, Any] | None:
+        """What a picture of the scene needs (a simulation's model and state, see
+        :meth:`SimDriver.scene_description`), or ``None``: real hardware has no scene."""
+        return None
+
     def calibrated_params(self, params: GripperParams) -> GripperParams:
         """``params`` with what this driver's calibration identified (spring rates); the
         default has no calibration and returns ``params`` unchanged."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -30,6 +30,7 @@ from seagrip.sim.scene import (
     OBJECT_BODY,
     SceneSpec,
     build_model,
+    build_xml,
     open_pose_motor,
     scene_from_options,
 )
@@ -263,6 +264,13 @@ class SimDriver(Driver):
         )
         self.scene = scene
         self._open()
+
+    def scene_description(self) -> dict[str, Any]:
+        """The scene as it is now: ``mjcf`` (the model's XML), ``qpos`` (every joint's position)
+        and ``time`` [s] (the simulated time): enough to rebuild the model and draw it."""
+        self._require_open()
+        d = self._data
+        return {"mjcf": build_xml(self.params, self.scene), "qpos": d.qpos.tolist(), "time": d.time}
 
     def _take_object_away(self) -> None:
         m, d = self._model, self._data

@@ -19,6 +19,9 @@ def _snapshot(args: argparse.Namespace) -> int:
     from .render import render_png
     from .scene import scene_from_options
 
+    if args.connect:
+        print(render_png(*_running_scene(args), args.out, args.width, args.height))
+        return 0
     if not 0.0 <= args.settle <= LEASE.high:
         raise ConfigError("--settle", f"must be within [0, {LEASE.high:g}] s, got {args.settle}")
     driver = SimDriver(scene_from_options(args.object, args.location, args.friction))
@@ -43,6 +46,38 @@ def _snapshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _running_scene(args: argparse.Namespace):
+    """(model, data) of a running sim daemon's scene, from ``seagrip/<id>/scene``."""
+    import json
+
+    import msgpack
+    import mujoco
+    import zenoh
+
+    conf = zenoh.Config()  # a client session to one explicit endpoint, no multicast scouting
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    key = f"seagrip/{args.id}/scene"
+    try:
+        with zenoh.open(conf) as session:
+            replies = [r for r in session.get(key, timeout=5.0) if r.ok is not None]
+    except zenoh.ZError as exc:
+        raise ConfigError("--connect", f"{args.connect}: {exc}".split(" at ")[0]) from None
+    if not replies:
+        raise ConfigError("--connect", f"no sim daemon {args.id!r} answers at {args.connect}")
+    reply = msgpack.unpackb(replies[0].ok.payload.to_bytes())
+    if not reply.get("ok"):
+        raise ConfigError("--connect", reply["error"]["message"])
+    scene = reply["scene"]
+    model = mujoco.MjModel.from_xml_string(scene["mjcf"])
+    data = mujoco.MjData(model)
+    data.qpos[:] = scene["qpos"]
+    data.time = scene["time"]
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .objects import PAPER_OBJECTS
 
@@ -60,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="joint torque [N*m] that closes the fingers before the picture (0: open pose)",
     )  # fmt: skip
     snap.add_argument("--settle", type=float, default=1.0, help="simulated time to settle [s]")
+    snap.add_argument(
+        "--connect", metavar="EP",
+        help="draw the scene of the sim daemon at this zenoh endpoint instead of a new one",
+    )  # fmt: skip
+    snap.add_argument("--id", default="gripper", help="with --connect: the gripper id")
     snap.add_argument("--width", type=int, default=960)
     snap.add_argument("--height", type=int, default=720)
     snap.set_defaults(run=_snapshot)

@@ -165,3 +165,26 @@ def test_reset_is_unsupported_on_real_hardware_drivers():
     with pytest.raises(Unsupported) as err:
         driver.reset_scene(ResetRequest(object="none"), keep_hand=False)
     assert err.value.code == "unsupported"
+
+
+def test_a_snapshot_of_the_running_daemons_scene(daemon, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "live.png"
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # it picks its own backend
+    done = subprocess.run(
+        [sys.executable, "-m", "seagrip.clients.cli", "sim", "snapshot", "--out", str(out),
+         "--connect", daemon.endpoint, "--id", daemon.gripper_id, "--width", "320",
+         "--height", "240"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    wrong = subprocess.run(
+        [sys.executable, "-m", "seagrip.clients.cli", "sim", "snapshot", "--out", str(out),
+         "--connect", daemon.endpoint, "--id", "nobody"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert wrong.returncode != 0 and "nobody" in wrong.stderr and "Traceback" not in wrong.stderr
