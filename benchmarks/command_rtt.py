@@ -5,7 +5,7 @@ Three paths:
 * ``sea`` (accepted): validated on zenoh's thread, queued, applied by the loop at the next tick
   boundary, reply sent by the publisher thread (so it includes the wait for the tick boundary,
   on average half a period);
-* ``release`` in idle (rejected by the loop with ``wrong_phase``): the same path;
+* ``release`` in idle (already open: a success that changes nothing): the same path;
 * a malformed payload (rejected at validation, never reaches the loop);
 and ``info`` (a queryable answered from a cached payload).
 
@@ -55,7 +55,7 @@ def main() -> int:
         cases = [
             ("sea (accepted, via the loop)", "seagrip/rtt/cmd/sea", hold),
             (
-                "release in idle (wrong_phase, via the loop)",
+                "release in idle (already open, via the loop)",
                 "seagrip/rtt/cmd/release",
                 msgpack.packb({"v": 1}),
             ),
