@@ -30,7 +30,7 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "flight recorder": ("", []),
     "recorder + --ros2 (joint_states 100 Hz)": ("", ["--ros2"]),
     "recorder + --ros2 (joint_states every tick)": (
-        "[ros2]\njoint_states_rate_hz = 0.0\n",
+        "[ros2]\nrate_hz = 0.0\n",
         ["--ros2"],
     ),
     "recorder + --ros2 + a full dump mid-run": ("", ["--ros2", "dump"]),

@@ -666,10 +666,13 @@ def _endpoints(args: argparse.Namespace) -> list[str]:
 
 
 def _usage(parser: argparse.ArgumentParser, message: str, json_mode: bool) -> int:
+    """A usage error: exit 2 as command-line tools do; with ``--json`` the envelope's contract,
+    ``{"ok": false, ...}`` and exit 1."""
     parser.print_usage(sys.stderr)
     print(f"{parser.prog}: error: {message}", file=sys.stderr)
     if json_mode:
         Output(True).fail(parser.prog, Code.USAGE, message)
+        return 1
     return 2
 
 

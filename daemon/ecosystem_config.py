@@ -17,7 +17,7 @@ config loads without the optional extras)::
     namespace = ""               # "" = /<id>; "/" = the root namespace
     node_name = "seagripd"
     joint_prefix = ""            # JointState names: <prefix>p1, <prefix>d1, ...
-    joint_states_rate_hz = 100.0 # 0 = every published state
+    rate_hz = 100.0              # joint_states [Hz]; 0 = every published state
     open_position = 0.2          # [m] GripperCommand goals at or above this fingertip gap open
     goal_tolerance = 0.01        # [m] reached_goal: |gap - goal| within this
     feedback_rate_hz = 10.0      # action feedback while a goal runs
@@ -85,12 +85,12 @@ class Ros2Config:
     namespace: str = ""
     node_name: str = "seagripd"
     joint_prefix: str = ""
-    joint_states_rate_hz: float = 100.0  # [Hz]
+    rate_hz: float = 100.0  # [Hz]
     open_position: float = 0.2  # [m]
     goal_tolerance: float = 0.01  # [m]
     feedback_rate_hz: float = 10.0  # [Hz]
 
-    def validate(self, rate_hz: float = 1000.0) -> Ros2Config:
+    def validate(self, loop_rate_hz: float = 1000.0) -> Ros2Config:
         _range("ros2.domain_id", self.domain_id, 0, 232)
         if self.namespace not in ("", "/"):
             parts = self.namespace.strip("/").split("/")
@@ -104,7 +104,7 @@ class Ros2Config:
             raise ConfigError("ros2.node_name", f"{self.node_name!r} is not a ROS 2 node name")
         if not set(self.joint_prefix) <= _NAME_OK | {"/"}:
             raise ConfigError("ros2.joint_prefix", f"{self.joint_prefix!r}: letters, digits, _")
-        _range("ros2.joint_states_rate_hz", self.joint_states_rate_hz, 0.0, rate_hz)
+        _range("ros2.rate_hz", self.rate_hz, 0.0, loop_rate_hz)
         _range("ros2.open_position", self.open_position, 0.0, 1.0)
         _range("ros2.goal_tolerance", self.goal_tolerance, 0.0, 0.1)
         _range("ros2.feedback_rate_hz", self.feedback_rate_hz, 0.5, 100.0)

@@ -123,8 +123,8 @@ class Ros2Node:
         self.params = params
         self.namespace = cfg.resolved_namespace(gripper_id)
         self.joint_names = [cfg.joint_prefix + n for n in JOINT_NAMES]
-        self._every_state = cfg.joint_states_rate_hz <= 0
-        self._js_period = 0.0 if self._every_state else 1.0 / cfg.joint_states_rate_hz
+        self._every_state = cfg.rate_hz <= 0
+        self._js_period = 0.0 if self._every_state else 1.0 / cfg.rate_hz
         self._fb_period = 1.0 / cfg.feedback_rate_hz
         self._latest: GripperState | None = None
         self._inbox: queue.SimpleQueue[tuple] = queue.SimpleQueue()

@@ -235,7 +235,7 @@ def test_usage_errors_are_exit_2_naming_the_argument(capsys, args, argument):
 def test_a_usage_error_with_json_is_one_object_too(capsys):
     from seagrip.clients.cli import main
 
-    assert main(["status", "--json", "--timeout", "soon"]) == 2
+    assert main(["status", "--json", "--timeout", "soon"]) == 1  # --json: 0 ok, 1 otherwise
     data = json.loads(capsys.readouterr().out)
     assert data["ok"] is False and data["error"]["code"] == "usage"
     assert "--timeout" in data["error"]["message"]
