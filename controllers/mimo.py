@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import HandController, Proprioception
+from .checks import four
 from .errors import ConfigError
 from .sea import SeaModel
 from .vocabulary import PROXIMAL
@@ -142,8 +143,8 @@ class MimoController(HandController):
         self.motor_min = servo.min_angle if self.gains.motor_min is None else self.gains.motor_min
         self.motor_max = servo.max_angle if self.gains.motor_max is None else self.gains.motor_max
         self.kp, self.ki = gain_matrices(self.gains.baselines, self.gains.weights)
-        self.q_des = _four("q_des", q_des)
-        self.tau_des = _four("tau_des", tau_des)
+        self.q_des = four("q_des", q_des, copy=True)
+        self.tau_des = four("tau_des", tau_des, copy=True)
         self._ff = model.pulley_angle(self.q_des)  # F u through the joint map [motor rad]
         self._tau_start = self.tau_des.copy()
         self._elapsed = 0.0
@@ -174,20 +175,20 @@ class MimoController(HandController):
     def set_reference(self, q_des: np.ndarray | None = None, tau_des: np.ndarray | None = None):
         """New reference ``u``: joint angles [rad] at once, torques [N*m] ramped from now."""
         if q_des is not None:
-            self.q_des = _four("q_des", q_des)
+            self.q_des = four("q_des", q_des, copy=True)
             self._ff = self.model.pulley_angle(self.q_des)
             self._ff_l = self._ff.tolist()
             self._q_des_l = self.q_des.tolist()
         if tau_des is not None:
-            tau_des = _four("tau_des", tau_des)
+            tau_des = four("tau_des", tau_des, copy=True)
             self._set_ramp(self.tau_ref, tau_des)
             self._elapsed = 0.0
 
     def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
         """Start at the touch: ramp from the measured torques; first command = ``motor_cmd``."""
         self._elapsed = 0.0
-        self._set_ramp(_four("sense.tau", sense.tau), self.tau_des)
-        last_cmd = _four("motor_cmd", motor_cmd)
+        self._set_ramp(four("sense.tau", sense.tau, copy=True), self.tau_des)
+        last_cmd = four("motor_cmd", motor_cmd, copy=True)
         self._last_cmd_l = last_cmd.tolist()
         e = self._error(sense)
         # initial condition of the integrator so that c(0) equals the last command sent
@@ -276,17 +277,6 @@ class MimoController(HandController):
             cmd[i] = high if high < c else c
         self._last_cmd_l = cmd
         return cmd
-
-
-def _four(field: str, values: np.ndarray) -> np.ndarray:
-    """``values`` as a new float array of shape (4,), or :class:`ConfigError` naming ``field``."""
-    try:
-        out = np.array(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"expected 4 numbers, got {values!r}") from None
-    if out.shape != (4,):
-        raise ConfigError(field, f"expected 4 numbers, got shape {out.shape}")
-    return out
 
 
 def paper_gain_table(baselines: tuple[float, ...], weights: tuple[float, ...]) -> str:

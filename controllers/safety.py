@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .base import Proprioception
-from .errors import ConfigError
+from .checks import four
 from .params import DEFAULT_PARAMS, GripperParams
 from .sea import SeaModel
 from .vocabulary import JOINT_NAMES
@@ -84,8 +84,8 @@ class SafetyLimits:
         joint_margin: float = JOINT_MARGIN,
     ):
         self.model = model
-        self.motor_min = _four("motor_min", motor_min)  # [rad]
-        self.motor_max = _four("motor_max", motor_max)  # [rad]
+        self.motor_min = four("motor_min", motor_min)  # [rad]
+        self.motor_max = four("motor_max", motor_max)  # [rad]
         self.max_motor_speed = (
             params.servo.max_speed if max_motor_speed is None else max_motor_speed
         )  # [rad/s]
@@ -210,12 +210,3 @@ class SafetyLimits:
         return c
 
 
-def _four(field: str, values: np.ndarray) -> np.ndarray:
-    """``values`` as a float array of shape (4,), or :class:`ConfigError` naming ``field``."""
-    try:
-        out = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"expected 4 numbers, got {values!r}") from None
-    if out.shape != (4,):
-        raise ConfigError(field, f"expected 4 numbers [rad], got shape {out.shape}")
-    return out

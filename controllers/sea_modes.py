@@ -10,7 +10,6 @@ integrator), so no mode or setpoint change makes the command jump.
 
 from __future__ import annotations
 
-import math
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Proprioception
+from .checks import finite
 from .errors import ConfigError
 from .sea import SeaModel
 from .vocabulary import JOINT_NAMES, SeaMode
@@ -83,7 +83,7 @@ class SeaModes:
         i = _actuator(index)
         if type(mode) is not SeaMode:
             mode = _sea_mode(mode, f"modes[{JOINT_NAMES[i]}]")
-        value = _finite(setpoint, f"setpoint[{i}]")
+        value = finite(f"setpoint[{i}]", setpoint)
         if mode is not self._modes[i]:
             self._modes[i] = mode
             self._modes_t = tuple(self._modes)
@@ -214,19 +214,6 @@ def _actuator(index: int) -> int:
     return i
 
 
-def _finite(value: float, field: str) -> float:
-    """``value`` as a finite float, or :class:`ConfigError` naming ``field``."""
-    try:
-        if isinstance(value, str | bytes):
-            raise TypeError(value)
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"expected a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ConfigError(field, f"not finite: {x}")
-    return x
-
-
 def _four_floats(values: Sequence[float] | np.ndarray, name: str) -> list[float]:
     """Four numbers as a list of floats, or :class:`ConfigError` naming ``name``."""
     try:
@@ -247,7 +234,7 @@ class JointSpace:
     def set_joint_position(self, index: int, q: float) -> None:
         """Hold joint ``index`` at angle ``q`` [rad] (pulley position mode)."""
         i = _actuator(index)
-        q = _finite(q, f"q[{i}]")
+        q = finite(f"q[{i}]", q)
         pulley = float(self.modes.model.pulley_angle(np.full(4, q))[i])
         self.modes.set(i, SeaMode.PULLEY_POSITION, pulley)
 

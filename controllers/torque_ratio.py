@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .base import HandController, Proprioception
+from .checks import finite
 from .errors import ConfigError
 from .sea import SeaModel
 from .sea_modes import SeaGains, SeaMode, SeaModes
@@ -43,11 +44,11 @@ class JointTorqueController(HandController):
         if isinstance(targets, str | bytes) or len(targets) != 4:
             raise ConfigError("targets", f"expected 4 entries [N*m] or None, got {targets!r}")
         self.model = model
-        self.ramp_time = _number("ramp_time", ramp_time)
+        self.ramp_time = finite("ramp_time", ramp_time)
         self.modes = SeaModes(model, sea_gains)
         self._active = [t is not None for t in targets]
         self._target = [  # [N*m]
-            0.0 if t is None else _number(f"targets[{i}]", t) for i, t in enumerate(targets)
+            0.0 if t is None else finite(f"targets[{i}]", t) for i, t in enumerate(targets)
         ]
         self._start = list(self._target)  # [N*m]
         self._elapsed = 0.0
@@ -74,7 +75,7 @@ class JointTorqueController(HandController):
         if isinstance(targets, str | bytes) or len(targets) != 4:
             raise ConfigError("targets", f"expected 4 entries [N*m] or None, got {targets!r}")
         now = self._setpoints()
-        values = [None if t is None else _number(f"targets[{i}]", t) for i, t in enumerate(targets)]
+        values = [None if t is None else finite(f"targets[{i}]", t) for i, t in enumerate(targets)]
         for i, t in enumerate(values):
             if t is not None:
                 self._active[i] = True
@@ -135,15 +136,15 @@ class TorqueRatioController(JointTorqueController):
         ramp_time: float = 0.3,
         sea_gains: SeaGains | None = None,
     ):
-        self.proximal_torque = _number("proximal_torque", proximal_torque)
-        self.ratio = _number("ratio", ratio)
+        self.proximal_torque = finite("proximal_torque", proximal_torque)
+        self.ratio = finite("ratio", ratio)
         super().__init__(model, ratio_targets(proximal_torque, ratio), ramp_time, sea_gains)
 
     def set_ratio(self, ratio: float, proximal_torque: float | None = None) -> None:
         """Change the ratio (and optionally the proximal torque) online, ramped."""
         if proximal_torque is not None:
-            self.proximal_torque = _number("proximal_torque", proximal_torque)
-        self.ratio = _number("ratio", ratio)
+            self.proximal_torque = finite("proximal_torque", proximal_torque)
+        self.ratio = finite("ratio", ratio)
         self.set_targets(ratio_targets(self.proximal_torque, self.ratio))
 
 
@@ -163,25 +164,14 @@ class ProximalTorqueController(JointTorqueController):
     ):
         targets: list[float | None] = [None] * 4
         for i in PROXIMAL:
-            targets[i] = _number("proximal_torque", proximal_torque)
+            targets[i] = finite("proximal_torque", proximal_torque)
         super().__init__(model, targets, ramp_time, sea_gains)
 
 
 def ratio_targets(proximal_torque: float, ratio: float) -> list[float]:
     """``[T, ratio*T, T, ratio*T]`` [N*m]."""
-    t = _number("proximal_torque", proximal_torque)
-    ratio = _number("ratio", ratio)
+    t = finite("proximal_torque", proximal_torque)
+    ratio = finite("ratio", ratio)
     return [t, ratio * t, t, ratio * t]
 
 
-def _number(field: str, value: float) -> float:
-    """``value`` as a finite float, or :class:`ConfigError` naming ``field``."""
-    try:
-        if isinstance(value, str | bytes):
-            raise TypeError(value)
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"expected a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ConfigError(field, f"not finite: {x}")
-    return x
