@@ -14,12 +14,11 @@ too). ``--subscriber``: this process also decodes every state (a subscriber's lo
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from typing import Any
 
-from loopstats import MeasuredDaemon, print_loop_table
+from loopstats import MeasuredDaemon, report
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import Key
@@ -56,15 +55,12 @@ def main() -> int:
         parser.error("--seconds: must be within [2, 60]")
     print(f"load average before: {os.getloadavg()}")
     results = [run_rate(rate, args.seconds, args.subscriber) for rate in args.rates]
-    if args.json:
-        print(json.dumps(results, indent=2))
-        return 0
-    print_loop_table(results, "rate_hz", 8)
-    for r in results:
-        if r["states_received"] is not None:
-            print(f"       states decoded by this process: {r['states_received']}")
-    print(f"load average after: {os.getloadavg()}")
-    return 0
+
+    def decoded(r: dict) -> str | None:
+        n = r["states_received"]
+        return None if n is None else f"       states decoded by this process: {n}"
+
+    return report(results, args.json, "rate_hz", 8, decoded)
 
 
 if __name__ == "__main__":

@@ -91,3 +91,32 @@ class MeasuredDaemon:
             "miss_rate": missed / deadlines if deadlines else 0.0,
             "measured_rate_hz": first["measured_rate_hz"],
         }
+
+
+def report(results: list[dict[str, Any]], as_json: bool, label: str, width: int, notes=None) -> int:
+    """Print the runs as JSON, or as the loop table followed by ``notes(row)`` lines; then the
+    load average. Returns the script's exit status."""
+    import json
+    import os
+
+    if as_json:
+        print(json.dumps(results, indent=2))
+        return 0
+    print_loop_table(results, label, width)
+    for row in results:
+        line = notes(row) if notes else None
+        if line:
+            print(line)
+    print(f"load average after: {os.getloadavg()}")
+    return 0
+
+
+def seconds_and_rate(doc: str, rate: float) -> Any:
+    """The command line of a benchmark that runs a daemon at ``--rate`` [Hz] for ``--seconds``
+    [s] (the description is the first paragraph of ``doc``)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="how long [s]")
+    parser.add_argument("--rate", type=float, default=rate, help="control rate [Hz]")
+    return parser.parse_args()

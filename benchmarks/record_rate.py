@@ -7,7 +7,6 @@ second, the ticks it missed (gaps in ``seq``), its CPU time and the file size.
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import resource
@@ -17,14 +16,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from loopstats import seconds_and_rate
+
 from seagrip.clients.launch import DaemonProcess
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--rate", type=float, default=1000.0)
-    args = parser.parse_args()
+    args = seconds_and_rate(__doc__, 1000.0)
     print(f"load average before: {os.getloadavg()}")
     with (
         tempfile.TemporaryDirectory(prefix="seagrip-bench-") as tmp,

@@ -16,11 +16,10 @@ the start here) half-way through the run.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
-from loopstats import MeasuredDaemon, print_loop_table
+from loopstats import MeasuredDaemon, report
 
 from seagrip.clients import protocol
 
@@ -70,16 +69,14 @@ def main() -> int:
     results = [
         run(name, toml, extra, args.rate, args.seconds) for name, (toml, extra) in CONFIGS.items()
     ]
-    if args.json:
-        print(json.dumps(results, indent=2))
-        return 0
     print(f"{args.rate:g} Hz, {args.seconds:g} s per configuration")
-    print_loop_table(results, "config", 44)
-    for r in results:
-        if r["dump_s"] is not None:
-            print(f"{'':44}   dump: {r['dump_bytes'] / 1e6:.1f} MB MCAP in {r['dump_s']:.2f} s")
-    print(f"load average after: {os.getloadavg()}")
-    return 0
+
+    def dumped(r: dict) -> str | None:
+        if r["dump_s"] is None:
+            return None
+        return f"{'':44}   dump: {r['dump_bytes'] / 1e6:.1f} MB MCAP in {r['dump_s']:.2f} s"
+
+    return report(results, args.json, "config", 44, dumped)
 
 
 if __name__ == "__main__":

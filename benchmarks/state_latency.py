@@ -12,23 +12,20 @@ counts lost states (gaps in ``seq``).
 
 from __future__ import annotations
 
-import argparse
 import os
 import struct
 import time
 
 import msgpack
 import zenoh
+from loopstats import seconds_and_rate
 
 from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.statistics import format_summary, summarize
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--rate", type=float, default=500.0)
-    args = parser.parse_args()
+    args = seconds_and_rate(__doc__, 500.0)
     latencies: list[float] = []
     pub_latencies: list[float] = []
     seqs: list[int] = []

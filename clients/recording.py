@@ -25,6 +25,18 @@ CHUNK_SIZE = 64 * 1024  # [bytes] of messages per compressed chunk
 _VEC4 = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
 _NULLABLE_NUMBER = {"type": ["number", "null"]}
 
+
+def _object_schema(
+    title: str, description: str, properties: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """A JSON schema of an object that may carry more fields than ``properties`` names."""
+    schema: dict[str, Any] = {"title": title, "description": description, "type": "object"}
+    if properties:
+        schema["properties"] = properties
+    schema["additionalProperties"] = True
+    return schema
+
+
 STATE_SCHEMA: dict[str, Any] = {
     "title": "seagrip.State",
     "description": "One control tick of seagripd (docs/protocol.md, State); SI units, vectors "
@@ -49,24 +61,17 @@ STATE_SCHEMA: dict[str, Any] = {
     },
     "additionalProperties": True,
 }
-EVENT_SCHEMA: dict[str, Any] = {
-    "title": "seagrip.Event",
-    "description": "A seagripd event (docs/protocol.md, Events): kind and its details",
-    "type": "object",
-    "properties": {
+EVENT_SCHEMA = _object_schema(
+    "seagrip.Event",
+    "A seagripd event (docs/protocol.md, Events): kind and its details",
+    {
         "t": {"type": "number"},
         "seq": {"type": "integer"},
         "kind": {"type": "string"},
         "request": {"type": ["integer", "null"]},
     },
-    "additionalProperties": True,
-}
-STATS_SCHEMA: dict[str, Any] = {
-    "title": "seagrip.Stats",
-    "description": "seagripd loop statistics (docs/protocol.md, Stats)",
-    "type": "object",
-    "additionalProperties": True,
-}
+)
+STATS_SCHEMA = _object_schema("seagrip.Stats", "seagripd loop statistics (docs/protocol.md, Stats)")
 SCHEMAS = {"state": STATE_SCHEMA, "event": EVENT_SCHEMA, "stats": STATS_SCHEMA}
 
 

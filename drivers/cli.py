@@ -119,22 +119,11 @@ def _emulate_parser() -> argparse.ArgumentParser:
         metavar="ID:BITS",
         help="raise Hardware Error Status bits on a servo",
     )
-    f.add_argument(
-        "--stall-encoder",
-        type=int,
-        action="append",
-        default=[],
-        metavar="ID",
-        help="this encoder stops sending frames (repeatable)",
-    )
-    f.add_argument(
-        "--freeze-encoder",
-        type=int,
-        action="append",
-        default=[],
-        metavar="ID",
-        help="this encoder repeats its last frame (repeatable)",
-    )
+    for flag, what in (("stall", "stops sending frames"), ("freeze", "repeats its last frame")):
+        f.add_argument(
+            f"--{flag}-encoder", type=int, action="append", default=[], metavar="ID",
+            help=f"this encoder {what} (repeatable)",
+        )  # fmt: skip
     f.add_argument("--encoder-drop-rate", type=float, default=0.0, help="CAN frames lost [0..1]")
     f.add_argument("--seed", type=int, default=None, help="seed of the fault injection")
     p.add_argument("--nice", type=int, default=0, help="raise the priority by this much (root)")

@@ -61,12 +61,15 @@ def _colors(labels: Sequence[str]) -> dict[str, tuple]:
     return {label: cmap(i % 10) for i, label in enumerate(labels)}
 
 
-def _success_panel(ax, results, labels: Sequence[str], dimension: str) -> None:
+def _bars(results, labels: Sequence[str], dimension: str):
+    """(axis title, results by label and group, groups, colours, bar width, group positions)."""
     title, key = DIMENSIONS[dimension]
     table, groups = _groups(results, key, labels)
-    colors = _colors(labels)
-    width = 0.8 / max(len(labels), 1)
-    x = np.arange(len(groups))
+    return title, table, groups, _colors(labels), 0.8 / max(len(labels), 1), np.arange(len(groups))
+
+
+def _success_panel(ax, results, labels: Sequence[str], dimension: str) -> None:
+    title, table, groups, colors, width, x = _bars(results, labels, dimension)
     for k, label in enumerate(labels):
         bottom = np.zeros(len(groups))
         for kind, style in KIND_STYLE.items():
@@ -89,11 +92,7 @@ def _success_panel(ax, results, labels: Sequence[str], dimension: str) -> None:
 
 
 def _pose_panel(ax, results, labels: Sequence[str], dimension: str) -> None:
-    title, key = DIMENSIONS[dimension]
-    table, groups = _groups(results, key, labels)
-    colors = _colors(labels)
-    width = 0.8 / max(len(labels), 1)
-    x = np.arange(len(groups))
+    title, table, groups, colors, width, x = _bars(results, labels, dimension)
     for k, label in enumerate(labels):
         means = []
         for g in groups:

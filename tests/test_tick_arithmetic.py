@@ -242,12 +242,17 @@ def test_mimo_float_step_matches_reference():
     sense = _sense(rng)
     with pytest.raises(ConfigError):
         ctrl.step_floats((sense.motor.tolist(),) * 5, DT)  # before reset
-    ctrl.reset(sense, sense.motor)
-    ref.reset(sense, sense.motor)
-    for k in range(2000):
+    _same_float_steps(ctrl, ref, sense, rng, 2000)
+
+
+def _same_float_steps(floats, arrays, sense, rng, ticks: int) -> None:
+    """``floats.step_floats`` on lists gives exactly ``arrays.step`` on arrays, tick by tick."""
+    floats.reset(sense, sense.motor)
+    arrays.reset(sense, sense.motor)
+    for k in range(ticks):
         sense = _sense(rng, k * DT)
         lists = tuple(x.tolist() for x in sense[1:])
-        assert ctrl.step_floats(lists, DT) == ref.step(sense, DT).tolist()
+        assert floats.step_floats(lists, DT) == arrays.step(sense, DT).tolist()
 
 
 def test_mimo_product_dot_is_matmul():
@@ -264,12 +269,7 @@ def test_joint_torque_float_step_is_the_array_step():
     rng = np.random.default_rng(15)
     sense = _sense(rng)
     arrays, floats = (TorqueRatioController(MODEL, 0.4, 0.3, ramp_time=0.2) for _ in range(2))
-    arrays.reset(sense, sense.motor)
-    floats.reset(sense, sense.motor)
-    for k in range(300):
-        sense = _sense(rng, k * DT)
-        lists = tuple(x.tolist() for x in sense[1:])
-        assert floats.step_floats(lists, DT) == arrays.step(sense, DT).tolist()
+    _same_float_steps(floats, arrays, sense, rng, 300)
 
 
 def test_joint_torque_setpoints_ramp_like_the_reference():
