@@ -30,6 +30,7 @@ from seagrip.controllers.vocabulary import (
     Request,
     Verb,
     request_from_fields,
+    shown,
 )
 
 __all__ = [
@@ -183,10 +184,9 @@ def decode(payload: bytes | bytearray | memoryview | None, *, allow_empty: bool 
         raise RequestRejected(
             Code.MALFORMED, f"payload: expected a map, got {type(message).__name__}"
         )
-    if message.get(F.V.value) != VERSION:
-        raise RequestRejected(
-            Code.BAD_VERSION, f"v: expected {VERSION}, got {message.get(F.V.value)!r}"
-        )
+    version = message.get(F.V.value)
+    if type(version) is not int or version != VERSION:  # true == 1 in Python: not a version
+        raise RequestRejected(Code.BAD_VERSION, f"v: expected {VERSION}, got {shown(version)}")
     return message
 
 

@@ -208,5 +208,3 @@ class SafetyLimits:
             c = ranged
             reasons.append(f"range:{JOINT_NAMES[i]}")
         return c
-
-

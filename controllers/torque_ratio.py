@@ -173,5 +173,3 @@ def ratio_targets(proximal_torque: float, ratio: float) -> list[float]:
     t = finite("proximal_torque", proximal_torque)
     ratio = finite("ratio", ratio)
     return [t, ratio * t, t, ratio * t]
-
-

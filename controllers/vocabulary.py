@@ -185,6 +185,15 @@ def _type(value: Any) -> str:
     return "nil" if value is None else type(value).__name__
 
 
+SHOWN = 60  # characters of a bad value that an error message repeats
+
+
+def shown(value: Any) -> str:
+    """``repr(value)``, cut to :data:`SHOWN` characters: a refusal never echoes a huge input."""
+    text = repr(value)
+    return text if len(text) <= SHOWN else f"{text[: SHOWN - 15]}... ({len(text)} chars)"
+
+
 RATIO = Number("ratio", 0.0, 2.0, "", default=0.5, low_open=True)
 """Distal / proximal joint torque ratio [-] (torque ratio control, transitions, the underactuated
 variant's pulley ratio; for an enveloping MIMO grasp the ratio of its reference torques)."""
@@ -219,7 +228,7 @@ def _choice(name: str, value: Any, choices: type[StrEnum] | tuple[StrEnum, ...])
     names = [str(c) for c in choices]
     if value not in names:
         raise RequestRejected(
-            Code.OUT_OF_RANGE, f"{name}: {value!r} is not one of {', '.join(names)}", name
+            Code.OUT_OF_RANGE, f"{name}: {shown(value)} is not one of {', '.join(names)}", name
         )
     return value
 
@@ -239,10 +248,11 @@ class Request:
                 raise RequestRejected(Code.BAD_TYPE, f"{cls.verb}: field names must be strings")
             if name != "v" and name not in cls.fields:
                 allowed = ", ".join(cls.fields) or "none"
+                label = name if len(name) <= SHOWN else shown(name)
                 raise RequestRejected(
                     Code.UNKNOWN_FIELD,
-                    f"{name}: unknown field for {cls.verb} (allowed: {allowed})",
-                    name,
+                    f"{label}: unknown field for {cls.verb} (allowed: {allowed})",
+                    name[:SHOWN],
                 )
         return cls(**{k: v for k, v in message.items() if k != "v"})
 
@@ -410,7 +420,7 @@ class ResetRequest(Request):
                 if key not in OBJECT_FIELDS:
                     raise RequestRejected(
                         Code.UNKNOWN_FIELD,
-                        f"object.{key}: unknown key (allowed: {', '.join(OBJECT_FIELDS)})",
+                        f"object.{shown(key)}: unknown key (allowed: {', '.join(OBJECT_FIELDS)})",
                         "object",
                     )
                 if not isinstance(value, str | int | float) or isinstance(value, bool):
@@ -456,7 +466,7 @@ def request_from_fields(verb: str, message: Mapping[str, Any]) -> Request:
     cls = REQUESTS.get(verb) if isinstance(verb, str) else None
     if cls is None:
         raise RequestRejected(
-            Code.UNKNOWN_VERB, f"verb: {verb!r} is not one of {', '.join(REQUESTS)}"
+            Code.UNKNOWN_VERB, f"verb: {shown(verb)} is not one of {', '.join(REQUESTS)}"
         )
     return cls.from_fields(message)
 

@@ -24,7 +24,12 @@ DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 
 def _acl_config(tmp_path: Path) -> Path:
     creds = tmp_path / "credentials.txt"
-    creds.write_text("operator:op-secret\nobserver:obs-secret\n")
+    shipped = (DEPLOY / "credentials.example").read_text()  # installed as the README says
+    creds.write_text(
+        shipped.replace("change-me-operator", "op-secret").replace(
+            "change-me-observer", "obs-secret"
+        )
+    )
     text = (DEPLOY / "zenoh-acl.json5").read_text()
     assert "/etc/seagrip/credentials.txt" in text
     config = tmp_path / "zenoh-acl.json5"

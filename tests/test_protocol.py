@@ -166,6 +166,18 @@ def test_wire_and_domain_accept_the_same_ranges(spec, inside, outside):
         assert spec.interval in wire.value.message
 
 
+def test_a_boolean_is_not_a_version_and_refusals_never_echo_huge_inputs():
+    assert rejected("grasp", msgpack.packb({"v": True})) == Code.BAD_VERSION
+    huge = "x" * 1_000_000
+    for payload in (pack(type=huge), pack(**{huge: 1}), pack(controller=huge)):
+        with pytest.raises(RequestRejected) as err:
+            protocol.parse_request("grasp", payload)
+        assert len(err.value.message) < 200, len(err.value.message)
+    with pytest.raises(RequestRejected) as err:
+        protocol.parse_request("reset", pack(object={huge: 1}))
+    assert len(err.value.message) < 200
+
+
 def test_the_docs_show_the_ranges_the_validators_apply():
     from pathlib import Path
 
