@@ -113,12 +113,10 @@ def test_move_pre_shapes_and_release_is_idempotent(hand):
 
 def test_a_move_onto_an_object_stalls(hand):
     g, events = hand
-    reply = g.request("move", {"aperture": 0.02, "speed": 0.2})  # the cylinder is in the way
-    stalled = events.wait("stalled", timeout=10.0, request=reply["request"])
-    assert set(stalled["joints"]) >= {"p1", "p2"}
-    g.release().wait(timeout=10.0)
-    handle = g.move(aperture=0.02, speed=0.2)  # the client's handle ends at the stall too
-    assert handle.wait(timeout=10.0).kind == "stalled" and handle.stalled
+    handle = g.move(aperture=0.02, speed=0.2)  # the cylinder is in the way
+    stalled = handle.wait(timeout=10.0)  # the handle ends at the stall
+    assert handle.stalled and stalled.kind == "stalled"
+    assert set(stalled.details["joints"]) >= {"p1", "p2"}
     g.release().wait(timeout=10.0)
 
 
@@ -127,9 +125,9 @@ def test_after_a_push_a_reset_lets_the_next_grasp_hold(hand):
     # one finger alone pushes the cylinder off the centre line
     g.request(
         "sea", {"modes": ["torque", None, None, None], "setpoints": [0.4, None, None, None],
-                "lease": 1.5},
+                "lease": 0.8},
     )  # fmt: skip
-    time.sleep(1.8)  # the lease runs out and the hand opens again
+    time.sleep(1.0)  # the lease runs out and the hand opens again
     g.wait_state(lambda s: s["controller"] == "open", timeout=3.0)
     reply = g.request("reset", {"object": {"name": "hexagon", "shape": "prism", "sides": 6,
                                            "diameter": 0.05}})  # fmt: skip
