@@ -20,7 +20,11 @@ DRIVERS: dict[str, str] = {
 
 
 def make_driver(name: str, config: Mapping[str, Any] | None = None) -> Driver:
-    """Build (not open) the driver registered as ``name`` with its config section."""
+    """Build (not open) the driver registered as ``name`` with its config section.
+
+    Every option is checked against the factory's signature first: an unknown key, or a value
+    whose type does not match the option's default (a number, a flag, a name), is a
+    :class:`DriverConfigError` naming ``<name>.<key>``."""
     if name not in DRIVERS:
         raise DriverConfigError(
             "driver", f"unknown driver {name!r}; choose one of {sorted(DRIVERS)}"
@@ -29,10 +33,31 @@ def make_driver(name: str, config: Mapping[str, Any] | None = None) -> Driver:
     factory = getattr(importlib.import_module(module_name), factory_name)
     options = dict(config or {})
     accepted = inspect.signature(factory).parameters
-    if not any(p.kind is p.VAR_KEYWORD for p in accepted.values()):
-        for key in options:
-            if key not in accepted:
-                raise DriverConfigError(
-                    f"{name}.{key}", f"unknown {name} driver option; valid: {sorted(accepted)}"
-                )
+    open_ended = any(p.kind is p.VAR_KEYWORD for p in accepted.values())
+    for key, value in options.items():
+        if key not in accepted:
+            if open_ended:
+                continue
+            raise DriverConfigError(
+                f"{name}.{key}", f"unknown {name} driver option; valid: {sorted(accepted)}"
+            )
+        _check_type(f"{name}.{key}", value, accepted[key].default)
     return factory(**options)
+
+
+def _check_type(field: str, value: Any, default: Any) -> None:
+    """``value`` must be of the kind of ``default`` (``None`` or no default: anything)."""
+    if value is None or default is None or default is inspect.Parameter.empty:
+        return
+    if isinstance(default, bool):
+        ok, kind = isinstance(value, bool), "true or false"
+    elif isinstance(default, int):
+        ok, kind = isinstance(value, int) and not isinstance(value, bool), "an integer"
+    elif isinstance(default, float):
+        ok, kind = isinstance(value, int | float) and not isinstance(value, bool), "a number"
+    elif isinstance(default, str):
+        ok, kind = isinstance(value, str | dict), "a string"
+    else:
+        return
+    if not ok:
+        raise DriverConfigError(field, f"expected {kind}, got {value!r}")

@@ -149,6 +149,8 @@ class SimDriver(Driver):
         self._nstep = math.ceil(control_period / MAX_TIMESTEP - 1e-9)
         self.physics_timestep = control_period / self._nstep  # [s]
         self._noise = bool(noise)
+        if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
+            raise DriverConfigError("seed", f"expected an integer, got {seed!r}")
         self._rng = np.random.default_rng(seed)
         self._model: mujoco.MjModel | None = None
         self._data: mujoco.MjData | None = None

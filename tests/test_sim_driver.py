@@ -137,3 +137,17 @@ def test_the_sim_section_takes_a_custom_shape_and_names_bad_fields():
     with pytest.raises(DriverConfigError) as err:
         make_driver("sim", {"object": {**hexagon, "sides": 2}})
     assert err.value.field == "object.sides"
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [({"seed": "x"}, "sim.seed"), ({"noise": "yes"}, "sim.noise"),
+     ({"control_period": "fast"}, "sim.control_period"), ({"location": True}, "sim.location")],
+)  # fmt: skip
+def test_driver_options_of_the_wrong_type_name_the_field(options, field):
+    from seagrip.drivers.errors import DriverConfigError
+    from seagrip.drivers.registry import make_driver
+
+    with pytest.raises(DriverConfigError) as err:
+        make_driver("sim", options)
+    assert err.value.field in (field, field.split(".", 1)[1])
