@@ -554,6 +554,15 @@ class Supervisor:
             return Reply(False, {}, exc.code, exc.message)
         return Reply(True, {"applied_seq": self.seq + 1, "phase": self.phase.value, **fields})
 
+    def loop_slow(self, now: float, measured_hz: float, fault: bool) -> None:
+        """The loop around the supervisor ran slow (``measured_hz`` [Hz]): a ``slow_loop`` event,
+        and with ``fault`` a ``loop_overrun`` fault (the motors are held)."""
+        details = {"measured_hz": round(measured_hz, 1), "rate_hz": round(1.0 / self.period, 1)}
+        self._emit(now, EventKind.SLOW_LOOP, None, details)
+        if fault:
+            message = f"the loop ran at {measured_hz:.0f} Hz of {1.0 / self.period:.0f} Hz"
+            self._raise_fault(now, "loop_overrun", message)
+
     def can_clear_fault(self) -> bool:
         """A ``clear_fault`` now would reach the device reset (see :func:`apply_request`)."""
         return self.phase in HOLD_PHASES and self.reading_ok and self.fault is not None

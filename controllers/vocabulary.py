@@ -106,6 +106,7 @@ class EventKind(StrEnum):
     STALLED = "stalled"  # the fingers stopped short of where they were sent
     POSE_REACHED = "pose_reached"  # the open controller reached its pose (after release, move)
     RESET = "reset"  # the sim scene was set up again
+    SLOW_LOOP = "slow_loop"  # the loop ran under its minimum rate for a window
 
 
 class Code(StrEnum):

@@ -10,6 +10,7 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     spin_us = 200.0              # sleep until this long before each deadline, then spin
     state_rate_hz = 0.0          # state publish rate; 0 = every tick
     stats_period_s = 1.0         # stats publish period
+    min_rate_fraction = 0.5      # a second under this x rate_hz: slow_loop event; two: fault
 
     [zenoh]
     listen = ["tcp/127.0.0.1:7447"]   # endpoints seagripd listens on
@@ -69,6 +70,7 @@ class LoopConfig:
     spin_us: float = 200.0  # [us]
     state_rate_hz: float = 0.0  # [Hz]; 0 = every tick
     stats_period_s: float = 1.0  # [s]
+    min_rate_fraction: float = 0.5  # [-] a second under this x rate_hz warns, two in a row fault
 
     @property
     def period(self) -> float:
@@ -118,6 +120,7 @@ class DaemonConfig:
         _range("loop.spin_us", self.loop.spin_us, 0.0, 5000.0)
         _range("loop.state_rate_hz", self.loop.state_rate_hz, 0.0, self.loop.rate_hz)
         _range("loop.stats_period_s", self.loop.stats_period_s, 0.1, 60.0)
+        _range("loop.min_rate_fraction", self.loop.min_rate_fraction, 0.0, 0.99)
         s = self.safety
         _range("safety.max_lease_s", s.max_lease_s, LEASE.low, LEASE.high)
         _range("safety.lease_s", s.lease_s, LEASE.low, s.max_lease_s)

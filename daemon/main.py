@@ -40,7 +40,7 @@ from .config import DaemonConfig
 from .ecosystem import Ecosystem
 from .notify import SystemdNotifier
 from .service import ZenohService
-from .timing import DeadlineClock, LoopStats
+from .timing import DeadlineClock, LoopStats, RateWatch
 
 log = logging.getLogger("seagripd")
 
@@ -213,6 +213,7 @@ class Daemon:
         cfg = self.cfg.loop
         hand_over = ecosystem.tick if ecosystem is not None and ecosystem.active else None
         clock = DeadlineClock(cfg.period, cfg.spin_us * 1e-6)
+        watch = RateWatch(cfg.rate_hz, cfg.min_rate_fraction)
         stats = LoopStats(window=max(10, int(cfg.rate_hz * cfg.stats_period_s)))
         state_every = (
             1 if cfg.state_rate_hz <= 0 else max(1, round(cfg.rate_hz / cfg.state_rate_hz))
@@ -229,6 +230,9 @@ class Daemon:
             start = time.perf_counter()
             now = time.monotonic()
             out = run_tick(supervisor, driver, now)
+            slow = watch.tick(now)
+            if slow is not None:
+                supervisor.loop_slow(now, watch.measured_hz, fault=slow == "fault")
             if not service.scene_requests.empty():
                 service.serve_scene(driver.scene_description())
             while not requests.empty():  # requests apply at the tick boundary

@@ -97,3 +97,41 @@ class LoopStats:
             return 0.0
         mean = sum(self.periods) / len(self.periods)
         return 1.0 / mean if mean > 0 else 0.0
+
+
+class RateWatch:
+    """Watches the loop's rate over consecutive windows of ``window`` [s]: a window with fewer
+    than ``fraction`` x ``rate_hz`` x ``window`` ticks is *slow*. The first slow window is a
+    warning, ``windows`` slow ones in a row a fault; a good window resets the count.
+    ``fraction`` 0 switches the watch off."""
+
+    def __init__(self, rate_hz: float, fraction: float, window: float = 1.0, windows: int = 2):
+        if not 0.0 <= fraction < 1.0:
+            raise ConfigError("loop.min_rate_fraction", f"must be within [0, 1), got {fraction}")
+        self.expected = fraction * rate_hz * window  # ticks a window must have
+        self.window = window
+        self.windows = windows
+        self.slow = 0  # slow windows in a row
+        self.measured_hz = rate_hz
+        self._start: float | None = None
+        self._ticks = 0
+
+    def tick(self, now: float) -> str | None:
+        """One tick at ``now`` [s]; at the end of a window ``"slow"`` or ``"fault"`` when it
+        was slow (``measured_hz`` says how slow), else ``None``."""
+        if self.expected <= 0:
+            return None
+        if self._start is None:
+            self._start = now
+        self._ticks += 1
+        elapsed = now - self._start
+        if elapsed < self.window:
+            return None
+        self.measured_hz = self._ticks / elapsed
+        slow = self._ticks < self.expected * elapsed / self.window
+        self._start, self._ticks = now, 0
+        if not slow:
+            self.slow = 0
+            return None
+        self.slow += 1
+        return "fault" if self.slow >= self.windows else "slow"

@@ -75,3 +75,37 @@ def test_bad_arguments_are_config_errors_naming_the_field(make, field):
     with pytest.raises(ConfigError) as err:
         make()
     assert err.value.field == field
+
+
+def test_rate_watch_warns_then_faults_and_a_good_window_resets_it():
+    from seagrip.daemon.timing import RateWatch
+
+    watch = RateWatch(rate_hz=500.0, fraction=0.5, window=1.0, windows=2)
+    t, verdicts = 0.0, []
+
+    def run(seconds: float, hz: float) -> None:
+        nonlocal t
+        for _ in range(int(seconds * hz)):
+            t += 1.0 / hz
+            verdict = watch.tick(t)
+            if verdict:
+                verdicts.append((round(t, 1), verdict))
+
+    run(2.0, 500.0)  # on time
+    assert verdicts == []
+    run(1.05, 200.0)  # under half the rate for a window: a warning
+    assert [v for _, v in verdicts] == ["slow"] and watch.measured_hz < 250.0
+    run(1.0, 500.0)  # back on time: the count starts again
+    run(1.05, 200.0)
+    run(1.05, 200.0)  # two slow windows in a row: a fault
+    assert [v for _, v in verdicts] == ["slow", "slow", "fault"]
+    assert RateWatch(500.0, 0.0).tick(1.0) is None  # 0 switches it off
+
+
+def test_rate_watch_refuses_a_fraction_outside_its_range():
+    from seagrip.controllers.errors import ConfigError
+    from seagrip.daemon.timing import RateWatch
+
+    with pytest.raises(ConfigError) as err:
+        RateWatch(500.0, 1.5)
+    assert err.value.field == "loop.min_rate_fraction"
