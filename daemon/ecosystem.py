@@ -16,6 +16,7 @@ from seagrip.drivers.base import Driver
 from .config import DaemonConfig
 from .recorder import FlightRecorder
 from .service import ZenohService
+from .wire import GripperFields
 
 log = logging.getLogger("seagripd")
 
@@ -50,6 +51,7 @@ class Ecosystem:
                     cfg.loop.rate_hz,
                     {"driver": driver.description.driver, "rate_hz": repr(cfg.loop.rate_hz),
                      "version": version},
+                    complete_state=GripperFields(supervisor.params),
                 )  # fmt: skip
                 out.recorder.start(service.session)
             if cfg.ros2.enabled:

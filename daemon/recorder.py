@@ -20,7 +20,7 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -57,7 +57,11 @@ class FlightRecorder:
         cfg: RecorderConfig,
         rate_hz: float,
         metadata: dict[str, str] | None = None,
+        complete_state: Callable[[dict[str, Any]], None] | None = None,
     ):
+        """complete_state: adds the derived fields (aperture, grip force, ...) to each state map
+        when a recording is written."""
+        self._complete_state = complete_state
         self.gripper_id = gripper_id
         self.cfg = cfg
         self.capacity = math.ceil(cfg.seconds * rate_hz) + 1
@@ -167,6 +171,8 @@ class FlightRecorder:
                 writer.write("event", events[i][1])
                 i += 1
             message = dict(zip(_FIELDS, unpack(packed), strict=False))
+            if self._complete_state is not None:
+                self._complete_state(message)
             writer.write("state", message, t)
             seq = message.get("seq")
             first = seq if first is None else first

@@ -45,7 +45,7 @@ def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(tmp_path,
     assert 1.9 <= states[-1]["t"] - states[0]["t"] <= 2.0  # the last 2 s ...
     assert len(seqs) >= 600  # ... at 500 Hz (fewer ticks when a busy host makes the loop skip)
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every tick, no gap
-    assert {"q", "tau", "phase", "cmd"} <= set(states[0])
+    assert {"q", "tau", "phase", "cmd", "aperture", "fingertips", "grip_force"} <= set(states[0])
     assert recording["encodings"] == {("json", "jsonschema")}
     assert recording["metadata"]["seagrip"]["reason"] == "dump"
 
