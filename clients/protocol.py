@@ -37,6 +37,7 @@ __all__ = [
     "DEFAULT_ENDPOINT",
     "DEFAULT_ID",
     "JOINT_NAMES",
+    "MAX_REQUEST_BYTES",
     "N_JOINTS",
     "VERSION",
     "Code",
@@ -167,19 +168,38 @@ def encode(message: Mapping[str, Any]) -> bytes:
     return msgpack.packb({F.V.value: VERSION, **message}, use_bin_type=True)
 
 
-def decode(payload: bytes | bytearray | memoryview | None, *, allow_empty: bool = False) -> dict:
+MAX_REQUEST_BYTES = 64 * 1024
+"""The largest request payload the daemon decodes; a larger one is refused (``too_large``)."""
+REQUEST_LIMITS = {  # msgpack unpack limits for requests (no request field comes near them)
+    "max_str_len": 4096,
+    "max_bin_len": 4096,
+    "max_array_len": 256,
+    "max_map_len": 64,
+    "max_ext_len": 0,
+}
+
+
+def decode(
+    payload: bytes | bytearray | memoryview | None,
+    *,
+    allow_empty: bool = False,
+    limits: Mapping[str, int] | None = None,
+) -> dict:
     """Decode one wire map; raise :class:`RequestRejected` (``malformed``/``bad_version``).
 
     ``allow_empty``: an empty payload counts as an empty request ``{"v": 1}``.
+    ``limits``: msgpack unpack limits (``max_str_len`` ...; :data:`REQUEST_LIMITS` for requests;
+    none for the daemon's own maps, e.g. a recording's MCAP bin).
     """
     if payload is None or len(payload) == 0:
         if allow_empty:
             return {F.V.value: VERSION}
         raise RequestRejected(Code.MALFORMED, "payload: empty")
     try:
-        message = msgpack.unpackb(bytes(payload), raw=False, strict_map_key=True)
+        message = msgpack.unpackb(bytes(payload), raw=False, strict_map_key=True, **(limits or {}))
     except Exception as exc:  # msgpack raises several unrelated types
-        raise RequestRejected(Code.MALFORMED, f"payload: not msgpack ({exc})") from None
+        why = str(exc)[:200]  # msgpack's messages name sizes, never the input, but stay short
+        raise RequestRejected(Code.MALFORMED, f"payload: not msgpack ({why})") from None
     if not isinstance(message, dict):
         raise RequestRejected(
             Code.MALFORMED, f"payload: expected a map, got {type(message).__name__}"
@@ -203,4 +223,8 @@ def parse_request(verb: str, payload: bytes | bytearray | memoryview | None) -> 
     empty request); raises :class:`RequestRejected` naming the field."""
     if verb not in Verb.__members__.values():
         request_from_fields(verb, {})  # raises unknown_verb before looking at the payload
-    return request_from_fields(verb, decode(payload, allow_empty=True))
+    if payload is not None and len(payload) > MAX_REQUEST_BYTES:
+        raise RequestRejected(
+            Code.TOO_LARGE, f"payload: {len(payload)} bytes, more than {MAX_REQUEST_BYTES}"
+        )
+    return request_from_fields(verb, decode(payload, allow_empty=True, limits=REQUEST_LIMITS))

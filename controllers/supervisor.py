@@ -662,6 +662,7 @@ class Supervisor:
         if self.sequencer is not None:
             self.sequencer.request_release()
             self._release_requested = True
+            self._set_phase(self.sequencer.phase, now)  # the reply says release, as it is
             return {"request": self.grasp_request}
         at_open = self._pose_target == self.open_pose.tolist()
         if self.controller is Controller.OPEN and at_open:

@@ -124,6 +124,7 @@ class Code(StrEnum):
     FAULT_PERSISTS = "fault_persists"  # clear_fault while the cause is still present
     BAD_KEY = "bad_key"  # selector with wildcards or an invalid id
     BUSY = "busy"  # request queue full
+    TOO_LARGE = "too_large"  # request payload over the daemon's MAX_REQUEST_BYTES, not decoded
     SHUTTING_DOWN = "shutting_down"
     UNSUPPORTED = "unsupported"  # the driver cannot do this (reset on real hardware)
     # the client's and the CLI's own failures (the daemon never sends these)

@@ -3,8 +3,15 @@
 * Queries arrive on zenoh's own threads. They are decoded and validated there; a bad request is
   answered at once and never reaches the loop. A valid one is queued as :class:`PendingRequest`.
 * The loop drains the queue at a tick boundary, applies each request, and hands the reply back.
-* One publisher thread sends everything the loop produces (state, events, stats, replies), so
-  msgpack encoding and zenoh I/O never run inside a tick.
+* Two threads send what the loop produces, so msgpack encoding and zenoh I/O never run inside a
+  tick: the publisher thread sends telemetry (state, events, stats), the reply thread sends
+  replies, so a reply never waits behind telemetry.
+* Nothing the loop hands over ever blocks it, and no peer can stall the others: the outboxes are
+  bounded (a full telemetry outbox drops its oldest entry; the newest state replaces the unsent
+  one), and every put and reply uses congestion control *drop*: zenoh queues per peer, so a
+  peer that does not read loses its own samples once its queue is full and nobody waits for it.
+* A request payload over :data:`MAX_REQUEST_BYTES` is refused (``too_large``) on the zenoh
+  thread before it is copied or decoded; decoding runs with msgpack's size limits.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import queue
 import struct
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -21,7 +29,7 @@ from typing import Any
 import zenoh
 
 from seagrip.clients import protocol
-from seagrip.clients.protocol import Code, Key
+from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, Key
 from seagrip.clients.transport import zenoh_config
 from seagrip.controllers.errors import ConfigError, RequestRejected
 from seagrip.controllers.vocabulary import Request
@@ -34,6 +42,57 @@ _PUB_TIME = struct.Struct("<d")
 SCENE = "scene"  # seagrip/<id>/scene: the simulated scene, for pictures
 SCENE_WAIT_S = 2.0  # [s] a scene query waits this long for the loop
 MAX_PENDING = 64  # queued requests beyond this are refused with `busy`
+MAX_TELEMETRY = 256  # events and stats waiting for the publisher thread; beyond: oldest dropped
+MAX_REPLIES = 4 * MAX_PENDING  # replies waiting for the reply thread; beyond: oldest dropped
+DROP = zenoh.CongestionControl.DROP
+__all__ = ["MAX_PENDING", "MAX_REQUEST_BYTES", "PendingRequest", "ZenohService", "session_config"]
+
+
+class Outbox:
+    """A bounded FIFO between the loop and one sender thread: :meth:`put` never blocks; when
+    full it drops the oldest item (returns False). :meth:`get` blocks; ``None`` once closed."""
+
+    def __init__(self, maxlen: int):
+        self._items: deque = deque()
+        self._maxlen = maxlen
+        self._cond = threading.Condition(threading.Lock())
+        self._closed = False
+        self._signalled = False  # the newest state waits (never dropped, never queued twice)
+        self.dropped = 0
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def put(self, item: Any) -> bool:
+        with self._cond:
+            kept = len(self._items) < self._maxlen
+            if not kept:
+                self._items.popleft()
+                self.dropped += 1
+            self._items.append(item)
+            self._cond.notify()
+        return kept
+
+    def signal(self) -> None:
+        """Ask for ``("state",)`` from :meth:`get`: once, however often it is signalled."""
+        with self._cond:
+            self._signalled = True
+            self._cond.notify()
+
+    def get(self) -> Any:
+        with self._cond:
+            while not self._items and not self._signalled and not self._closed:
+                self._cond.wait()
+            if self._signalled:
+                self._signalled = False
+                return ("state",)
+            return self._items.popleft() if self._items else None
+
+    def close(self) -> None:
+        """Wake the sender: it sends what is queued, then gets ``None``."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
 
 
 def session_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
@@ -78,12 +137,14 @@ class ZenohService:
         self._info_payload = protocol.encode(info)
         self.requests: queue.SimpleQueue[PendingRequest] = queue.SimpleQueue()
         self.scene_requests: queue.SimpleQueue[queue.SimpleQueue] = queue.SimpleQueue()
-        self._outbox: queue.SimpleQueue[tuple] = queue.SimpleQueue()
+        self._outbox = Outbox(MAX_TELEMETRY)  # telemetry: ("state",) ("event", m) ("stats", m)
+        self._replies = Outbox(MAX_REPLIES)  # ("reply", query, key, m) ("callback", fn, m)
         # only the newest state is worth sending: a slow publisher never builds a state backlog
         self._latest_state: dict[str, Any] | None = None
         self._state_lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._thread: threading.Thread | None = None
+        self._reply_thread: threading.Thread | None = None
         self._closing = False
         self.rejected = 0  # requests refused before reaching the loop
         self.received = 0
@@ -93,17 +154,18 @@ class ZenohService:
     def open(self) -> None:
         gid = self.gripper_id
         self._session = s = zenoh.open(session_config(self.cfg))
+        # every publication uses congestion control drop: a peer whose queue is full loses
+        # samples, nobody waits for it (docs/protocol.md, "Delivery")
         self._pub_state = s.declare_publisher(
-            protocol.key(gid, Key.STATE),
-            congestion_control=zenoh.CongestionControl.DROP,
-            express=True,
+            protocol.key(gid, Key.STATE), congestion_control=DROP, express=True
         )
         self._pub_event = s.declare_publisher(
             protocol.key(gid, Key.EVENT),
-            congestion_control=zenoh.CongestionControl.BLOCK,
+            congestion_control=DROP,
             reliability=zenoh.Reliability.RELIABLE,
+            priority=zenoh.Priority.INTERACTIVE_HIGH,  # ahead of state in each peer's queue
         )
-        self._pub_stats = s.declare_publisher(protocol.key(gid, Key.STATS))
+        self._pub_stats = s.declare_publisher(protocol.key(gid, Key.STATS), congestion_control=DROP)
         self._cmd_prefix = protocol.key(gid, Key.CMD) + "/"
         self._q_cmd = s.declare_queryable(self._cmd_prefix + "**", self._on_command)
         self._q_info = s.declare_queryable(protocol.key(gid, Key.INFO), self._on_info)
@@ -112,6 +174,10 @@ class ZenohService:
             target=self._publisher_loop, name="seagripd-pub", daemon=True
         )
         self._thread.start()
+        self._reply_thread = threading.Thread(
+            target=self._reply_loop, name="seagripd-reply", daemon=True
+        )
+        self._reply_thread.start()
 
     def announce(self) -> None:
         """Declare the liveliness token (once the loop runs)."""
@@ -128,9 +194,11 @@ class ZenohService:
             except queue.Empty:
                 break
             self.reply(pending, protocol.error_reply(Code.SHUTTING_DOWN, "seagripd is stopping"))
-        if self._thread is not None:
-            self._outbox.put(("stop",))
-            self._thread.join(timeout=2.0)
+        self._outbox.close()
+        self._replies.close()
+        for thread in (self._thread, self._reply_thread):
+            if thread is not None:
+                thread.join(timeout=2.0)
         if self._session is not None:
             self._session.close()
             self._session = None
@@ -138,10 +206,8 @@ class ZenohService:
     # --- from the loop ------------------------------------------------------------------------
     def publish_state(self, snapshot: dict[str, Any]) -> None:
         with self._state_lock:
-            signal = self._latest_state is None
-            self._latest_state = snapshot
-        if signal:
-            self._outbox.put(("state",))
+            self._latest_state = snapshot  # replaces an unsent one
+        self._outbox.signal()
 
     def publish_event(self, event: dict[str, Any]) -> None:
         self._outbox.put(("event", event))
@@ -151,9 +217,24 @@ class ZenohService:
 
     def reply(self, pending: PendingRequest, reply: dict[str, Any]) -> None:
         if pending.on_reply is not None:
-            self._outbox.put(("callback", pending.on_reply, reply))
+            kept = self._replies.put(("callback", pending.on_reply, reply))
         else:
-            self._outbox.put(("reply", pending.query, pending.reply_key, reply))
+            kept = self._replies.put(("reply", pending.query, pending.reply_key, reply))
+        if not kept:  # the reply thread is stuck: the oldest query ends without its reply
+            log.warning("reply outbox full: dropped the oldest reply")
+
+    @property
+    def dropped(self) -> int:
+        """Telemetry entries (events, stats) dropped because the publisher thread fell behind."""
+        return self._outbox.dropped
+
+    def _backlog(self) -> str | None:
+        """Why a new request is refused with ``busy`` now (None: it is not)."""
+        if self.requests.qsize() >= MAX_PENDING:
+            return f"more than {MAX_PENDING} requests queued"
+        if len(self._replies) >= MAX_PENDING:
+            return f"more than {MAX_PENDING} replies waiting to be sent"
+        return None
 
     # --- from inside the daemon (the ROS 2 action server) -------------------------------------
     @property
@@ -168,8 +249,8 @@ class ZenohService:
         publisher thread once the loop applied it (or refused it: ``busy``, ``shutting_down``)."""
         if self._closing:
             on_reply(protocol.error_reply(Code.SHUTTING_DOWN, "seagripd is stopping"))
-        elif self.requests.qsize() >= MAX_PENDING:
-            on_reply(protocol.error_reply(Code.BUSY, f"more than {MAX_PENDING} requests queued"))
+        elif (busy := self._backlog()) is not None:
+            on_reply(protocol.error_reply(Code.BUSY, busy))
         else:
             self.requests.put(PendingRequest(request, None, "", time.monotonic(), on_reply))
 
@@ -183,7 +264,9 @@ class ZenohService:
             scene = wanted.get(timeout=SCENE_WAIT_S)
         except queue.Empty:
             scene = protocol.error_reply(Code.BUSY, "scene: the loop did not answer")
-        query.reply(protocol.key(self.gripper_id, SCENE), protocol.encode(scene))
+        query.reply(
+            protocol.key(self.gripper_id, SCENE), protocol.encode(scene), congestion_control=DROP
+        )
 
     def serve_scene(self, description: dict[str, Any] | None) -> None:
         """From the loop: answer the waiting scene queries with ``description`` (``None``: the
@@ -196,7 +279,9 @@ class ZenohService:
             self.scene_requests.get_nowait().put(reply)
 
     def _on_info(self, query: zenoh.Query) -> None:
-        query.reply(protocol.key(self.gripper_id, Key.INFO), self._info_payload)
+        query.reply(
+            protocol.key(self.gripper_id, Key.INFO), self._info_payload, congestion_control=DROP
+        )
 
     def _on_command(self, query: zenoh.Query) -> None:
         with self._lock:
@@ -217,9 +302,13 @@ class ZenohService:
             if self._closing:
                 raise RequestRejected(Code.SHUTTING_DOWN, "seagripd is stopping")
             payload = query.payload
+            if payload is not None and len(payload) > MAX_REQUEST_BYTES:  # before copying it
+                raise RequestRejected(
+                    Code.TOO_LARGE, f"payload: {len(payload)} bytes, more than {MAX_REQUEST_BYTES}"
+                )
             request = protocol.parse_request(verb, None if payload is None else payload.to_bytes())
-            if self.requests.qsize() >= MAX_PENDING:
-                raise RequestRejected(Code.BUSY, f"more than {MAX_PENDING} requests queued")
+            if (busy := self._backlog()) is not None:
+                raise RequestRejected(Code.BUSY, busy)
         except RequestRejected as exc:
             self._refuse(query, reply_key, exc)
             return
@@ -229,16 +318,22 @@ class ZenohService:
         with self._lock:
             self.rejected += 1
         log.info("refused %s: %s: %s", reply_key.rsplit("/", 1)[-1], exc.code, exc.message)
-        query.reply(reply_key, protocol.encode(protocol.error_reply(exc.code, exc.message)))
+        query.reply(
+            reply_key,
+            protocol.encode(protocol.error_reply(exc.code, exc.message)),
+            congestion_control=DROP,
+        )
 
     def _publisher_loop(self) -> None:
-        while True:
-            item = self._outbox.get()
+        """Telemetry: state (the newest only), events, stats."""
+        while (item := self._outbox.get()) is not None:
             kind = item[0]
             try:
                 if kind == "state":
                     with self._state_lock:
                         snapshot, self._latest_state = self._latest_state, None
+                    if snapshot is None:
+                        continue
                     if self._complete_state is not None:
                         self._complete_state(snapshot)
                     payload = protocol.encode(snapshot)
@@ -248,13 +343,19 @@ class ZenohService:
                     self._pub_event.put(protocol.encode(item[1]))
                 elif kind == "stats":
                     self._pub_stats.put(protocol.encode(item[1]))
-                elif kind == "reply":
+            except Exception:  # a failed put must not kill the publisher thread
+                log.exception("publishing %s failed", kind)
+
+    def _reply_loop(self) -> None:
+        """Replies to the loop's requests (wire queries and internal callbacks)."""
+        while (item := self._replies.get()) is not None:
+            kind = item[0]
+            try:
+                if kind == "reply":
                     _, query, reply_key, reply = item
-                    query.reply(reply_key, protocol.encode(reply))
+                    query.reply(reply_key, protocol.encode(reply), congestion_control=DROP)
                     query.drop()
                 elif kind == "callback":
                     item[1](item[2])
-                elif kind == "stop":
-                    return
-            except Exception:  # a failed put must not kill the publisher thread
-                log.exception("publishing %s failed", kind)
+            except Exception:  # a failed reply must not kill the reply thread
+                log.exception("sending a %s failed", kind)
