@@ -159,6 +159,7 @@ class F(StrEnum):
     WINDOW_S = "window_s"
     REQUESTS = "requests"
     REJECTED = "rejected"
+    DROPPED = "dropped"
     UPTIME_S = "uptime_s"
 
 

@@ -290,6 +290,7 @@ class Daemon:
             F.WINDOW_S.value: cfg.stats_period_s,
             F.REQUESTS.value: applied,
             F.REJECTED.value: service.rejected,
+            F.DROPPED.value: service.dropped,
             F.UPTIME_S.value: round(uptime, 3),
             F.PHASE.value: supervisor.phase.value,
         }

@@ -33,6 +33,7 @@ from seagrip.clients.protocol import Code, EventKind, F
 from seagrip.clients.recording import RecordingWriter, epoch_offset
 from seagrip.controllers.errors import RequestRejected
 from seagrip.controllers.supervisor import GripperState
+from seagrip.controllers.vocabulary import shown
 
 from .ecosystem_config import RecorderConfig
 
@@ -198,7 +199,9 @@ class FlightRecorder:
         except RequestRejected as exc:
             reply = protocol.error_reply(exc.code, exc.message)
         try:
-            query.reply(key, protocol.encode(reply))
+            query.reply(
+                key, protocol.encode(reply), congestion_control=zenoh.CongestionControl.DROP
+            )
         finally:
             query.drop()
 
@@ -237,20 +240,22 @@ class FlightRecorder:
 def _parse_dump_request(query: zenoh.Query) -> float | None:
     """``last_s`` from the query's payload (a msgpack map ``{v: 1, last_s: S}``; empty = all)."""
     payload = query.payload
+    if payload is not None and len(payload) > protocol.MAX_REQUEST_BYTES:
+        raise RequestRejected(Code.TOO_LARGE, f"payload: over {protocol.MAX_REQUEST_BYTES} bytes")
     raw = None if payload is None else payload.to_bytes()
     if not raw:
         return None
-    request = protocol.decode(raw)
+    request = protocol.decode(raw, limits=protocol.REQUEST_LIMITS)
     unknown = set(request) - {"v", "last_s"}
     if unknown:
         raise RequestRejected(
-            Code.UNKNOWN_FIELD, f"{sorted(unknown)[0]}: the recorder takes last_s"
+            Code.UNKNOWN_FIELD, f"{shown(sorted(unknown)[0])}: the recorder takes last_s"
         )
     last_s = request.get("last_s")
     if last_s is None:
         return None
     if isinstance(last_s, bool) or not isinstance(last_s, int | float) or not math.isfinite(last_s):
-        raise RequestRejected(Code.BAD_TYPE, f"last_s: expected a number, got {last_s!r}")
+        raise RequestRejected(Code.BAD_TYPE, f"last_s: expected a number, got {shown(last_s)}")
     if last_s <= 0:
         raise RequestRejected(Code.OUT_OF_RANGE, f"last_s: {last_s} must be > 0")
     return float(last_s)
