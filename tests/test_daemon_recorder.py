@@ -33,17 +33,17 @@ def read_mcap(path) -> dict:
 
 def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(tmp_path, capsys):
     with DaemonProcess("--rate", "500", "--log-level", "WARNING") as d:
-        time.sleep(2.5)
-        out = tmp_path / "dump.mcap"
-        assert seagrip(["dump", "--connect", d.endpoint, "--last", "2", "--out", str(out)]) == 0
         live = tmp_path / "live.mcap"
         assert seagrip(["record", "--connect", d.endpoint, "--out", str(live),
                         "--seconds", "1.0"]) == 0  # fmt: skip
+        time.sleep(0.6)  # with the record's second: well over 1.5 s of ticks in the ring
+        out = tmp_path / "dump.mcap"
+        assert seagrip(["dump", "--connect", d.endpoint, "--last", "1.5", "--out", str(out)]) == 0
     recording = read_mcap(out)
     states = recording["messages"]["/seagrip/gripper/state"]
     seqs = [s["seq"] for s in states]
-    assert 1.9 <= states[-1]["t"] - states[0]["t"] <= 2.0  # the last 2 s ...
-    assert len(seqs) >= 600  # ... at 500 Hz (fewer ticks when a busy host makes the loop skip)
+    assert 1.4 <= states[-1]["t"] - states[0]["t"] <= 1.5  # the last 1.5 s ...
+    assert len(seqs) >= 450  # ... at 500 Hz (fewer ticks when a busy host makes the loop skip)
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every tick, no gap
     assert {"q", "tau", "phase", "cmd", "aperture", "fingertips", "grip_force"} <= set(states[0])
     assert recording["encodings"] == {("json", "jsonschema")}
