@@ -10,7 +10,7 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     spin_us = 200.0              # sleep until this long before each deadline, then spin
     state_rate_hz = 0.0          # state publish rate; 0 = every tick
     stats_period_s = 1.0         # stats publish period
-    min_rate_fraction = 0.5      # a second under this x rate_hz: slow_loop event; two: fault
+    min_rate_fraction = 0.25     # a second under this x rate_hz: slow_loop event; two: fault
 
     [zenoh]
     listen = ["tcp/127.0.0.1:7447"]   # endpoints seagripd listens on
@@ -70,7 +70,7 @@ class LoopConfig:
     spin_us: float = 200.0  # [us]
     state_rate_hz: float = 0.0  # [Hz]; 0 = every tick
     stats_period_s: float = 1.0  # [s]
-    min_rate_fraction: float = 0.5  # [-] a second under this x rate_hz warns, two in a row fault
+    min_rate_fraction: float = 0.25  # [-] a second under this x rate_hz warns, two in a row fault
 
     @property
     def period(self) -> float:
