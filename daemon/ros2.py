@@ -243,8 +243,6 @@ class Ros2Node:
             self._on_cancel(item[1])
         elif kind == "get_result":
             self._on_get_result(item[1])
-        elif kind == "cancel_applied":
-            pass  # the release of a cancel: the goal ends when the hand is open
 
     # --- messages -----------------------------------------------------------------------------
     def _time(self, t_monotonic: float | None = None):
@@ -461,9 +459,9 @@ class Ros2Node:
                 for goal in canceling:
                     self._finish(goal, STATUS_CANCELED, state)
             else:
-                self.service.submit(
-                    ReleaseRequest(), lambda reply: self._inbox.put(("cancel_applied", reply))
-                )
+                # the goals end CANCELED once the hand is open (seen in the state), so the
+                # release's reply itself is not needed
+                self.service.submit(ReleaseRequest(), lambda _reply: None)
             self._publish_status()
         response = self._types[name + "_Response"](
             return_code=code, goals_canceling=[self._goal_info(g) for g in canceling]
