@@ -13,7 +13,9 @@ import argparse
 import contextlib
 import gc
 import logging
+import logging.handlers
 import os
+import queue
 import signal
 import sys
 import threading
@@ -346,11 +348,28 @@ def main(argv: list[str] | None = None) -> int:
     # seagripd never renders: keep mujoco (sim and hil drivers) from loading an OpenGL backend
     os.environ["MUJOCO_GL"] = "disable"
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(
-        level=args.log_level.upper(),
-        stream=sys.stderr,
-        format="%(asctime)s %(name)s %(levelname)s %(message)s",
-    )
+    listener = _log_off_the_loop(args.log_level.upper())
+    try:
+        return _run(args)
+    finally:
+        listener.stop()  # writes out what is still queued
+
+
+def _log_off_the_loop(level: str) -> logging.handlers.QueueListener:
+    """Log records go through a queue to a thread that writes them to stderr (the journal under
+    systemd), so a log line never makes the control loop wait for a slow pipe."""
+    records: queue.SimpleQueue = queue.SimpleQueue()
+    stderr = logging.StreamHandler(sys.stderr)
+    stderr.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    root = logging.getLogger()
+    root.setLevel(level)
+    root.addHandler(logging.handlers.QueueHandler(records))
+    listener = logging.handlers.QueueListener(records, stderr)
+    listener.start()
+    return listener
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         cfg = configuration.with_overrides(
             configuration.load(args.config),
