@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .base import Proprioception
+from .checks import four
 from .errors import ConfigError
 from .sea import SeaModel
 
@@ -118,11 +119,6 @@ _FLOAT = np.dtype(float)
 def four_angles(values: np.ndarray | Sequence[float], name: str) -> tuple[np.ndarray, list]:
     """``values`` [rad] as a float array of shape (4,) (the same object if it already is one)
     and as a list of floats; raises :class:`ConfigError` naming ``name`` otherwise."""
-    if type(values) is not np.ndarray or values.dtype is not _FLOAT:
-        try:
-            values = np.asarray(values, dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError(name, f"expected 4 numbers [rad], got {values!r}") from None
-    if values.shape != (4,):
-        raise ConfigError(name, f"expected 4 numbers [rad], got shape {values.shape}")
+    if type(values) is not np.ndarray or values.dtype is not _FLOAT or values.shape != (4,):
+        values = four(name, values)
     return values, values.tolist()
