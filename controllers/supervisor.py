@@ -255,14 +255,16 @@ class Supervisor:
         Raises :class:`DriverError` if the reading is flagged or not finite: the loop never
         starts from a stale or NaN sample. ``details`` go into the ``started`` event.
         """
-        if not _healthy(reading):
-            why = ", ".join(reading.status.faults) or "non-finite or stale values"
-            raise DriverError(f"no healthy reading from the driver at start ({why})")
-        self._update_sense(reading)
-        self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
-        self.reading_ok = True
+        self._start_from(reading, "at start")
         self._enter_open(self.sense)
         self._emit(now, EventKind.STARTED, None, dict(details or {}))
+
+    def _start_from(self, reading: Reading, when: str) -> None:
+        """Sense a healthy ``reading`` and take its motor angles as the last command."""
+        if not self._healthy_sample(reading):
+            why = ", ".join(reading.status.faults) or "non-finite or stale values"
+            raise DriverError(f"no healthy reading from the driver {when} ({why})")
+        self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
 
     # --- the tick -----------------------------------------------------------------------------
     def step(self, reading: Reading | ReadFailure, now: float) -> TickOutput:
@@ -366,10 +368,6 @@ class Supervisor:
             self._raise_fault(
                 now, "stale_reading", f"{self.bad_readings} bad readings in a row ({why})"
             )
-
-    def _update_sense(self, reading: Reading) -> None:
-        self.filter.update(reading.t, reading.motor, reading.pulley)
-        self._sensed = self.filter.lists
 
     def _controller_step(self, now: float) -> list[float]:
         """The active controller's motor commands [rad] (a list)."""
@@ -699,13 +697,11 @@ class Supervisor:
         """The driver set its scene up again (``reset``): start over from ``reading``, with a
         ``reset`` event. Or, when the hand was kept (an object taken out of a grasp), only the
         event."""
-        rid = self._new_request(request.verb, now, request.to_fields())
         if self.sequencer is None:
             self.filter.reset()
-            self._update_sense(reading)
-            self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
-            self.reading_ok = True
-            self.bad_readings = 0
+            self._start_from(reading, "after the reset")
+        rid = self._new_request(request.verb, now, request.to_fields())
+        if self.sequencer is None:
             self._enter_open(self.sense, request=rid)
         self._emit(now, EventKind.RESET, rid, {"hand": "kept" if self.sequencer else "open"})
         return Reply(True, {"applied_seq": self.seq + 1, "phase": self.phase.value, "request": rid})
@@ -808,14 +804,6 @@ _OPEN, _HOLD, _IDLE = Controller.OPEN, Controller.HOLD, Phase.IDLE
 _MOTOR_POSITION = SeaMode.MOTOR_POSITION.value
 
 
-def _healthy(reading: Reading) -> bool:
-    if not reading.status.ok:
-        return False
-    _, motor = four_angles(reading.motor, "motor")
-    _, pulley = four_angles(reading.pulley, "pulley")
-    return all(map(math.isfinite, motor)) and all(map(math.isfinite, pulley))
-
-
 # --- the shells' shared half-tick ---------------------------------------------------------------
 def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutput:
     """``driver.read_floats()`` -> :meth:`Supervisor.step` -> ``driver.write_floats()`` (the
@@ -873,11 +861,10 @@ def _reset_scene(
         )
     try:
         driver.reset_scene(request, keep_hand=keep_hand)
-        reading = driver.read()
+        return supervisor.restart(driver.read(), now, request)
     except RequestRejected as exc:
         return Reply(False, {}, exc.code, exc.message)
     except ConfigError as exc:
         return Reply(False, {}, Code.OUT_OF_RANGE, f"reset: {exc}")
     except DriverError as exc:
         return Reply(False, {}, Code.FAULT, f"reset: {exc}")
-    return supervisor.restart(reading, now, request)
