@@ -60,9 +60,10 @@ class AsyncGripper:
     async def _call(self, method: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         return await asyncio.to_thread(functools.partial(method, *args, **kwargs))
 
-    async def state(self, timeout: float | None = None) -> State:
-        """The latest :class:`State` (waits up to ``timeout`` [s] for the first)."""
-        return await self._call(self.sync.state, timeout)
+    async def state(self, timeout: float | None = None, max_age: float | None = None) -> State:
+        """The latest :class:`State`, as :meth:`Gripper.state` (``max_age`` [s]: at most that
+        old; waits up to ``timeout`` [s] for one)."""
+        return await self._call(self.sync.state, timeout, max_age)
 
     async def wait_state(
         self, predicate: Callable[[State], bool], timeout: float | None = None

@@ -3,7 +3,7 @@
 Client commands (status, watch, info, grasp, ...) talk to seagripd over zenoh. The heavy commands
 live with their code and are imported only when called, so the client stays thin:
 
-* ``experiment``, ``sim``  -> :mod:`seagrip.sim.cli`
+* ``experiment``, ``sim``, ``tune``  -> :mod:`seagrip.sim.cli`
 * ``emulate``, ``calibrate``, ``scan``, ``servo`` -> :mod:`seagrip.drivers.cli`
 * ``demo`` -> :mod:`seagrip.clients.demo` (starts seagripd as a subprocess; imports no daemon code)
 * ``record``, ``dump`` -> :mod:`seagrip.clients.record_cli` (MCAP recordings; needs mcap)
@@ -22,6 +22,7 @@ import sys
 LAZY_COMMANDS: dict[str, str] = {
     "experiment": "seagrip.sim.cli",
     "sim": "seagrip.sim.cli",
+    "tune": "seagrip.sim.cli",
     "emulate": "seagrip.drivers.cli",
     "calibrate": "seagrip.drivers.cli",
     "scan": "seagrip.drivers.cli",

@@ -15,10 +15,18 @@ Imports only zenoh, msgpack and the domain's stdlib vocabulary. Requests are che
 vocabulary's typed requests (the daemon's own validators); an ``ok: false`` reply raises
 :class:`RequestRejected` with its code; no reply in time raises :class:`RequestTimeout`; no daemon
 (or no gripper of that id) raises :class:`NotConnected`, naming the endpoint and the ids found.
+
+The client watches the daemon's liveliness token (``seagrip/<id>/alive``). Every :class:`State`
+knows when it arrived (``received_at``, ``age_s``); :meth:`Gripper.state` raises
+:class:`NotConnected` once the token has gone (the daemon stopped, or the network to it is down
+for longer than the zenoh lease), and ``state(max_age=...)`` refuses a state older than that.
+Waiting handles end with :class:`NotConnected` when the token goes. Messages say what happened:
+a query that ended at once without a reply, one that timed out, one that zenoh refused.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -115,6 +123,9 @@ class State(_WireMap):
     Gripper level (None from a daemon that does not send them): aperture [m]: distance between
     the fingertip pads; fingertips [m]: ``((x, y), (x, y))`` of fingers 1 and 2 in the palm frame;
     grip_force [N]: estimate of the squeeze force; grasped: the supervisor holds an object.
+
+    received_at [s]: ``time.monotonic()`` of this process when the sample arrived; ``age_s``
+    [s]: how old it is now (``t`` is the daemon's clock, which another host does not share).
     """
 
     seq: int
@@ -136,11 +147,19 @@ class State(_WireMap):
     fingertips: tuple[tuple[float, float], ...] | None = None
     grip_force: float | None = None
     grasped: bool | None = None
+    received_at: float = 0.0
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
+    @property
+    def age_s(self) -> float:
+        """[s] how long ago this state arrived here (``time.monotonic() - received_at``)."""
+        return time.monotonic() - self.received_at
+
     @classmethod
-    def from_wire(cls, message: Mapping[str, Any]) -> State:
-        """The typed state of a decoded wire map (missing fields: None or empty)."""
+    def from_wire(cls, message: Mapping[str, Any], received_at: float | None = None) -> State:
+        """The typed state of a decoded wire map (missing fields: None or empty).
+
+        received_at [s]: this process's ``time.monotonic()`` when it arrived (default: now)."""
         m = dict(message)
         tips = m.get(F.FINGERTIPS)
         return cls(
@@ -163,6 +182,7 @@ class State(_WireMap):
             fingertips=None if tips is None else tuple(tuple(p) for p in tips),
             grip_force=m.get(F.GRIP_FORCE),
             grasped=m.get(F.GRASPED),
+            received_at=time.monotonic() if received_at is None else received_at,
             raw=m,
         )
 
@@ -201,6 +221,7 @@ class Event(_WireMap):
 
 
 MAX_HANDLES = 64  # requests whose events the client keeps collecting
+ZENOH_TIMEOUT = "Timeout"  # the payload of the error reply zenoh gives a query that timed out
 StateCallback = Callable[[State], None]
 EventCallback = Callable[[Event], None]
 StatsCallback = Callable[[dict[str, Any]], None]
@@ -225,7 +246,7 @@ class RequestHandle:
         self.applied_seq: int = reply.get(F.APPLIED_SEQ, -1)
         self.event: Event | None = None
         self.events: list[Event] = []
-        self.error: RequestRejected | None = None
+        self.error: SeagripError | None = None
         self._done = threading.Event()
         if finished:
             self._done.set()
@@ -287,6 +308,13 @@ class RequestHandle:
     def done(self) -> bool:
         return self._done.is_set()
 
+    def _fail(self, error: SeagripError) -> None:
+        """End the wait with ``error`` (the daemon went away) unless it is done already."""
+        with self._feed_lock:
+            if not self._done.is_set():
+                self.error = error
+                self._done.set()
+
     def _wait(self, timeout: float | None) -> Event | None:
         if not self._done.wait(timeout):
             raise RequestTimeout(f"{self._what}: no {self.done_kind} event within {timeout} s")
@@ -296,8 +324,9 @@ class RequestHandle:
 
     def wait(self, timeout: float | None = None) -> Event | None:
         """Block until the request's effect is done (at most ``timeout`` [s]); returns the event
-        that says so (None when nothing had to happen). Raises :class:`RequestTimeout`, or
-        :class:`RequestRejected` if a fault or an e-stop interrupted it."""
+        that says so (None when nothing had to happen). Raises :class:`RequestTimeout`,
+        :class:`RequestRejected` if a fault or an e-stop interrupted it, or
+        :class:`NotConnected` if the daemon's liveliness token went away first."""
         return self._wait(timeout)
 
 
@@ -381,10 +410,13 @@ class GraspHandle(RequestHandle):
     def wait(self, timeout: float | None = None) -> str:  # type: ignore[override]
         """Block until the outcome (``holding``, ``failed``, ``timeout``, ``aborted``) arrives.
 
-        Raises :class:`RequestTimeout` if it has not arrived within ``timeout`` [s].
+        Raises :class:`RequestTimeout` if it has not arrived within ``timeout`` [s], and
+        :class:`NotConnected` if the daemon's liveliness token went away first.
         """
         if not self._done.wait(timeout):
-            raise RequestTimeout(f"request {self.request}: no outcome within {timeout} s")
+            raise RequestTimeout(f"{self._what}: no outcome within {timeout} s")
+        if self.event is None and self.error is not None:
+            raise self.error
         return self.outcome  # type: ignore[return-value]
 
 
@@ -412,6 +444,12 @@ class Gripper:
     user, password, config_file: zenoh authentication and a JSON5 client config (TLS, ...).
     Nothing is sent before :meth:`open`; every call on an unopened Gripper raises
     :class:`NotConnected` at once.
+
+    The daemon's liveliness token is watched from :meth:`open` on (:attr:`daemon_present`):
+    once it goes, :meth:`state` and :meth:`wait_state` raise :class:`NotConnected` (until a
+    daemon publishes again) and every waiting handle ends with it. zenoh drops the token when
+    the daemon stops, and when the link to it has been silent for the lease (3 s, see
+    :mod:`seagrip.clients.transport`); the session reconnects by itself.
     """
 
     def __init__(
@@ -447,6 +485,8 @@ class Gripper:
         self._handles: list[RequestHandle] = []
         self._request_events: dict[int, list[Event]] = {}  # per request id, bounded
         self.events: deque[Event] = deque(maxlen=1024)  # recent events
+        self._present: bool | None = None  # the daemon's liveliness token (None: not seen)
+        self._gone_at = -math.inf  # [s] monotonic: states received before this are void
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> Gripper:
@@ -467,6 +507,9 @@ class Gripper:
             s.declare_subscriber(protocol.key(self.id, Key.STATE), self._on_state),
             s.declare_subscriber(protocol.key(self.id, Key.EVENT), self._on_event),
             s.declare_subscriber(protocol.key(self.id, Key.STATS), self._on_stats),
+            s.liveliness().declare_subscriber(
+                protocol.key(self.id, Key.ALIVE), self._on_alive, history=True
+            ),
         ]
         return self
 
@@ -486,6 +529,12 @@ class Gripper:
         return self._session is not None
 
     @property
+    def daemon_present(self) -> bool | None:
+        """Whether the daemon's liveliness token is there: True, False once it went away (the
+        daemon stopped or the link to it is down), None before this session saw it at all."""
+        return self._present
+
+    @property
     def session(self) -> zenoh.Session:
         if self._session is None:
             raise NotConnected(
@@ -495,8 +544,9 @@ class Gripper:
 
     # --- subscriptions ------------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
+        received_at = time.monotonic()
         try:
-            state = State.from_wire(protocol.decode(sample.payload.to_bytes()))
+            state = State.from_wire(protocol.decode(sample.payload.to_bytes()), received_at)
         except RequestRejected:
             return
         with self._state_cond:
@@ -537,15 +587,65 @@ class Gripper:
         for handle in handles:
             handle._feed(event)
 
-    def state(self, timeout: float | None = None) -> State:
-        """The latest state (waits up to ``timeout`` [s] for the first one)."""
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        if str(sample.key_expr) != protocol.key(self.id, Key.ALIVE):
+            return
+        present = sample.kind == zenoh.SampleKind.PUT
+        with self._state_cond:
+            self._present = present
+            if not present:
+                self._gone_at = time.monotonic()
+            self._state_cond.notify_all()
+            handles = [] if present else list(self._handles)
+        if handles:
+            error = NotConnected(self._gone_message("while the request was in progress"))
+            for handle in handles:
+                handle._fail(error)
+
+    def _gone_message(self, what: str) -> str:
+        return (
+            f"seagrip/{self.id}: the daemon's liveliness token went away {what} (seagripd "
+            "stopped, or the network to it has been down for longer than the zenoh lease)"
+        )
+
+    def _usable(self) -> State | None:
+        """The newest state if it came after the token last went away (call with the lock)."""
+        state = self._state
+        return state if state is not None and state.received_at > self._gone_at else None
+
+    def _gone(self) -> bool:
+        """No usable state and the token is gone (call with the lock)."""
+        return self._present is False and self._usable() is None
+
+    def state(self, timeout: float | None = None, max_age: float | None = None) -> State:
+        """The latest state; waits up to ``timeout`` [s] for the first one, or, with
+        ``max_age`` [s], for one that arrived at most that long ago.
+
+        Raises :class:`NotConnected` once the daemon's liveliness token has gone (no state
+        since), and :class:`RequestTimeout` when no state (young enough) came in time; the
+        message says how old the newest one is."""
         self.session  # noqa: B018 - NotConnected at once when not open
         timeout = self.timeout if timeout is None else timeout
+
+        def ready() -> bool:
+            state = self._usable()
+            fresh = state is not None and (max_age is None or state.age_s <= max_age)
+            return fresh or self._gone()
+
         with self._state_cond:
-            self._state_cond.wait_for(lambda: self._state is not None, timeout)
-            state = self._state
+            self._state_cond.wait_for(ready, timeout)
+            state, newest, gone = self._usable(), self._state, self._gone()
+        if gone:
+            ago = f"{time.monotonic() - self._gone_at:.2f} s ago"
+            old = "" if newest is None else f"; the newest state is {newest.age_s:.2f} s old"
+            raise NotConnected(self._gone_message(ago) + old)
         if state is None:
-            raise self._silence(f"no state from seagrip/{self.id} within {timeout} s")
+            raise self._silence(f"no state from seagrip/{self.id} within {timeout:g} s")
+        if max_age is not None and state.age_s > max_age:
+            raise self._silence(
+                f"the newest state from seagrip/{self.id} is {state.age_s:.2f} s old, more than "
+                f"max_age {max_age:g} s, and none came within {timeout:g} s"
+            )
         return state
 
     def stats(self, timeout: float | None = None) -> dict[str, Any]:
@@ -560,19 +660,28 @@ class Gripper:
         return self._stats
 
     def wait_state(self, predicate: Callable[[State], bool], timeout: float | None = None) -> State:
-        """Block until a state satisfies ``predicate``; returns that state."""
+        """Block until a state satisfies ``predicate``; returns that state. Raises
+        :class:`RequestTimeout`, or :class:`NotConnected` once the daemon's token goes."""
         self.session  # noqa: B018
         timeout = self.timeout if timeout is None else timeout
+
+        def ready() -> bool:
+            state = self._usable()
+            return (state is not None and predicate(state)) or self._gone()
+
         with self._state_cond:
-            ok = self._state_cond.wait_for(
-                lambda: self._state is not None and predicate(self._state), timeout
+            self._state_cond.wait_for(ready, timeout)
+            state, gone = self._usable(), self._gone()
+        if gone:
+            raise NotConnected(self._gone_message("while waiting for a state condition"))
+        if state is None:
+            raise self._silence(f"no state from seagrip/{self.id} within {timeout:g} s")
+        if not predicate(state):
+            raise RequestTimeout(
+                f"state condition not met within {timeout:g} s (phase {state.phase!r}, "
+                f"newest state {state.age_s:.2f} s old)"
             )
-            state = self._state
-        if not ok:
-            if state is None:
-                raise self._silence(f"no state from seagrip/{self.id} within {timeout} s")
-            raise RequestTimeout(f"state condition not met within {timeout} s")
-        return state  # type: ignore[return-value]
+        return state
 
     def wait_phase(self, phase: str, timeout: float | None = None) -> State:
         return self.wait_state(lambda s: s.phase == phase, timeout)
@@ -609,15 +718,27 @@ class Gripper:
         """Ids of the grippers seen through liveliness (``seagrip/*/alive``)."""
         return find_grippers(self.session, timeout)
 
-    def _silence(self, message: str) -> SeagripError:
+    def _silence(self, message: str, at_once: bool = False) -> SeagripError:
         """The error for "nothing came": :class:`NotConnected` (with the ids that are there) when
-        this gripper's liveliness token is absent, else :class:`RequestTimeout`."""
+        this gripper's liveliness token is absent, else :class:`RequestTimeout`.
+
+        at_once: the query ended without a reply before its timeout."""
+        denied = (
+            " although its liveliness token is there: access control may deny this user that key"
+            if at_once
+            else ""
+        )
+        if self._present:  # the token is there: no need to ask the network again
+            return RequestTimeout(message + denied)
+        if self._present is False:
+            ago = f"{time.monotonic() - self._gone_at:.2f} s ago"
+            return NotConnected(f"{message}: {self._gone_message(ago)}")
         try:
             ids = self.grippers(timeout=min(self.timeout, 1.0))
         except zenoh.ZError:
             ids = []
         if self.id in ids:
-            return RequestTimeout(message)
+            return RequestTimeout(message + denied)
         where = _describe(self.endpoints)
         if ids:
             return NotConnected(
@@ -628,13 +749,31 @@ class Gripper:
         )
 
     def _query(self, key: str, payload: bytes | None, timeout: float | None) -> dict[str, Any]:
+        """The decoded first reply to ``get(key, payload)``. Errors say which of three things
+        happened: no reply within ``timeout`` (zenoh ends the query with its timeout error), a
+        query that ended at once without any reply (nothing answers that key: no daemon, or
+        access control denies it), or an error reply from zenoh (``transport``)."""
         timeout = self.timeout if timeout is None else timeout
-        replies = self.session.get(key, payload=payload, timeout=timeout)
-        for reply in replies:
-            if reply.ok is not None:
-                return protocol.decode(reply.ok.payload.to_bytes())
-            raise RequestRejected(Code.TRANSPORT, reply.err.payload.to_string())
-        raise self._silence(f"no reply from {key} within {timeout} s")
+        start = time.monotonic()
+        try:
+            for reply in self.session.get(key, payload=payload, timeout=timeout):
+                if reply.ok is not None:  # the first reply (only the daemon may answer)
+                    return protocol.decode(reply.ok.payload.to_bytes())
+                text = reply.err.payload.to_bytes().decode("utf-8", "replace")  # any bytes
+                if text == ZENOH_TIMEOUT or time.monotonic() - start >= timeout:
+                    raise self._silence(f"no reply from {key} within {timeout:g} s")
+                raise RequestRejected(
+                    Code.TRANSPORT, f"{key}: zenoh answered an error: {text[:200]}"
+                )
+        except zenoh.ZError as exc:
+            raise NotConnected(f"{key}: the query failed: {exc}") from None
+        took = time.monotonic() - start
+        if took >= timeout:
+            raise self._silence(f"no reply from {key} within {timeout:g} s")
+        raise self._silence(
+            f"no reply from {key}: the query ended after {took * 1e3:.0f} ms without one",
+            at_once=True,
+        )
 
     def request(
         self, verb: str, fields: dict[str, Any] | None = None, timeout: float | None = None

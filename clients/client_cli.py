@@ -716,7 +716,7 @@ def main(argv: list[str] | None = None) -> int:
         out.fail(cmd, exc.code, f"rejected: {exc.code}: {exc.message}")
         return 1
     except RequestTimeout as exc:
-        out.fail(cmd, Code.TIMEOUT, f"timeout: {exc}")
+        out.fail(cmd, Code.TIMEOUT, str(exc))  # the message says what happened
         return 1
     except SeagripError as exc:
         out.fail(cmd, Code.ERROR, str(exc))
@@ -736,6 +736,8 @@ def _not_connected(args: argparse.Namespace, exc: NotConnected) -> str:
     text = str(exc)
     if "no gripper" in text:
         return text + " (pass --id)"
+    if "liveliness token went away" in text:  # it was there: the endpoint is right
+        return text
     refused = " (or it refused these credentials)" if "credentials" in text else ""
     return (
         f"no seagripd answers at {', '.join(_endpoints(args))}{refused}: start seagripd, or "

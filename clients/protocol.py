@@ -199,7 +199,8 @@ def decode(
     try:
         message = msgpack.unpackb(bytes(payload), raw=False, strict_map_key=True, **(limits or {}))
     except Exception as exc:  # msgpack raises several unrelated types
-        why = str(exc)[:200]  # msgpack's messages name sizes, never the input, but stay short
+        # msgpack's messages name sizes, never the input, but stay short (StackError: none)
+        why = str(exc)[:200] or type(exc).__name__
         raise RequestRejected(Code.MALFORMED, f"payload: not msgpack ({why})") from None
     if not isinstance(message, dict):
         raise RequestRejected(

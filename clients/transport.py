@@ -4,6 +4,28 @@ Every session seagrip opens has explicit endpoints and multicast scouting off (n
 or announced on the network by itself). A JSON5 ``config_file`` (TLS, user/password, access
 control; see ``deploy/``) is the base; the endpoints, mode, shared memory flag and credentials
 given here replace the file's. Imports only the standard library, zenoh and the error tree.
+
+How a session behaves when the network fails is set here too (:data:`LINK_SETTINGS`, each used
+unless the config file sets that key itself):
+
+* ``transport/link/tx/lease`` 3000 ms with 4 keep-alives per lease: a session whose peer (a
+  router, the daemon, a client) has sent nothing for 3 s closes that link. The client then sees
+  the daemon's liveliness token go (its :meth:`~seagrip.clients.client.Gripper.state` raises
+  :class:`NotConnected`), and the daemon frees the queue of a client it cannot reach. zenoh's
+  default, 10 s, would keep a dead link up that long.
+* ``connect/retry``: a lost connection is retried after 250 ms, then at growing periods up to
+  1 s, for as long as the session is open (zenoh's default waits up to 4 s between attempts).
+  A client reconnects to its router or daemon by itself, and so does a daemon to its routers.
+* ``connect/timeout_ms`` and ``connect/exit_on_failure`` stay zenoh's: a client whose endpoint
+  answers nothing when it opens fails at once (``NotConnected``); a peer or router (the daemon)
+  starts anyway and keeps connecting in the background.
+
+One more setting is not in the config: zenoh sets ``SO_LINGER`` 10 s on its TCP links, so closing
+a link to a peer that became unreachable with bytes still unsent (its lease ran out) blocks the
+thread that closes it for up to 10 s, and that is a worker of zenoh's receive runtime (2 threads
+by default). With two such peers gone at once, nothing from any other peer (commands, queries) is
+processed for 10 s. :func:`use_receive_workers` gives that runtime more threads (through the
+``ZENOH_RUNTIME`` environment variable, read when the first session opens); the daemon calls it.
 """
 
 from __future__ import annotations
@@ -18,6 +40,26 @@ from seagrip.controllers.errors import ConfigError
 
 MODES = ("client", "peer", "router")
 ENDPOINT_EXAMPLE = "tcp/127.0.0.1:7447"
+LEASE_MS = 3000  # [ms] a link silent this long is closed
+KEEP_ALIVE = 4  # keep-alive messages per lease
+RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+LINK_SETTINGS: tuple[tuple[str, str], ...] = (  # (zenoh key, JSON5 value)
+    ("transport/link/tx/lease", json.dumps(LEASE_MS)),
+    ("transport/link/tx/keep_alive", json.dumps(KEEP_ALIVE)),
+    ("connect/retry", json.dumps(RETRY)),
+)
+"""The reconnect and lease settings of every session (see the module docstring)."""
+RECEIVE_WORKERS = 8  # zenoh RX runtime threads: this many unreachable peers may close at once
+
+
+def use_receive_workers(workers: int = RECEIVE_WORKERS) -> bool:
+    """Ask zenoh for ``workers`` receive-runtime threads (``ZENOH_RUNTIME='(rx: (worker_threads:
+    N))'``) unless ``ZENOH_RUNTIME`` is set already; takes effect only if no zenoh session was
+    opened in this process yet. Returns whether it set the variable."""
+    if "ZENOH_RUNTIME" in os.environ:
+        return False
+    os.environ["ZENOH_RUNTIME"] = f"(rx: (worker_threads: {int(workers)}))"
+    return True
 
 
 def _endpoints(value: str | Sequence[str], field: str) -> list[str]:
@@ -73,6 +115,10 @@ def zenoh_config(
         except zenoh.ZError as exc:
             shown = "(credentials)" if field == "user" else value  # never echo a password
             raise ConfigError(field, f"{shown}: {_first_line(exc)}") from None
+    defaults = zenoh.Config()
+    for key, value in LINK_SETTINGS:
+        if conf.get_json(key) == defaults.get_json(key):  # the file does not set it
+            conf.insert_json5(key, value)
     return conf
 
 
@@ -82,4 +128,4 @@ def _first_line(exc: Exception) -> str:
     return " ".join(line.strip(" |") for line in text.splitlines() if line.strip(" |^-"))
 
 
-__all__ = ["MODES", "zenoh_config"]
+__all__ = ["LINK_SETTINGS", "MODES", "RECEIVE_WORKERS", "use_receive_workers", "zenoh_config"]

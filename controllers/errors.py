@@ -39,6 +39,9 @@ class ConfigError(SeagripError, ValueError):
         self.reason = message
         super().__init__(f"{field}: {message}")
 
+    def __reduce__(self):  # picklable across worker processes and Ray tasks
+        return (type(self), (self.field, self.reason))
+
     def renamed(self, field: str) -> ConfigError:
         """The same error under another field name (``ratio`` -> ``sim.ratio``)."""
         return ConfigError(field, self.reason)
@@ -57,6 +60,9 @@ class RequestRejected(SeagripError):
         self.field = field
         super().__init__(f"{self.code}: {message}")
 
+    def __reduce__(self):  # picklable across worker processes and Ray tasks
+        return (RequestRejected, (self.code, self.message, self.field))
+
 
 class InvalidPhase(RequestRejected):  # noqa: N818 (the name says what is wrong)
     """The request is not allowed in the current phase (code ``wrong_phase``)."""
@@ -65,9 +71,13 @@ class InvalidPhase(RequestRejected):  # noqa: N818 (the name says what is wrong)
         self.action = action
         self.phase = str(phase)
         names = ", ".join(str(p) for p in allowed) or "none"
+        self.allowed = tuple(str(p) for p in allowed)
         super().__init__(
             "wrong_phase", f"{action} is not allowed in phase {self.phase!r} (only in: {names})"
         )
+
+    def __reduce__(self):
+        return (InvalidPhase, (self.action, self.phase, self.allowed))
 
 
 class Unsupported(RequestRejected):  # noqa: N818 (the name says what is wrong)
@@ -75,6 +85,9 @@ class Unsupported(RequestRejected):  # noqa: N818 (the name says what is wrong)
 
     def __init__(self, message: str):
         super().__init__("unsupported", message)
+
+    def __reduce__(self):
+        return (Unsupported, (self.message,))
 
 
 class RequestTimeout(SeagripError, TimeoutError):

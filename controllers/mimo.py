@@ -13,10 +13,14 @@
   half of ``Ki`` is zero: the angles are regulated exactly, the torques only proportionally, and
   the steady-state torques are whatever balances the unknown object.
 
-Two practical additions, both standard and both documented in ``docs/experiments.md``: the
-reference torques ramp from the torques measured at touch to ``tau_des`` over ``ramp_time``
-(so the first command equals the last one sent), and the integrator stops integrating any row
-whose command is held at a limit (position or slew) in the direction it would push (anti-windup).
+Practical additions, all standard and documented in ``docs/experiments.md``: the reference
+torques ramp from the torques measured at touch to ``tau_des`` over ``ramp_time`` (so the first
+command equals the last one sent); the integrator stops integrating any row whose command is
+held at a limit (position or slew) in the direction it would push (anti-windup); and, given the
+tendons' compliance, the fed-back joint angles are the pulley readings less the tendons' stretch
+under the measured torques. The encoders sit on the SEA pulleys, at the actuator end of the
+tendons: under tension the reading runs ahead of the joint, and an angle integral regulating the
+reading would wind the squeeze back down to the touch torque.
 """
 
 from __future__ import annotations
@@ -97,6 +101,17 @@ def _check_vector(field: str, values: object, n: int) -> None:
             raise ConfigError(f"{field}[{i}]", f"must be > 0 (eq. 3-4 has no zero gain), got {v}")
 
 
+def tendon_stretch(model: SeaModel, compliance: float) -> np.ndarray:
+    """[rad per N*m] of each joint ``[p1, d1, p2, d2]``: how far a tendon of ``compliance``
+    [m/N] makes the joint angle inferred from the SEA pulley read above the true one, per N*m
+    of joint torque. The encoder sits on the SEA pulley, at the actuator end of the tendon, so
+    the joint end lags it by ``compliance * F``, ``F = tau / R_joint``."""
+    if not (isinstance(compliance, int | float) and math.isfinite(compliance) and compliance >= 0):
+        raise ConfigError("tendon_compliance", f"must be a number >= 0 m/N, got {compliance!r}")
+    radii = np.array([model.params.joint(i).pulley_radius for i in range(4)])
+    return compliance / radii**2
+
+
 def gain_matrices(
     baselines: tuple[float, ...], weights: tuple[float, ...]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -128,6 +143,9 @@ class MimoController(HandController):
     """Eq. 2 in closed loop: holds the touch pose while raising the joint torques.
 
     ``q_des`` [rad] and ``tau_des`` [N*m] are the two halves of the reference ``u``.
+    ``tendon_compliance`` [m/N]: the stretch of the tendons between SEA pulley and joint per
+    newton; the joint angles fed back are the pulley readings less that stretch under the
+    measured torques (:func:`tendon_stretch`; 0: the readings as they are).
     """
 
     def __init__(
@@ -136,6 +154,7 @@ class MimoController(HandController):
         q_des: np.ndarray,
         tau_des: np.ndarray,
         gains: MimoGains | None = None,
+        tendon_compliance: float = 0.0,
     ):
         self.model = model
         self.gains = gains or MimoGains()
@@ -146,6 +165,9 @@ class MimoController(HandController):
         self.q_des = four("q_des", q_des, copy=True)
         self.tau_des = four("tau_des", tau_des, copy=True)
         self._ff = model.pulley_angle(self.q_des)  # F u through the joint map [motor rad]
+        # [rad per N*m] joint angle the tendon's stretch adds to the reading under joint torque
+        self._stretch = tendon_stretch(model, tendon_compliance)
+        self._stretch_l = self._stretch.tolist()
         self._tau_start = self.tau_des.copy()
         self._elapsed = 0.0
         self.error = np.zeros(8)  # last e = u - y (for logging and tests)
@@ -171,6 +193,11 @@ class MimoController(HandController):
     def integral(self) -> np.ndarray:
         """``Ki * integral e`` [motor rad], including the initial value set by :meth:`reset`."""
         return np.array(self._integral_l)
+
+    def corrected_angles(self, q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint angles [rad] read through the pulleys ``q`` under joint torques ``tau`` [N*m],
+        less the stretch of the tendons: what the joints are at."""
+        return np.asarray(q, dtype=float) - self._stretch * np.asarray(tau, dtype=float)
 
     def set_reference(self, q_des: np.ndarray | None = None, tau_des: np.ndarray | None = None):
         """New reference ``u``: joint angles [rad] at once, torques [N*m] ramped from now."""
@@ -203,7 +230,7 @@ class MimoController(HandController):
 
     def _error(self, sense: Proprioception) -> np.ndarray:
         e = self.error = np.empty(8)
-        e[:4] = self.q_des - sense.q
+        e[:4] = self.q_des - self.corrected_angles(sense.q, sense.tau)
         e[4:] = self.tau_ref - sense.tau
         return e
 
@@ -231,6 +258,11 @@ class MimoController(HandController):
         frac = 1.0 if ramp <= 0 else min(self._elapsed / ramp, 1.0)
         q0, q1, q2, q3 = q
         t0, t1, t2, t3 = tau
+        k0, k1, k2, k3 = self._stretch_l  # tendon stretch: the true angle is below the reading
+        q0 -= k0 * t0
+        q1 -= k1 * t1
+        q2 -= k2 * t2
+        q3 -= k3 * t3
         d0, d1, d2, d3 = self._q_des_l
         s0, s1, s2, s3 = self._tau_start_l  # tau_ref = tau_start + frac * (tau_des - tau_start)
         r0, r1, r2, r3 = self._tau_span_l
@@ -294,5 +326,6 @@ __all__ = [
     "MimoController",
     "MimoGains",
     "gain_matrices",
+    "tendon_stretch",
     "paper_gain_table",
 ]

@@ -25,6 +25,7 @@ import numpy as np
 
 from .base import Proprioception
 from .checks import four
+from .errors import ConfigError
 from .params import DEFAULT_PARAMS, GripperParams
 from .sea import SeaModel
 from .vocabulary import JOINT_NAMES
@@ -33,6 +34,11 @@ TORQUE_LIMIT_FRACTION = (
     1.2  # [-] of the stall joint torque; > 1 lets controllers saturate the servo
 )
 JOINT_MARGIN = 0.05  # [rad] beyond the upper joint limit before flexion is refused
+# Bad readings in a row before a fault. A reading is bad when the bus's retries did not give a
+# valid answer within the tick (a dropped or corrupted packet), and with a few percent of those
+# (a noisy cable) runs of 3 come every minute at 500 Hz, of 10 practically never; a tick on a
+# bad reading holds the command, as the fault does, so the wait costs no safety: 20 ms at 500 Hz.
+STALE_TICKS = 10
 
 
 @dataclass(frozen=True)
@@ -43,7 +49,12 @@ class SafetyConfig:
     request may ask for [s]; max_motor_speed: motor command slew limit [rad/s];
     torque_limit_fraction: joint torque cap as a fraction of the stall torque [-];
     joint_margin: beyond the upper joint limit before flexion is refused [rad]; stale_ticks: bad
-    readings in a row that fault; open_speed: motor speed of the move to the open pose [rad/s].
+    readings in a row that fault; open_speed: motor speed of the move to the open pose [rad/s];
+    on_shutdown: what a daemon that stops leaves (one of :data:`ON_SHUTDOWN`: ``hold`` keeps
+    the servos holding their last commands, so a restart adopts a held object; ``open`` opens
+    the hand first, then turns torque off; ``torque_off`` turns torque off at once);
+    adopt_torque: a (re)started supervisor whose servos hold a joint torque this far above what
+    the extension spring needs takes it for a held object and keeps holding [N*m].
     """
 
     lease_s: float = 0.5
@@ -51,8 +62,26 @@ class SafetyConfig:
     max_motor_speed: float = DEFAULT_PARAMS.servo.max_speed
     torque_limit_fraction: float = TORQUE_LIMIT_FRACTION
     joint_margin: float = JOINT_MARGIN
-    stale_ticks: int = 3
+    stale_ticks: int = STALE_TICKS
     open_speed: float = 1.5
+    on_shutdown: str = "hold"
+    adopt_torque: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.on_shutdown not in ON_SHUTDOWN:
+            raise ConfigError(
+                "safety.on_shutdown",
+                f"{self.on_shutdown!r}; choose one of {', '.join(map(repr, ON_SHUTDOWN))}",
+            )
+        torque = self.adopt_torque
+        if isinstance(torque, bool) or not isinstance(torque, int | float):
+            raise ConfigError("safety.adopt_torque", f"expected a number, got {torque!r}")
+        if not 0.01 <= torque <= 1.0:
+            raise ConfigError("safety.adopt_torque", f"{torque} outside [0.01, 1.0] N*m")
+
+
+ON_SHUTDOWN = ("hold", "open", "torque_off")
+"""``safety.on_shutdown`` choices (see :class:`SafetyConfig`)."""
 
 
 _UNLIMITED = (False, False, False, False)

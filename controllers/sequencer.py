@@ -20,8 +20,15 @@ Phases (``Phase`` values, as on the wire)::
 * **squeeze**: the chosen controller (MIMO or fixed torque ratio) raises the torques until they
   and the joint angles settle (inside ``settle_*_band`` for ``settle_dwell``): outcome ``holding``.
 * **hold**: the squeeze controller keeps running; a lost object (fingers closed) fails the grasp.
-* **transition**: joint torque control with distal = ratio x proximal turns a fingertip grasp
-  into an enveloping one; settles back to hold.
+* **transition**: joint torque control turns a fingertip grasp into an enveloping one, in two
+  stages. The pull-in runs at the top of the paper's ratio range (``transition_pull_ratio``,
+  1.0; never below the requested ratio) under a low proximal torque: the distal joints out-pull
+  the proximal ones, the distal links tilt until the contact normals point at the palm, and the
+  object slides or rolls in between the opening proximal links. When the fingers stop (or after
+  ``transition_pull_time``) the grasp stage takes over at the requested ratio (0.5-1.0 in the
+  paper) and ``transition_torque``: the proximal links close onto the object. Both stages
+  start from the measured torques with the ratio already holding (bumpless), and the hand
+  settles back to hold.
 * **release**: motor position control back to the open pose, then ``idle``.
 
 Every path ends in an outcome (``holding``, ``failed``, ``timeout`` or ``aborted``, with a reason
@@ -39,7 +46,7 @@ import numpy as np
 
 from .base import Event, HandController, Proprioception
 from .errors import ConfigError, InvalidPhase, RequestRejected
-from .mimo import MimoController, MimoGains
+from .mimo import MimoController, MimoGains, tendon_stretch
 from .params import GripperParams
 from .sea import SeaModel, open_pose_motor
 from .sea_modes import SeaGains, SeaModes
@@ -73,7 +80,7 @@ class GraspConfig:
     """Thresholds, timeouts and gains of the sequencer (SI units)."""
 
     approach_torque: float = 0.15  # [N*m] proximal joint torque while closing
-    envelop_distal_torque: float = 0.1  # [N*m] distal torque wrapping an enveloping grasp ...
+    envelop_distal_torque: float = 0.25  # [N*m] distal torque wrapping an enveloping grasp ...
     envelop_proximal_torque: float = 0.3  # [N*m] ... while the proximal joints hold the object
     envelop_backoff: float = 0.08  # [rad] distal back-off when the fingertips meet, not the object
     approach_timeout: float = 3.0  # [s]
@@ -83,8 +90,14 @@ class GraspConfig:
     touch_dwell: float = 0.06  # [s] ... for this long: the fingers have stopped
     touch_torque_fraction: float = 0.8  # ... while pulling at least this x approach_torque
     squeeze_torque: float = 0.5  # [N*m] default proximal squeeze torque (torque ratio)
-    transition_torque: float = 0.3  # [N*m] proximal torque pulling the object in (transition)
+    transition_torque: float = 0.3  # [N*m] proximal torque of the grasp a transition ends in
+    transition_pull_ratio: float = 1.0  # distal/proximal ratio pulling the object in first ...
+    transition_pull_torque: float = 0.3  # [N*m] ... under this proximal torque ...
+    transition_pull_time: float = 1.5  # [s] ... until the fingers stop, at most this long
     mimo_reference_torque: float | None = None  # [N*m] default tau_des; None = max joint torque
+    tendon_compliance: float | None = None  # [m/N] tendon stretch per newton between SEA and
+    # joint: angles read through the pulleys are corrected by it (MIMO, the empty-hand test);
+    # None: the bench's calibrated value where the runner knows one, else 0
     torque_ramp_time: float = 0.3  # [s] torque ratio setpoint ramp
     mimo: MimoGains = field(default_factory=MimoGains)
     settle_torque_band: float = 0.02  # [N*m] torques stay within this ...
@@ -105,6 +118,9 @@ class GraspConfig:
             if f.name in ("mimo", "sea") or value is None:
                 continue
             _number(f.name, value, 0.0, 100.0, low_open=f.name not in _MAY_BE_ZERO)
+        if self.tendon_compliance is not None:
+            _number("tendon_compliance", self.tendon_compliance, 0.0, 1e-3)
+        _number("transition_pull_ratio", self.transition_pull_ratio, 0.0, RATIO.high, low_open=True)
 
     @classmethod
     def from_mapping(cls, section: dict[str, Any]) -> GraspConfig:
@@ -128,7 +144,7 @@ class GraspConfig:
             raise exc.renamed(f"grasp.{exc.field}") from None
 
 
-_MAY_BE_ZERO = ("open_slack", "finger_gap_min")
+_MAY_BE_ZERO = ("open_slack", "finger_gap_min", "tendon_compliance")
 
 
 class _StillWindow:
@@ -187,6 +203,8 @@ class GraspSequencer(HandController):
         self.request = request
         self.config = config or GraspConfig()
         self.model = SeaModel(params)
+        # [rad per N*m] the stretch of each tendon in its joint's angle reading
+        self._stretch = tendon_stretch(self.model, self.config.tendon_compliance or 0.0).tolist()
         self._check_request()
         self.phase: Phase = Phase.IDLE
         self.outcome: str | None = None
@@ -206,6 +224,8 @@ class GraspSequencer(HandController):
         self._phase_t = 0.0  # [s] time in the current phase
         self._stage = "grasp"
         self._wrapping = False  # enveloping approach: distal joints closing too
+        self._stages_left: list[tuple[float, float, float]] = []  # transition stages to come
+        self._stage_time = math.inf  # [s] longest time of the transition stage running
         self._wrap_capped = False  # ... and stopped short of the other finger
         self._still = _StillWindow(self.config.touch_dwell)
         self._release_at_open = 0.0
@@ -258,19 +278,21 @@ class GraspSequencer(HandController):
 
     # --- public requests ----------------------------------------------------------------------
     def request_transition(self, ratio: float) -> None:
-        """From ``hold``: joint torque control with distal = ``ratio`` x proximal (envelop)."""
+        """From ``hold``: joint torque control ending at distal = ``ratio`` x proximal, after a
+        pull-in stage (module docstring) that brings the object onto the proximal links."""
         ratio = RATIO.check(ratio)
         self._require("request_transition", (Phase.HOLD,))
         if not self.uses_joint_angles:
             raise InvalidPhase("request_transition (underactuated gripper)", self.phase, ())
-        ctrl = TorqueRatioController(
-            self.model,
-            self.config.transition_torque,
-            ratio,
-            self.config.torque_ramp_time,
-            self.config.sea,
-        )
-        self._start_controller(ctrl)
+        cfg = self.config
+        ratio = float(ratio)
+        # (ratio, proximal torque [N*m], longest time [s]): pull the object in, then grasp it
+        self._stages_left = [
+            (max(ratio, cfg.transition_pull_ratio), cfg.transition_pull_torque,
+             cfg.transition_pull_time),
+            (ratio, cfg.transition_torque, math.inf),
+        ]  # fmt: skip
+        self._start_stage()
         self._stage = "transition"
         self._set_phase(Phase.TRANSITION, ratio=float(ratio))
 
@@ -379,8 +401,10 @@ class GraspSequencer(HandController):
         pulley = sensed[1]
         return [pulley[i] for i in PROXIMAL]
 
-    def _empty_hand(self, q: list[float]) -> bool:
-        """Fingers closed onto each other with nothing between them (proprioception only).
+    def _empty_hand(self, q: list[float], tau: list[float]) -> bool:
+        """Fingers closed onto each other with nothing between them (proprioception only: the
+        joint angles ``q`` [rad] read through the pulleys, less the tendons' stretch under the
+        torques ``tau`` [N*m]).
 
         Not judged once an enveloping grasp wraps its distal joints: there the fingertips may
         meet around the object."""
@@ -392,6 +416,8 @@ class GraspSequencer(HandController):
             return False
         if self._stage == "transition" or self.phase is Phase.TRANSITION:
             return False
+        k = self._stretch
+        q = [q[0] - k[0] * tau[0], q[1] - k[1] * tau[1], q[2] - k[2] * tau[2], q[3] - k[3] * tau[3]]
         # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
         return fingers_closed(self.params, q, self.config.finger_gap_min)
 
@@ -402,7 +428,7 @@ class GraspSequencer(HandController):
         if self._phase_t > cfg.approach_timeout:
             self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
-        if self._empty_hand(q):
+        if self._empty_hand(q, tau):
             self._fail(Outcome.FAILED, "fingers closed on each other: nothing held between them")
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
@@ -483,7 +509,10 @@ class GraspSequencer(HandController):
             if req.type is GraspType.ENVELOP:
                 # wrapped distal links must not out-push the proximal ones (or each other)
                 tau_des[list(DISTAL)] = req.ratio * tau_des[list(PROXIMAL)]
-            return MimoController(self.model, self.touch_q, tau_des, cfg.mimo)
+            q_des = self.touch_q - np.array(self._stretch) * self.touch_tau  # the joints' pose
+            return MimoController(
+                self.model, q_des, tau_des, cfg.mimo, cfg.tendon_compliance or 0.0
+            )
         return TorqueRatioController(
             self.model, self._squeeze_torque(), req.ratio, cfg.torque_ramp_time, cfg.sea
         )
@@ -497,10 +526,12 @@ class GraspSequencer(HandController):
         cfg = self.config
         cmd = self._controller.step_floats(sensed, dt)
         squeezing = self.phase is _SQUEEZE
-        if self._empty_hand(sensed[2]):
+        if self._empty_hand(sensed[2], sensed[4]):
             self._fail(Outcome.FAILED, "object lost: fingers closed on each other")
             return cmd
-        if self._settled(sensed, dt):
+        if self._stages_left and (self._phase_t > self._stage_time):
+            self._next_stage()
+        elif self._settled(sensed, dt) and not self._next_stage():
             self._finish(Outcome.HOLDING, None)
             self._set_phase(Phase.HOLD)
             return cmd
@@ -514,6 +545,24 @@ class GraspSequencer(HandController):
                 self._finish(Outcome.TIMEOUT, reason)
                 self._set_phase(Phase.HOLD)
         return cmd
+
+    def _start_stage(self) -> None:
+        """The next transition stage: its torque ratio controller, from the present torques."""
+        ratio, torque, self._stage_time = self._stages_left.pop(0)
+        cfg = self.config
+        ctrl = TorqueRatioController(
+            self.model, torque, ratio, cfg.torque_ramp_time, cfg.sea, start_at_ratio=True
+        )
+        self._start_controller(ctrl)
+        self._phase_t = 0.0
+
+    def _next_stage(self) -> bool:
+        """Transition: the stage that ran settled (or its time is up): start the next one.
+        False when none is left."""
+        if not self._stages_left:
+            return False
+        self._start_stage()
+        return True
 
     def _settled(self, sensed: Sequence[list[float]], dt: float) -> bool:
         values = self._position(sensed)
@@ -530,7 +579,7 @@ class GraspSequencer(HandController):
 
     def _hold(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         cmd = self._controller.step_floats(sensed, dt)
-        if self._empty_hand(sensed[2]):
+        if self._empty_hand(sensed[2], sensed[4]):
             self._stage = "hold"
             self._fail(Outcome.FAILED, "object lost during hold: fingers closed on each other")
         return cmd

@@ -16,7 +16,11 @@ Controllers (``state.controller``):
   ``open_speed`` from wherever the fingers were;
 * ``sea``: a client's streamed per-actuator modes and setpoints, valid for a lease;
 * ``mimo`` / ``torque_ratio``: a grasp sequencer runs the hand-level controller;
-* ``hold``: after an e-stop or a fault, every motor is held at its measured angle.
+* ``hold``: after an e-stop or a fault, every motor is held at its measured angle;
+* ``adopted``: phase ``hold`` after a start (or a device recovery) that found the servos
+  holding an object: their commands are held as they were, until ``release`` (the hand opens)
+  or a new ``grasp`` (from the hand as it is). Found holding nothing, the supervisor starts in
+  ``open`` from the servos' commands instead.
 """
 
 from __future__ import annotations
@@ -145,6 +149,8 @@ class DriverPort(Protocol):
 
     def clear_faults(self) -> None: ...
 
+    def held_command(self) -> np.ndarray | None: ...
+
     def reset_scene(self, request: ResetRequest, *, keep_hand: bool) -> None: ...
 
 
@@ -207,7 +213,8 @@ class Supervisor:
         self._previous_cmd: np.ndarray | None = None
         self.hold_cmd: np.ndarray | None = None
         self._limited: Sequence[bool] = (False,) * 4
-        self.bad_readings = 0
+        self.bad_readings = 0  # in a row
+        self.bad_reading_ticks = 0  # since start: ticks that ran on the last good reading
         self.reading_ok = False
         self.next_request_id = 1
         self._events: list[SupervisorEvent] = []
@@ -249,22 +256,83 @@ class Supervisor:
         return np.array(self._limited)
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def start(self, reading: Reading, now: float, details: Mapping[str, Any] | None = None) -> None:
-        """Start bumplessly from a healthy reading (its motor angles become the command).
+    def start(
+        self,
+        reading: Reading,
+        now: float,
+        details: Mapping[str, Any] | None = None,
+        held: np.ndarray | None = None,
+    ) -> None:
+        """Start bumplessly from a healthy reading: the first command equals ``held`` [rad],
+        the commands the servos already hold (the driver's :meth:`held_command`), or else the
+        reading's motor angles. Servos found holding an object (see :meth:`holds_object`) are
+        adopted: phase ``hold``, controller ``adopted``; otherwise the hand goes to its open
+        pose at ``open_speed``.
 
         Raises :class:`DriverError` if the reading is flagged or not finite: the loop never
-        starts from a stale or NaN sample. ``details`` go into the ``started`` event.
+        starts from a stale or NaN sample. ``details`` go into the ``started`` event, with
+        ``adopted`` (bool).
         """
-        self._start_from(reading, "at start")
-        self._enter_open(self.sense)
-        self._emit(now, EventKind.STARTED, None, dict(details or {}))
+        self._start_from(reading, "at start", held)
+        adopted = self.holds_object()
+        self._emit(now, EventKind.STARTED, None, {**dict(details or {}), "adopted": adopted})
+        self._enter_start_state(now, None, adopted)
 
-    def _start_from(self, reading: Reading, when: str) -> None:
-        """Sense a healthy ``reading`` and take its motor angles as the last command."""
+    def _start_from(self, reading: Reading, when: str, held: np.ndarray | None = None) -> None:
+        """Sense a healthy ``reading`` and take ``held`` (or its motor angles) as the last
+        command."""
         if not self._healthy_sample(reading):
             why = ", ".join(reading.status.faults) or "non-finite or stale values"
             raise DriverError(f"no healthy reading from the driver {when} ({why})")
-        self.last_cmd = np.clip(reading.motor, self.limits.motor_min, self.limits.motor_max)
+        start = reading.motor
+        if held is not None:
+            held = np.asarray(held, dtype=float)
+            if held.shape == _FOUR and np.isfinite(held).all():
+                start = held
+        self.last_cmd = np.clip(start, self.limits.motor_min, self.limits.motor_max)
+
+    def holds_object(self) -> bool:
+        """The sensed joint torques say the fingers hold something: a tendon pulls more than
+        ``safety.adopt_torque`` above what its extension spring needs at that angle."""
+        sense = self.sense
+        if sense is None:
+            return False
+        needed = holding_torques(self.params, sense.q.tolist())
+        limit = self.safety_config.adopt_torque
+        return any(t - n > limit for t, n in zip(sense.tau.tolist(), needed, strict=True))
+
+    def _enter_start_state(self, now: float, request: int | None, adopt: bool) -> None:
+        """After a start or a device recovery: ``adopt`` what the servos hold, or open."""
+        if adopt:
+            self.hold_cmd = self.last_cmd.copy()
+            self.controller = Controller.ADOPTED
+            self.lease_until = None
+            self._set_phase(Phase.HOLD, now, request)
+            return
+        self._enter_open(self.sense, request=request)
+        self._set_phase(Phase.IDLE, now, request)
+
+    def resume(
+        self, reading: Reading, now: float, request: Request, held: np.ndarray | None = None
+    ) -> Reply:
+        """``clear_fault`` after the driver reset its devices (reopened a bus, rebooted a servo):
+        start again from ``reading`` and ``held`` (see :meth:`start`): adopt a held object or
+        open. Refused with ``fault_persists`` while the reading is bad."""
+        if self.phase not in HOLD_PHASES:
+            return Reply(
+                False, {}, Code.WRONG_PHASE, f"clear_fault: nothing to clear in phase {self.phase}"
+            )
+        self.filter.reset()  # a gap in the sensing: no velocity across it
+        try:
+            self._start_from(reading, "after clearing the fault", held)
+        except DriverError as exc:
+            return Reply(False, {}, Code.FAULT_PERSISTS, f"clear_fault: {exc}")
+        rid = self._new_request(request.verb, now, {})
+        cleared, self.fault = self.fault, None
+        adopted = self.holds_object()
+        self._emit(now, EventKind.FAULT_CLEARED, rid, {"cleared": cleared, "adopted": adopted})
+        self._enter_start_state(now, rid, adopted)
+        return Reply(True, {"applied_seq": self.seq + 1, "phase": self.phase.value, "request": rid})
 
     # --- the tick -----------------------------------------------------------------------------
     def step(self, reading: Reading | ReadFailure, now: float) -> TickOutput:
@@ -364,6 +432,7 @@ class Supervisor:
             )
         self.reading_ok = False
         self.bad_readings += 1
+        self.bad_reading_ticks += 1
         if self.bad_readings >= self.safety_config.stale_ticks:
             self._raise_fault(
                 now, "stale_reading", f"{self.bad_readings} bad readings in a row ({why})"
@@ -379,6 +448,8 @@ class Supervisor:
             return cmd
         if self.controller is _OPEN:
             self._ramp_open(now)
+        elif self.controller is _ADOPTED:
+            return self.hold_cmd.tolist()
         motor, pulley, _, _, tau = self._sensed
         return self.modes.step_floats(motor, pulley, tau, self.period)
 
@@ -561,10 +632,6 @@ class Supervisor:
             message = f"the loop ran at {measured_hz:.0f} Hz of {1.0 / self.period:.0f} Hz"
             self._raise_fault(now, "loop_overrun", message)
 
-    def can_clear_fault(self) -> bool:
-        """A ``clear_fault`` now would reach the device reset (see :func:`apply_request`)."""
-        return self.phase in HOLD_PHASES and self.reading_ok and self.fault is not None
-
     def drain_events(self) -> tuple[SupervisorEvent, ...]:
         """The events emitted since the last call (by ticks or requests)."""
         if not self._events:
@@ -625,10 +692,11 @@ class Supervisor:
 
     def _apply_grasp(self, request: GraspRequest, now: float) -> dict[str, Any]:
         self._require_not_held(request.verb)
-        if self.phase is not Phase.IDLE or self.sequencer is not None:
+        adopted = self.controller is _ADOPTED
+        if (self.phase is not Phase.IDLE and not adopted) or self.sequencer is not None:
             raise RequestRejected(Code.WRONG_PHASE, f"grasp: not idle (phase {self.phase})")
-        if not self.reading_ok:
-            raise RequestRejected(Code.FAULT, "grasp: the last reading was bad")
+        # a bad reading within its grace (stale_ticks) is no reason to refuse: the grasp starts
+        # from the last good one, and its controller runs once readings are good again
         if self.underactuated_ratio is None:
             sequencer = GraspSequencer(self.params, request, self.grasp_config)
         else:
@@ -667,6 +735,7 @@ class Supervisor:
             return {"request": None, "already_open": True}
         rid = self._new_request(request.verb, now, {})
         self._enter_open(self.sense, request=rid)
+        self._set_phase(Phase.IDLE, now, rid)  # from an adopted hold; idle stays idle
         return {"request": rid}
 
     def _apply_move(self, request: MoveRequest, now: float) -> dict[str, Any]:
@@ -739,7 +808,7 @@ class Supervisor:
         """What drives each actuator: a SEA mode, or the hand-level controller's name."""
         if self.sequencer is not None:
             return list(self.sequencer.sea_modes)
-        if self.controller is _HOLD:
+        if self.controller is _HOLD or self.controller is _ADOPTED:
             return [_MOTOR_POSITION] * 4
         return list(self.modes.mode_values)
 
@@ -787,13 +856,6 @@ class Supervisor:
             ),
         )
 
-    def resting_command(self) -> np.ndarray | None:
-        """Motor commands that leave the motors where they are measured (no motion): what to
-        write before the driver closes."""
-        if self.sense is None:
-            return None
-        return np.clip(self.sense.motor, self.limits.motor_min, self.limits.motor_max)
-
 
 _FLOAT = np.dtype(float)
 _FOUR = (4,)
@@ -801,6 +863,7 @@ _new_tuple = tuple.__new__
 # what the tick compares with, as module constants (an Enum member's lookup on its class costs
 # several times the comparison)
 _OPEN, _HOLD, _IDLE = Controller.OPEN, Controller.HOLD, Phase.IDLE
+_ADOPTED = Controller.ADOPTED
 _MOTOR_POSITION = SeaMode.MOTOR_POSITION.value
 
 
@@ -809,18 +872,23 @@ def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutp
     """``driver.read_floats()`` -> :meth:`Supervisor.step` -> ``driver.write_floats()`` (the
     float forms of ``read`` and ``write``, see :class:`~seagrip.drivers.base.Driver`), with
     driver errors handed to the supervisor as faults (the daemon loop and the experiment runner
-    both tick through this)."""
+    both tick through this). A timeout (the bus's retries spent within the tick) is a bad
+    reading: the tick runs on the last good one. Nothing a driver raises leaves the tick: an
+    error outside the driver error tree is a driver fault too, named by its type."""
     try:
         reading: Reading | ReadFailure = driver.read_floats()
     except DriverTimeout as exc:
         reading = ReadFailure(f"read timed out: {exc}", transient=True)
     except DriverError as exc:
         reading = ReadFailure(f"read: {exc}", transient=False)
+    except Exception as exc:  # noqa: BLE001 - a driver bug must not stop the loop either
+        reading = ReadFailure(f"read: {type(exc).__name__}: {exc}", transient=False)
     out = supervisor.step(reading, now)
     try:
         driver.write_floats(supervisor._last_cmd_l)  # out.command as the list it was made from
-    except DriverError as exc:
-        failed = supervisor.command_failed(f"write: {exc}", now)
+    except Exception as exc:  # noqa: BLE001 - DriverError, or a driver bug: a fault either way
+        what = str(exc) if isinstance(exc, DriverError) else f"{type(exc).__name__}: {exc}"
+        failed = supervisor.command_failed(f"write: {what}", now)
         return TickOutput(failed.command, failed.state, out.events + failed.events)
     return out
 
@@ -829,15 +897,21 @@ def apply_request(
     supervisor: Supervisor, driver: DriverPort, request: Request, now: float
 ) -> Reply:
     """:meth:`Supervisor.apply`, plus what needs the driver: the device reset a ``clear_fault``
-    needs (for example a servo reboot after an overload; a reset that fails refuses the
-    request), and the scene a sim driver sets up again for ``reset``."""
+    of a fault needs (reopen a bus that went away, reboot a servo in hardware error; a reset
+    that fails refuses the request with what the driver said), after which the supervisor
+    starts again from a fresh reading (:meth:`Supervisor.resume`: no command jump, a held
+    object stays held) when its readings were bad; and the scene a sim driver sets up again for
+    ``reset``."""
     if isinstance(request, ResetRequest):
         return _reset_scene(supervisor, driver, request, now)
-    if isinstance(request, ClearFaultRequest) and supervisor.can_clear_fault():
+    if isinstance(request, ClearFaultRequest) and supervisor.phase is Phase.FAULT:
         try:
             driver.clear_faults()
-        except DriverError as exc:
-            return Reply(False, {}, Code.FAULT_PERSISTS, f"clear_fault: {exc}")
+            if not supervisor.reading_ok:
+                return supervisor.resume(driver.read(), now, request, driver.held_command())
+        except Exception as exc:  # noqa: BLE001 - DriverError, or a driver bug: refused either way
+            what = str(exc) if isinstance(exc, DriverError) else f"{type(exc).__name__}: {exc}"
+            return Reply(False, {}, Code.FAULT_PERSISTS, f"clear_fault: {what}")
     return supervisor.apply(request, now)
 
 
@@ -868,3 +942,5 @@ def _reset_scene(
         return Reply(False, {}, Code.OUT_OF_RANGE, f"reset: {exc}")
     except DriverError as exc:
         return Reply(False, {}, Code.FAULT, f"reset: {exc}")
+    except ValueError as exc:  # a scene the simulator cannot build (e.g. a sub-micron object)
+        return Reply(False, {}, Code.OUT_OF_RANGE, f"reset: the scene cannot be built: {exc}")

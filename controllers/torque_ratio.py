@@ -126,6 +126,9 @@ class TorqueRatioController(JointTorqueController):
     """Fixed torque ratio: ``tau_distal = ratio * tau_proximal`` on both fingers.
 
     proximal_torque: [N*m] target of both proximal joints; ratio: distal / proximal [-].
+    start_at_ratio: the ramp starts from the measured torques with the larger of each finger's
+    two lowered to the ratio (taking over from another controller, the ratio holds from the
+    first tick); otherwise from the measured torques as they are.
     """
 
     def __init__(
@@ -135,10 +138,26 @@ class TorqueRatioController(JointTorqueController):
         ratio: float,
         ramp_time: float = 0.3,
         sea_gains: SeaGains | None = None,
+        start_at_ratio: bool = False,
     ):
         self.proximal_torque = finite("proximal_torque", proximal_torque)
         self.ratio = finite("ratio", ratio)
+        self.start_at_ratio = bool(start_at_ratio)
         super().__init__(model, ratio_targets(proximal_torque, ratio), ramp_time, sea_gains)
+
+    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
+        super().reset(sense, motor_cmd)
+        if not self.start_at_ratio:
+            return
+        for p, d in ((0, 1), (2, 3)):
+            tau_p, tau_d = max(self._start[p], 0.0), max(self._start[d], 0.0)
+            if tau_d < self.ratio * tau_p:
+                tau_p = tau_d / self.ratio
+            else:
+                tau_d = self.ratio * tau_p
+            self._start[p], self._start[d] = tau_p, tau_d
+            self.modes.set(p, SeaMode.TORQUE, tau_p)
+            self.modes.set(d, SeaMode.TORQUE, tau_d)
 
     def set_ratio(self, ratio: float, proximal_torque: float | None = None) -> None:
         """Change the ratio (and optionally the proximal torque) online, ramped."""

@@ -64,13 +64,15 @@ class GraspType(StrEnum):
 
 class Controller(StrEnum):
     """What drives the hand (``state.controller``): the two grasp controllers, streamed SEA
-    setpoints, the open pose, or the hold after an e-stop or a fault."""
+    setpoints, the open pose, the hold after an e-stop or a fault, or the commands the servos
+    already held when the daemon started (a grasp adopted across a restart)."""
 
     MIMO = "mimo"
     TORQUE_RATIO = "torque_ratio"
     SEA = "sea"
     OPEN = "open"
     HOLD = "hold"
+    ADOPTED = "adopted"
 
 
 GRASP_CONTROLLERS = (Controller.MIMO, Controller.TORQUE_RATIO)

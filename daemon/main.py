@@ -10,7 +10,6 @@ With no arguments it runs the MuJoCo sim (the big cylinder on the table), listen
 from __future__ import annotations
 
 import argparse
-import contextlib
 import gc
 import logging
 import logging.handlers
@@ -32,7 +31,14 @@ from seagrip.controllers.errors import ConfigError, DriverError, SeagripError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
-from seagrip.controllers.vocabulary import JOINT_NAMES, describe_requests
+from seagrip.controllers.vocabulary import (
+    HOLD_PHASES,
+    JOINT_NAMES,
+    Controller,
+    EventKind,
+    ReleaseRequest,
+    describe_requests,
+)
 from seagrip.drivers.base import Driver
 from seagrip.drivers.registry import make_driver
 
@@ -56,6 +62,9 @@ def build_driver(cfg: DaemonConfig) -> Driver:
     if cfg.driver in ("sim", "hil"):
         # lock-step: each tick advances the physics by one control period (real time when it
         # equals the loop period; any period in 0.5-50 ms works)
+        section.setdefault("control_period", cfg.loop.period)
+    elif cfg.driver == "hardware":
+        # the tick the bus retries must fit in (hardware.tick_budget: 0.75 of it by default)
         section.setdefault("control_period", cfg.loop.period)
     try:
         return make_driver(cfg.driver, section)
@@ -120,16 +129,30 @@ def build_info(cfg: DaemonConfig, driver: Driver, supervisor: Supervisor) -> dic
     }
 
 
+OPEN_ON_SHUTDOWN_S = 5.0  # [s] longest wait for the hand to open (safety.on_shutdown = "open")
+# stats fields of the driver side: ticks run on the last good reading (bad readings, since
+# start), and the driver's bus counters (retries, timeouts, crc_errors, lost_writes, ...)
+STALE_TICKS = "stale_ticks"
+BUS = "bus"
+
 START_ATTEMPTS = 50  # healthy readings awaited at start ...
 START_RETRY_S = 0.01  # [s] ... this far apart
 
 
 def start_supervisor(supervisor: Supervisor, driver: Driver, now: float) -> None:
     """Start the supervisor from the first healthy reading (a sensor may need a few ticks to
-    report); raises :class:`DriverError` if none comes."""
+    report) and the commands the servos already hold (a grasp held across a restart is
+    adopted); raises :class:`DriverError` if no healthy reading comes."""
     for attempt in range(START_ATTEMPTS):
         try:
-            supervisor.start(driver.read(), now, {"driver": driver.description.driver})
+            reading = driver.read()
+            details = {"driver": driver.description.driver}
+            supervisor.start(reading, now, details, held=driver.held_command())
+            if supervisor.controller is Controller.ADOPTED:
+                log.info(
+                    "the servos hold an object: adopted (phase hold, controller adopted); "
+                    "release or grasp to go on"
+                )
             return
         except DriverError:
             if attempt == START_ATTEMPTS - 1:
@@ -161,7 +184,8 @@ class Daemon:
     def run(self) -> int:
         cfg = self.cfg
         driver = build_driver(cfg)
-        with driver:
+        driver.open()
+        try:
             supervisor = build_supervisor(cfg, driver)
             service = ZenohService(
                 cfg.id,
@@ -195,15 +219,59 @@ class Daemon:
             finally:
                 self.notifier.stopping()
                 journal.stopping(supervisor.phase, "signal" if self.stop_requested.is_set() else "")
-                resting = supervisor.resting_command()
-                if resting is not None and driver.is_open:
-                    with contextlib.suppress(DriverError):
-                        driver.write(resting)  # leave the motors where they are: no motion
+                self._leave_devices(supervisor, driver, service)
                 ecosystem.close()
                 service.close()
                 self.notifier.close()
+        finally:  # a start that failed leaves the devices as on_shutdown says, too
+            driver.close(hold=cfg.safety.on_shutdown == "hold")
         log.info("stopped")
         return 0
+
+    def _leave_devices(self, supervisor: Supervisor, driver: Driver, service: ZenohService) -> None:
+        """What ``safety.on_shutdown`` says: ``hold`` leaves the servos holding their last
+        commands (torque on: a held object stays held, the next start adopts it), ``open``
+        opens the hand first and then turns torque off, ``torque_off`` turns it off at once.
+        Devices that went away are skipped (logged); nothing here raises for them."""
+        action = self.cfg.safety.on_shutdown
+        if action == "open" and supervisor.started and supervisor.phase not in HOLD_PHASES:
+            try:
+                self._open_hand(supervisor, driver, service)
+            except Exception as exc:  # noqa: BLE001 - the devices are left safe all the same
+                log.warning("opening the hand failed: %s: %s", type(exc).__name__, exc)
+        elif action == "open":
+            log.warning("on_shutdown = open: not opening from phase %s", supervisor.phase)
+        if action == "hold":
+            log.info("on_shutdown = hold: the servos keep holding their last commands")
+        driver.close(hold=action == "hold")
+
+    def _open_hand(self, supervisor: Supervisor, driver: Driver, service: ZenohService) -> None:
+        """Run the loop until the hand is open (``release``), at most ``OPEN_ON_SHUTDOWN_S``."""
+        cfg = self.cfg.loop
+        reply = supervisor.apply(ReleaseRequest(), time.monotonic())
+        if not reply.ok or reply.fields.get(F.ALREADY_OPEN.value):
+            return
+        log.info("on_shutdown = open: opening the hand")
+        clock = DeadlineClock(cfg.period, cfg.spin_us * 1e-6)
+        end = time.monotonic() + OPEN_ON_SHUTDOWN_S
+        while time.monotonic() < end:
+            clock.wait()
+            now = time.monotonic()
+            out = run_tick(supervisor, driver, now)
+            service.publish_state(wire.state_message(out.state))
+            for event in out.events:
+                service.publish_event(wire.event_message(event))
+            if out.events:
+                journal.events(out.events)
+            if self.notifier.watchdog_interval is not None:
+                self.notifier.watchdog()
+            kinds = {e.kind for e in out.events}
+            if kinds & {EventKind.POSE_REACHED, EventKind.STALLED}:
+                return
+            if supervisor.phase in HOLD_PHASES:
+                log.warning("opening the hand stopped: phase %s", supervisor.phase)
+                return
+        log.warning("the hand did not open within %g s", OPEN_ON_SHUTDOWN_S)
 
     def _loop(
         self,
@@ -258,7 +326,9 @@ class Daemon:
             if now >= next_stats:
                 next_stats += cfg.stats_period_s
                 service.publish_stats(
-                    self._stats(cfg, stats, clock, now - started, applied, service, supervisor)
+                    self._stats(
+                        cfg, stats, clock, now - started, applied, service, supervisor, driver
+                    )
                 )
             if seq == 1:  # the first tick ran: announce the gripper and tell systemd
                 service.announce()
@@ -278,6 +348,7 @@ class Daemon:
         applied: int,
         service: ZenohService,
         supervisor: Supervisor,
+        driver: Driver,
     ) -> dict[str, Any]:
         return {
             F.T.value: time.monotonic(),
@@ -295,6 +366,8 @@ class Daemon:
             F.DROPPED.value: service.dropped,
             F.UPTIME_S.value: round(uptime, 3),
             F.PHASE.value: supervisor.phase.value,
+            STALE_TICKS: supervisor.bad_reading_ticks,
+            BUS: driver.counters(),
         }
 
 

@@ -12,6 +12,9 @@
   peer that does not read loses its own samples once its queue is full and nobody waits for it.
 * A request payload over :data:`MAX_REQUEST_BYTES` is refused (``too_large``) on the zenoh
   thread before it is copied or decoded; decoding runs with msgpack's size limits.
+* zenoh's receive runtime gets :data:`~seagrip.clients.transport.RECEIVE_WORKERS` threads, so
+  that links to peers that became unreachable together, which block a thread each while they
+  close, do not hold up the commands of the others.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, Key
-from seagrip.clients.transport import zenoh_config
+from seagrip.clients.transport import use_receive_workers, zenoh_config
 from seagrip.controllers.errors import ConfigError, RequestRejected
 from seagrip.controllers.vocabulary import Request
 
@@ -153,6 +156,8 @@ class ZenohService:
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> None:
         gid = self.gripper_id
+        # peers that go unreachable together must not stall the others' commands (transport.py)
+        use_receive_workers()
         self._session = s = zenoh.open(session_config(self.cfg))
         # every publication uses congestion control drop: a peer whose queue is full loses
         # samples, nobody waits for it (docs/protocol.md, "Delivery")

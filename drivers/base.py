@@ -56,19 +56,28 @@ class Driver(ABC):
     def __init__(self) -> None:
         self._is_open = False
         self._limits: tuple[np.ndarray, np.ndarray] | None = None
+        self._closing_holds = False  # what the close in progress leaves (see close())
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> None:
-        """Connect and prepare the devices. Opening an open driver does nothing."""
+        """Connect and prepare the devices. Opening an open driver does nothing. Devices that
+        are already set up and holding are adopted as they are (see :meth:`held_command`)."""
         if not self._is_open:
             self._open()
             self._is_open = True
 
-    def close(self) -> None:
-        """Leave the devices safe (torque off on hardware) and disconnect. Idempotent."""
+    def close(self, *, hold: bool = False) -> None:
+        """Disconnect. Idempotent, and it never raises for a device that went away (what
+        cannot be done is logged). By default the devices are left safe (torque off on
+        hardware); ``hold``: left as they are, holding their last commands (torque on), for a
+        restart that adopts them."""
         if self._is_open:
             self._is_open = False
-            self._close()
+            self._closing_holds = hold
+            try:
+                self._close()
+            finally:
+                self._closing_holds = False
 
     @property
     def is_open(self) -> bool:
@@ -122,9 +131,21 @@ class Driver(ABC):
         self.write(motor_cmd)
 
     def clear_faults(self) -> None:
-        """Clear faults latched in the devices (e.g. reboot a servo in hardware error)."""
+        """Clear what the devices latched or lost: reopen a bus that went away, reboot a servo
+        in hardware error. Nothing to clear: nothing changes."""
         self._require_open()
         self._clear_faults()
+
+    def held_command(self) -> np.ndarray | None:
+        """[rad] the motor commands the devices hold now, as last read back (adopted on open,
+        or after :meth:`clear_faults`), or ``None``: not known. A (re)started supervisor
+        starts from them, so its first command equals what the servos already hold."""
+        return None
+
+    def counters(self) -> dict[str, int]:
+        """Counters of bus events since the driver was built (retries, timeouts, CRC errors,
+        ...), for the daemon's stats; a driver without a bus has none."""
+        return {}
 
     # --- capabilities (defaults for backends that have nothing to say) -------------------------
     def open_pose_motor(self) -> np.ndarray | None:

@@ -107,6 +107,13 @@ def _emulate_parser() -> argparse.ArgumentParser:
     _scene_args(p)
     p.add_argument("--servo-ids", type=_ids, default=None, help='JSON, e.g. {"p1": 1, ...}')
     p.add_argument("--encoder-ids", type=_ids, default=None, help='JSON, e.g. {"p1": 0, ...}')
+    for bus, what in (("servo", "servo bus"), ("can", "encoder board's slcan")):
+        p.add_argument(
+            f"--{bus}-link", default=None, metavar="PATH",
+            help=f"a symlink to the {what} pty, owned by the emulator and printed as its "
+            "path: an emulator started again with the same link comes back on the same path "
+            "(a replug)",
+        )  # fmt: skip
     f = p.add_argument_group("fault injection")
     f.add_argument("--drop-rate", type=float, default=0.0, help="servo packets ignored [0..1]")
     f.add_argument("--corrupt-rate", type=float, default=0.0, help="servo replies corrupted [0..1]")
@@ -181,6 +188,8 @@ def emulate(args: argparse.Namespace) -> int:
         frame_rate=args.frame_rate,
         servo_faults=servo_faults,
         encoder_faults=encoder_faults,
+        servo_link=args.servo_link,
+        can_link=args.can_link,
     )
     with emulators:
         if args.realtime:

@@ -203,11 +203,22 @@ class EncoderReader:
         self._tracks = [_Track() for _ in self.encoder_ids]
 
     def close(self) -> None:
+        """Shut the CAN bus down; :class:`DeviceNotConnected` if that fails (an adapter that
+        went away): the reader is closed all the same."""
         if self._bus is not None:
+            import can
+
+            bus, self._bus = self._bus, None
             try:
-                self._bus.shutdown()
-            finally:
-                self._bus = None
+                bus.shutdown()
+            except (can.CanError, OSError, ValueError) as exc:
+                raise DeviceNotConnected(
+                    f"CAN {self.interface}:{self.channel}: close: {exc}"
+                ) from exc
+
+    @property
+    def is_open(self) -> bool:
+        return self._bus is not None
 
     # --- I/O ----------------------------------------------------------------------------------
     def poll(self, now: float | None = None) -> int:
@@ -225,9 +236,19 @@ class EncoderReader:
         while True:
             try:
                 msg = self._bus.recv(timeout=0)
+            except OSError as exc:  # the adapter went away (pyserial's errors are OSErrors)
+                raise DeviceNotConnected(
+                    f"CAN {self.interface}:{self.channel}: {exc} (the adapter was unplugged "
+                    "or lost power)"
+                ) from exc
             except can.CanError as exc:
+                if isinstance(exc.__cause__ or exc.__context__, OSError):
+                    raise DeviceNotConnected(
+                        f"CAN {self.interface}:{self.channel}: {exc} (the adapter was "
+                        "unplugged or lost power)"
+                    ) from exc
                 raise BusFault(f"CAN {self.interface}:{self.channel}: {exc}") from exc
-            except ValueError as exc:  # a garbled adapter line (slcan)
+            except (ValueError, IndexError) as exc:  # a garbled or cut adapter line (slcan)
                 self.bad_frames += 1
                 self.last_bad_frame = f"unparsable adapter line: {exc}"
                 continue

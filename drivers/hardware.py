@@ -4,15 +4,23 @@ on CAN, behind the :class:`~seagrip.drivers.base.Driver` interface.
 One tick is two servo-bus transactions and a CAN drain:
 
 * ``read()``: one sync read of 8 bytes per servo through indirect addresses 1..8, which the
-  setup maps to Goal Position (116) and Present Position (132); then every waiting encoder
-  frame. The goal echo tells whether the previous tick's sync write arrived: a lost write is
-  reported (and repaired by the next write) instead of leaving a stale goal unnoticed.
+  setup maps to Goal Position (116) and Present Position (132), within ``tick_budget`` (retries
+  included); then every waiting encoder frame. The goal echo tells whether the previous tick's
+  sync write arrived: a lost write is reported (and repaired by the next write) instead of
+  leaving a stale goal unnoticed.
 * ``write()``: one sync write of the four goal positions (broadcast, no reply).
 
-Setup on open, per servo: ping (model check), torque off, return delay 0, operating mode,
-position limits from the calibrated motor limits, indirect addresses, profile velocity, torque
-on. Torque off on close. Config (the daemon's ``[hardware]`` section, as keyword arguments;
-every key is documented in ``docs/hardware.md``)::
+Setup on open, per servo: ping (model check), read back the EEPROM items, Torque Enable,
+Hardware Error Status and the goal; a latched alert is cleared by a reboot (logged) or refused
+(``reboot_on_alert = false``). A servo already set up as configured with torque on is adopted as
+it is: nothing is written, its goal stays (a restarted daemon keeps what the gripper holds).
+Otherwise: torque off only if an EEPROM item differs, the differing items written (logged:
+return delay 0, operating mode, position limits from the calibrated motor limits, indirect
+addresses), profile velocity, torque on. Close turns torque off, or leaves the servos holding
+(``close(hold=True)``). A bus that goes away (an OS error, a hung-up port) is released and
+reported as :class:`DeviceNotConnected`; ``clear_faults()`` opens it again. Config (the
+daemon's ``[hardware]`` section, as keyword arguments; every key is documented in
+``docs/hardware.md``)::
 
     [hardware]
     port = "/dev/ttyUSB0"
@@ -41,10 +49,10 @@ from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
 from .calibration import Calibration, load_calibration
-from .dynamixel.bus import ServoBus, ServoError
-from .dynamixel.tables import MODELS, MODELS_BY_NUMBER, describe_hardware_error
+from .dynamixel.bus import ServoBus
+from .dynamixel.tables import MODELS, MODELS_BY_NUMBER, Item, describe_hardware_error
 from .encoders import DEFAULT_BASE_ID, EncoderCalibration, EncoderReader
-from .errors import BusFault, DriverConfigError, DriverError
+from .errors import DeviceNotConnected, DriverConfigError, DriverError, DriverTimeout
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +61,22 @@ DEFAULT_ENCODER_IDS = {"p1": 0, "d1": 1, "p2": 2, "d2": 3}
 ECHO_ADDRESS = 224  # Indirect Data 1: [goal position (4), present position (4)]
 ECHO_SIZE = 8
 GOAL_ADDRESS = 116  # Goal Position, 4 bytes, X430 family
+TICK_SHARE = 0.75  # of the control period: what read() may spend on the servo bus per tick
+
+
+# read on open, per servo: (address, size) of the EEPROM area, of RAM from Torque Enable to Goal
+# Position, and of Indirect Address 1..8 (the items the setup checks)
+_SETUP_BLOCKS = ((0, 64), (64, 56), (168, 16))
+REBOOT_TIMEOUT = 1.0  # [s] for a rebooted servo to answer again
+
+
+def _value(item: Item, blocks: Mapping[int, bytes]) -> int:
+    """``item``'s value out of control-table ``blocks`` (start address -> bytes)."""
+    for base, data in blocks.items():
+        if base <= item.address and item.address + item.size <= base + len(data):
+            raw = data[item.address - base : item.address - base + item.size]
+            return int.from_bytes(raw, "little", signed=item.signed)
+    raise KeyError(f"address {item.address} is not in the blocks read")
 
 
 def _ids(value: Any, field: str, default: Mapping[str, int]) -> dict[str, int]:
@@ -99,8 +123,11 @@ class HardwareDriver(Driver):
         timeout: float = 0.001,
         retries: int = 2,
         budget: float = 0.004,
+        control_period: float | None = None,
+        tick_budget: float | None = None,
         stale_after: float = 0.005,
         encoder_timeout: float = 1.0,
+        reboot_on_alert: bool = True,
         can_options: Mapping[str, Any] | None = None,
         params: GripperParams = DEFAULT_PARAMS,
         **unknown: Any,
@@ -136,6 +163,15 @@ class HardwareDriver(Driver):
             raise DriverConfigError(
                 "return_delay", f"must be within [0, 508e-6] s, got {return_delay}"
             )
+        for key, value in (("control_period", control_period), ("tick_budget", tick_budget)):
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, int | float) or value <= 0
+            ):
+                raise DriverConfigError(key, f"must be a positive number of seconds, got {value!r}")
+        if tick_budget is None and control_period is not None:
+            tick_budget = TICK_SHARE * control_period
+        self.tick_budget: float | None = None if tick_budget is None else float(tick_budget)
+        self.reboot_on_alert = bool(reboot_on_alert)
         self.params = params
         self.servo_ids = _ids(servo_ids, "servo_ids", DEFAULT_SERVO_IDS)
         self.encoder_ids = _ids(encoder_ids, "encoder_ids", DEFAULT_ENCODER_IDS)
@@ -167,7 +203,14 @@ class HardwareDriver(Driver):
         self.encoder_timeout = float(encoder_timeout)
         self._ids = [self.servo_ids[n] for n in JOINT_NAMES]
         self._last_sent: dict[int, int] | None = None
+        self._goal: list[int] | None = None  # [counts] the goals read back last
+        self._lost_write_streak = 0
         self._hw_errors: dict[int, int] = {}
+        self._lost: dict[str, str] = {}  # bus that went away -> what to tell the caller
+        self.lost_writes = 0
+        self.reopens = 0
+        self.reboots = 0
+        self.eeprom_writes = 0
         self._cache_conversions()
         self._description = self._describe()
 
@@ -245,72 +288,176 @@ class HardwareDriver(Driver):
 
     # --- lifecycle ----------------------------------------------------------------------------
     def _open(self) -> None:
-        self.bus.open()
+        self._lost.clear()
+        self._open_servos()
         try:
-            self._setup_servos()
             self.encoders.open()
             self.encoders.wait_for_frames(self.encoder_timeout)
         except BaseException:
-            self._torque_off_quietly()
-            self.bus.close()
-            self.encoders.close()
+            # what the servos hold stays held: a failed start never lets go of an object
+            self._close_ports()
             raise
-        self._last_sent = None
 
-    def _setup_servos(self) -> None:
-        with self.bus.relaxed():
-            self._setup_servos_now()
-
-    def _setup_servos_now(self) -> None:
-        t = self.model.table
-        for i, sid in enumerate(self._ids):
-            name = JOINT_NAMES[i]
-            model_number, _fw = self.bus.ping(sid)
-            found = MODELS_BY_NUMBER.get(model_number)
-            if found is None or found.table is not self.model.table:
-                raise DriverConfigError(
-                    f"servo_ids.{name}",
-                    f"id {sid} is model number {model_number}"
-                    f" ({found.name if found else 'unknown'}), config says {self.model.name}",
-                )
-            self.bus.write_item(sid, t["torque_enable"], 0)
-            self.bus.write_item(sid, t["return_delay_time"], self.return_delay_counts)
-            self.bus.write_item(
-                sid, t["operating_mode"], self.model.operating_modes[self.operating_mode]
-            )
-            if self.operating_mode == "position":
-                lo, hi = sorted(
-                    (
-                        self._to_counts(i, self._description.actuators[i].motor_min),
-                        self._to_counts(i, self._description.actuators[i].motor_max),
-                    )
-                )
-                if lo < 0 or hi > self.model.counts_per_rev - 1:
-                    raise DriverConfigError(
-                        "operating_mode",
-                        f"{name}: the motor range maps to counts {lo}..{hi}, outside the "
-                        "position mode's 0..4095; use 'extended_position' or re-zero the horn",
-                    )
-                self.bus.write_item(sid, t["min_position_limit"], lo)
-                self.bus.write_item(sid, t["max_position_limit"], hi)
-            for k in range(4):
-                self.bus.write_item(
-                    sid, t[f"indirect_address_{k + 1}"], t["goal_position"].address + k
-                )
-                self.bus.write_item(
-                    sid, t[f"indirect_address_{k + 5}"], t["present_position"].address + k
-                )
-            self.bus.write_item(sid, t["profile_velocity"], self.profile_velocity_counts)
-            self.bus.write_item(sid, t["torque_enable"], 1)
+    def _open_servos(self) -> None:
+        """Open the servo bus and set every servo up, adopting those already set up."""
+        self.bus.open()
+        try:
+            with self.bus.relaxed():
+                kept = [
+                    JOINT_NAMES[i] for i, sid in enumerate(self._ids) if self._setup_servo(i, sid)
+                ]
+                self._read_back_goals()
+        except BaseException:
+            self._close_servo_bus()
+            raise
         self._hw_errors.clear()
+        if kept:
+            log.info(
+                "servos %s were set up already and hold torque: adopted as they are, starting "
+                "from the goals they hold",
+                ",".join(kept),
+            )
+
+    def _setup_servo(self, i: int, sid: int, may_reboot: bool = True) -> bool:
+        """Bring servo ``sid`` (joint ``i``) to the configured setup; True when it was set up
+        already with torque on and is left as it is (adopted: nothing that needs torque off is
+        written, its goal stays). EEPROM items are written only where they differ (logged).
+        A latched hardware alert is cleared by a reboot (``reboot_on_alert``, logged) or
+        refused with what to do."""
+        t = self.model.table
+        name = JOINT_NAMES[i]
+        model_number, _fw = self.bus.ping(sid)
+        found = MODELS_BY_NUMBER.get(model_number)
+        if found is None or found.table is not self.model.table:
+            raise DriverConfigError(
+                f"servo_ids.{name}",
+                f"id {sid} is model number {model_number}"
+                f" ({found.name if found else 'unknown'}), config says {self.model.name}",
+            )
+        blocks = {
+            base: self.bus.read(sid, base, size) for base, size in _SETUP_BLOCKS
+        }  # EEPROM, RAM up to Goal Position, Indirect Address 1..8
+
+        def have(item_name: str) -> int:
+            return _value(t[item_name], blocks)
+
+        alert = have("hardware_error_status")
+        if alert:
+            what = describe_hardware_error(alert)
+            if may_reboot and self.reboot_on_alert:
+                log.warning(
+                    "servo %d (%s): latched hardware error (%s): rebooting it to clear it",
+                    sid, name, what,
+                )  # fmt: skip
+                self._reboot(sid)
+                return self._setup_servo(i, sid, may_reboot=False)
+            raise DriverError(self._alert_advice(sid, name, what, rebooted=not may_reboot))
+        differ = [(n, have(n), want) for n, want in self._wanted_eeprom(i) if have(n) != want]
+        torque = bool(have("torque_enable"))
+        if differ and torque:
+            log.warning(
+                "servo %d (%s): torque off to write its EEPROM: it lets go of what it holds",
+                sid, name,
+            )  # fmt: skip
+            self.bus.write_item(sid, t["torque_enable"], 0)
+        for item_name, _old, new in differ:
+            self.bus.write_item(sid, t[item_name], new)
+            self.eeprom_writes += 1
+        if differ:
+            changes = ", ".join(f"{n} {old} -> {new}" for n, old, new in differ)
+            log.info("servo %d (%s): EEPROM written: %s", sid, name, changes)
+        if have("profile_velocity") != self.profile_velocity_counts:  # RAM: no torque off
+            self.bus.write_item(sid, t["profile_velocity"], self.profile_velocity_counts)
+        if torque and not differ:
+            return True
+        self.bus.write_item(sid, t["torque_enable"], 1)  # holds where it is: Goal := Present
+        return False
+
+    def _wanted_eeprom(self, i: int) -> list[tuple[str, int]]:
+        """The EEPROM items of servo ``i``'s setup and their configured values, in the order
+        they are written."""
+        t = self.model.table
+        wanted = [
+            ("return_delay_time", self.return_delay_counts),
+            ("operating_mode", self.model.operating_modes[self.operating_mode]),
+        ]
+        if self.operating_mode == "position":
+            spec = self._description.actuators[i]
+            lo, hi = sorted(
+                (self._to_counts(i, spec.motor_min), self._to_counts(i, spec.motor_max))
+            )
+            if lo < 0 or hi > self.model.counts_per_rev - 1:
+                raise DriverConfigError(
+                    "operating_mode",
+                    f"{JOINT_NAMES[i]}: the motor range maps to counts {lo}..{hi}, outside the "
+                    "position mode's 0..4095; use 'extended_position' or re-zero the horn",
+                )
+            wanted += [("min_position_limit", lo), ("max_position_limit", hi)]
+        goal, present = t["goal_position"].address, t["present_position"].address
+        wanted += [(f"indirect_address_{k + 1}", goal + k) for k in range(4)]
+        wanted += [(f"indirect_address_{k + 5}", present + k) for k in range(4)]
+        return wanted
+
+    def _alert_advice(self, sid: int, name: str, what: str, rebooted: bool) -> str:
+        where = f"--port {self.bus.port} --id {sid}"
+        if rebooted:
+            return (
+                f"servo {sid} ({name}): hardware error ({what}) still latched after a reboot: "
+                f"its cause is still there; check it with `seagrip servo status {where}`, "
+                "remove the cause (docs/hardware.md: a latched hardware alert), then "
+                "clear_fault or restart seagripd"
+            )
+        return (
+            f"servo {sid} ({name}): latched hardware error ({what}), a hardware alert; read it "
+            f"with `seagrip servo status {where}`, remove its cause, then clear it with `seagrip "
+            f"servo reboot {where}` or a power cycle, or set hardware.reboot_on_alert = true to "
+            "let seagripd reboot it (docs/hardware.md)"
+        )
+
+    def _reboot(self, sid: int) -> None:
+        """Reboot servo ``sid`` (clears a latched alert; its RAM, torque included, resets) and
+        wait until it answers again."""
+        self.bus.reboot(sid)
+        self.reboots += 1
+        end = time.monotonic() + REBOOT_TIMEOUT
+        time.sleep(0.05)
+        while True:
+            try:
+                self.bus.ping(sid)
+                return
+            except DriverTimeout:
+                if time.monotonic() > end:
+                    raise
+
+    def _read_back_goals(self) -> None:
+        """The goals the servos hold now (one sync read of the echo): the first command
+        written must equal them."""
+        data = self.bus.sync_read(ECHO_ADDRESS, ECHO_SIZE, self._ids)
+        self._goal = [int.from_bytes(data[sid][0:4], "little", signed=True) for sid in self._ids]
+        self._last_sent = dict(zip(self._ids, self._goal, strict=True))
+        self._lost_write_streak = 0
 
     def _close(self) -> None:
-        try:
+        if self._closing_holds:
+            if not self._lost:
+                log.info("servos left as they are: torque on, holding their last goals")
+        elif "servo bus" not in self._lost and "devices" not in self._lost:
             for failure in self._torque_off_quietly():
                 log.warning("torque off failed: %s", failure)
-        finally:
-            self.bus.close()
+        self._close_ports()
+
+    def _close_ports(self) -> None:
+        self._close_servo_bus()
+        try:
             self.encoders.close()
+        except DriverError as exc:
+            log.warning("%s", exc)
+
+    def _close_servo_bus(self) -> None:
+        try:
+            self.bus.close()
+        except DriverError as exc:
+            log.warning("%s", exc)
 
     def _torque_off_quietly(self) -> list[str]:
         failed = []
@@ -319,39 +466,108 @@ class HardwareDriver(Driver):
             for sid in self._ids:
                 try:
                     self.bus.write_item(sid, item, 0)
+                except DeviceNotConnected as exc:
+                    failed.append(f"id {sid}: {exc}")
+                    break  # the bus is gone: the others cannot be reached either
                 except DriverError as exc:
                     failed.append(f"id {sid}: {exc}")
         return failed
 
     def _clear_faults(self) -> None:
-        """Reboot servos with a hardware error (that clears it) and set them up again."""
+        """Reopen the buses that went away (adopting what the servos hold), or reboot the
+        servos with a latched hardware error and set them up again; nothing to do: nothing
+        changes."""
+        if self._lost:
+            self._reopen()
+            return
+        alerted = sorted(set(self._hw_errors) | set(self.bus.alerts))
+        if not alerted:
+            return
         with self.bus.relaxed():
-            for sid in sorted(set(self._hw_errors) | set(self.bus.alerts)):
-                self.bus.reboot(sid)
-        time.sleep(0.05)
-        self._setup_servos()
-        self._last_sent = None
+            for sid in alerted:
+                i = self._ids.index(sid)
+                bits = self._hw_errors.get(sid, -1)
+                what = describe_hardware_error(bits) if bits >= 0 else "unread"
+                log.warning(
+                    "servo %d (%s): hardware error (%s): rebooting it to clear it",
+                    sid, JOINT_NAMES[i], what,
+                )  # fmt: skip
+                self._reboot(sid)
+                self._setup_servo(i, sid, may_reboot=False)
+            self._read_back_goals()
+        self._hw_errors.clear()
+
+    def _reopen(self) -> None:
+        """Open the buses again after they went away; on failure they stay lost."""
+        lost = {bus: why for bus, why in self._lost.items() if bus != "devices"}
+        self._close_ports()
+        try:
+            self._open()
+        except DriverError as exc:
+            self._lost = {**lost, "devices": f"reopening failed: {exc}"}
+            raise
+        self.reopens += 1
+        log.info("reopened the servo bus and the encoder bus (%s had gone)", " and ".join(lost))
+
+    def _lose(self, bus: str, exc: DeviceNotConnected) -> DeviceNotConnected:
+        """Record that ``bus`` ("servo bus" or "encoder bus") went away, release its port
+        (the device can come back under the same name) and return the error to raise."""
+        message = f"{exc}; connect it again, then clear_fault reopens it"
+        self._lost[bus] = message
+        if bus == "servo bus":
+            self._close_servo_bus()
+        else:
+            try:
+                self.encoders.close()
+            except DriverError as close_exc:
+                log.debug("%s", close_exc)
+        return DeviceNotConnected(message)
+
+    def _require_bus(self, *buses: str) -> None:
+        for bus in (*buses, "devices"):
+            if bus in self._lost:
+                raise DeviceNotConnected(self._lost[bus])
 
     # --- I/O ----------------------------------------------------------------------------------
     def _read(self) -> Reading:
+        self._require_bus("servo bus", "encoder bus")
         t = time.monotonic()
-        data = self.bus.sync_read(ECHO_ADDRESS, ECHO_SIZE, self._ids)
+        deadline = None if self.tick_budget is None else time.perf_counter() + self.tick_budget
+        try:
+            data = self.bus.sync_read(ECHO_ADDRESS, ECHO_SIZE, self._ids, deadline)
+        except DeviceNotConnected as exc:
+            raise self._lose("servo bus", exc) from None
         faults: list[str] = []
         stale = [False] * 4
         motor = np.empty(4)
+        goals = [0] * 4
+        lost = False
         for i, sid in enumerate(self._ids):
             raw = data[sid]
             goal = int.from_bytes(raw[0:4], "little", signed=True)
             present = int.from_bytes(raw[4:8], "little", signed=True)
             motor[i] = self._to_angle(i, present)
+            goals[i] = goal
             if self._last_sent is not None and goal != self._last_sent[sid]:
+                lost = True
                 faults.append(
                     f"{JOINT_NAMES[i]}: goal not applied (servo holds {goal}, last sent "
                     f"{self._last_sent[sid]}); resent next write"
                 )
-                stale[i] = True
-        self._check_alerts(faults, stale)
-        self.encoders.poll()
+                # once is a lost broadcast, repaired by the next write; twice in a row, the
+                # servo does not follow its commands
+                stale[i] = self._lost_write_streak > 0
+        self._goal = goals
+        if lost:
+            self.lost_writes += 1
+            self._lost_write_streak += 1
+        else:
+            self._lost_write_streak = 0
+        self._check_alerts(faults, stale, deadline)
+        try:
+            self.encoders.poll()
+        except DeviceNotConnected as exc:
+            raise self._lose("encoder bus", exc) from None
         enc = self.encoders.reading()
         pulley = np.array(enc.angles, dtype=float)
         stale = [a or b for a, b in zip(stale, enc.stale, strict=True)]
@@ -359,14 +575,20 @@ class HardwareDriver(Driver):
         ok = not any(stale)
         return Reading(t, motor, pulley, DriverStatus(ok, tuple(faults), tuple(stale)))  # type: ignore[arg-type]
 
-    def _check_alerts(self, faults: list[str], stale: list[bool]) -> None:
+    def _check_alerts(self, faults: list[str], stale: list[bool], deadline: float | None) -> None:
         item = self.model.table["hardware_error_status"]
         for sid in list(self.bus.alerts):
-            if sid not in self._hw_errors:
-                try:
-                    self._hw_errors[sid] = self.bus.read_item(sid, item)
-                except (BusFault, ServoError):
-                    self._hw_errors[sid] = -1
+            if self._hw_errors.get(sid, -1) >= 0:
+                continue
+            if deadline is not None and time.perf_counter() >= deadline:
+                self._hw_errors[sid] = -1  # read on a later tick, with time left
+                continue
+            try:
+                self._hw_errors[sid] = self.bus.read_item(sid, item, deadline)
+            except DeviceNotConnected as exc:
+                raise self._lose("servo bus", exc) from None
+            except DriverError:
+                self._hw_errors[sid] = -1
         for sid in list(self._hw_errors):
             if sid not in self.bus.alerts:
                 del self._hw_errors[sid]  # cleared (rebooted)
@@ -378,11 +600,42 @@ class HardwareDriver(Driver):
                 stale[i] = True
 
     def _write(self, motor_cmd: np.ndarray) -> None:
+        self._require_bus("servo bus")
         cmd = motor_cmd.tolist()
         counts = {sid: self._to_counts(i, cmd[i]) for i, sid in enumerate(self._ids)}
         data = {sid: c.to_bytes(4, "little", signed=True) for sid, c in counts.items()}
-        self.bus.sync_write(GOAL_ADDRESS, 4, data)
+        try:
+            self.bus.sync_write(GOAL_ADDRESS, 4, data)
+        except DeviceNotConnected as exc:
+            raise self._lose("servo bus", exc) from None
         self._last_sent = counts
+
+    # --- what the loop asks of a driver beyond read and write ---------------------------------
+    def held_command(self) -> np.ndarray | None:
+        """[rad] the goals the servos held at the last read (or at open): what the first
+        command after a (re)start must equal."""
+        if self._goal is None:
+            return None
+        return np.array([self._to_angle(i, g) for i, g in enumerate(self._goal)])
+
+    def counters(self) -> dict[str, int]:
+        """Bus counters since the driver was built (for the daemon's stats)."""
+        s = self.bus.stats
+        enc = self.encoders.counters
+        return {
+            "transactions": s.transactions,
+            "retries": s.retries,
+            "timeouts": s.timeouts,
+            "corrupt": s.corrupt,
+            "crc_errors": s.crc_errors,
+            "failures": s.failures,
+            "lost_writes": self.lost_writes,
+            "encoder_frames_lost": sum(enc["gaps"]),
+            "encoder_bad_frames": self.encoders.bad_frames,
+            "reopens": self.reopens,
+            "reboots": self.reboots,
+            "eeprom_writes": self.eeprom_writes,
+        }
 
     # --- raw access for calibration and diagnostics -------------------------------------------
     def servo_item(self, name: str, item: str) -> int:
@@ -393,7 +646,6 @@ class HardwareDriver(Driver):
 _OPTIONS = {
     "port", "baud", "servo_ids", "servo_model", "protocol", "can_interface", "can_channel",
     "can_bitrate", "can_base_id", "encoder_ids", "calibration", "operating_mode",
-    "profile_velocity", "return_delay", "timeout", "retries", "budget", "stale_after",
-    "encoder_timeout",
-    "can_options",
+    "profile_velocity", "return_delay", "timeout", "retries", "budget", "control_period",
+    "tick_budget", "stale_after", "encoder_timeout", "reboot_on_alert", "can_options",
 }  # fmt: skip

@@ -180,6 +180,12 @@ class HilDriver(HardwareDriver):
             self._stop_emulators()
             raise
 
+    def _reopen(self) -> None:
+        """The emulators went away (their process died): start new ones (fresh physics, the
+        scene set up again) and open the hardware driver on them, as a replug does."""
+        self._stop_emulators()
+        super()._reopen()
+
     def _calibrate(self) -> None:
         from .calibration import calibrate_zeros, zeros_to_calibration
 

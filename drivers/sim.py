@@ -10,13 +10,23 @@ The pulley is massless in the model, so its angle follows from the tendon length
 Lock-step: every ``write()`` advances the physics by exactly ``control_period``, in equal steps
 of at most 2 ms. The servo's
 position command is rate-limited to its speed limit, as the real servo's profile does.
+
+The sensing and actuation path can carry the bench's imperfections (:class:`Imperfections`, all
+off by default): encoder zero offsets (in the reading, and in the command, which goes through the
+same wrong zero), a servo deadband and gear backlash on the position set-point, and commands that
+reach the servo some ticks late. The tendon's stretch is physics (:class:`SceneSpec`'s
+``cable_compliance``); its effect on the reading is that the pulley encoder sees the spring's
+deflection only, ``theta_pulley = theta_motor - share * max(0, L) / R_pulley`` with ``share`` the
+spring's part of the tendon's stretch, so the joint angle inferred from it is off by the cable's
+stretch.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import mujoco
@@ -33,6 +43,7 @@ from seagrip.sim.scene import (
     build_xml,
     open_pose_motor,
     scene_from_options,
+    spring_share,
 )
 
 from .base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
@@ -48,6 +59,55 @@ class Contact(NamedTuple):
     geom2: str
     position: np.ndarray  # [m] world frame
     normal_force: float  # [N]
+
+
+@dataclass(frozen=True)
+class Imperfections:
+    """The imperfections of the sensing and actuation path of the simulated gripper.
+
+    ``motor_zero`` and ``pulley_zero`` [rad]: per SEA ``[p1, d1, p2, d2]``, the residual error of
+    the calibrated zero of the servo's position sensor and of the pulley encoder: a reading is
+    ``true + zero``, and a motor command ``c`` puts the servo at ``c - motor_zero`` (the same
+    wrong zero converts it). ``deadband`` [rad]: the servo ignores a goal closer than this to
+    the goal it is following. ``backlash`` [rad]: the play of the servo's gears between its
+    set-point and its output shaft: a play operator of this width, so a reversal of the command
+    moves the shaft only after it has taken up the play. ``latency_ticks``: a command reaches the
+    servo this many ``write()`` calls late (bus transfer and the servo's update cycle).
+    """
+
+    motor_zero: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    pulley_zero: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    deadband: float = 0.0
+    backlash: float = 0.0
+    latency_ticks: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("motor_zero", "pulley_zero"):
+            values = getattr(self, name)
+            if not isinstance(values, tuple) or len(values) != 4:
+                raise DriverConfigError(name, f"must be a tuple of 4 angles, got {values!r}")
+            for i, v in enumerate(values):
+                if not _finite_number(v) or abs(v) > 0.5:
+                    raise DriverConfigError(f"{name}[{i}]", f"must be within +-0.5 rad, got {v!r}")
+        for name in ("deadband", "backlash"):
+            v = getattr(self, name)
+            if not _finite_number(v) or not 0.0 <= v <= 0.2:
+                raise DriverConfigError(name, f"must be within [0, 0.2] rad, got {v!r}")
+        n = self.latency_ticks
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 10:
+            raise DriverConfigError("latency_ticks", f"must be an integer in [0, 10], got {n!r}")
+
+    @property
+    def ideal(self) -> bool:
+        """No imperfection at all."""
+        return self == _IDEAL
+
+
+def _finite_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+_IDEAL = Imperfections()
 
 
 class SimEvaluator:
@@ -125,7 +185,8 @@ class SimDriver(Driver):
 
     ``scene``: what is on the table (default: the big cylinder at 120 mm, rubber pads);
     ``control_period`` [s]: physics time advanced per ``write()``; ``noise``: add seeded sensor
-    noise (std 0.5 count) on top of the quantisation; ``seed``: noise seed.
+    noise (std 0.5 count) on top of the quantisation; ``seed``: noise seed; ``imperfections``:
+    of the sensing and actuation path (default none).
     """
 
     name = "sim"
@@ -137,8 +198,14 @@ class SimDriver(Driver):
         seed: int | None = None,
         noise: bool = False,
         params: GripperParams = DEFAULT_PARAMS,
+        imperfections: Imperfections | None = None,
     ):
         super().__init__()
+        if imperfections is not None and not isinstance(imperfections, Imperfections):
+            raise DriverConfigError(
+                "imperfections", f"expected Imperfections, got {imperfections!r}"
+            )
+        self.imperfections = imperfections or _IDEAL
         if not isinstance(control_period, int | float) or not (0.0005 <= control_period <= 0.05):
             raise DriverConfigError(
                 "control_period", f"must be within [0.0005, 0.05] s, got {control_period!r}"
@@ -181,6 +248,7 @@ class SimDriver(Driver):
                 "control_period_s": self.control_period,
                 "physics_timestep_s": self.physics_timestep,
                 "noise": self._noise,
+                "imperfections": not self.imperfections.ideal,
             },
         )
 
@@ -306,11 +374,30 @@ class SimDriver(Driver):
         low, high = self.motor_limits
         self._range = (*low.tolist(), *high.tolist())  # [rad] accepted commands: 4 low, 4 high
         d.qpos[self._joint_qpos] = self.params.joint_lower
-        open_motor = self.open_pose_motor()
+        imp = self.imperfections
+        # the open pose as commanded, where the servo's wrong zero puts it
+        open_motor = self.open_pose_motor() - np.array(imp.motor_zero)
         d.qpos[self._motor_qpos] = open_motor
         d.ctrl[:] = open_motor
         mujoco.mj_forward(m, d)
         self._evaluator = SimEvaluator(m, d)
+        # per SEA: the spring's share of the tendon stretch, the sensor zero errors [rad]
+        self._share = tuple(spring_share(self.params, self.scene, i) for i in range(4))
+        self._zeros = (*imp.motor_zero, *imp.pulley_zero)
+        # the ideal paths are the plain arithmetic above (bit for bit what they always were)
+        self._imperfect_read = any(self._zeros) or self.scene.cable_compliance > 0
+        self._imperfect_write = any(imp.motor_zero) or (
+            imp.deadband > 0 or imp.backlash > 0 or imp.latency_ticks > 0
+        )
+        # the servo's state: the goal it follows (after the deadband), its profile set-point
+        # and its output shaft's set-point (after the play), in the servo's true frame
+        self._goal = open_motor.tolist()
+        self._setpoint = open_motor.tolist()
+        self._shaft = open_motor.tolist()
+        # commands on their way to the servo (it holds the open pose until the first arrives)
+        self._in_flight: deque[list[float]] = deque(
+            [self.open_pose_motor().tolist()] * imp.latency_ticks
+        )
 
     def _close(self) -> None:
         self._model = self._data = self._evaluator = None
@@ -326,11 +413,20 @@ class SimDriver(Driver):
         m0, m1, m2, m3 = qpos[a], qpos[b], qpos[c], qpos[e]
         s0, s1, s2, s3 = ten_length[ta], ten_length[tb], ten_length[tc], ten_length[te]
         r = self._pulley_radius  # [m]
-        # pulley = motor - max(0, tendon length) / R_pulley (slack: no stretch; NaN propagates)
-        p0 = m0 - (0.0 if s0 <= 0.0 else s0) / r
-        p1 = m1 - (0.0 if s1 <= 0.0 else s1) / r
-        p2 = m2 - (0.0 if s2 <= 0.0 else s2) / r
-        p3 = m3 - (0.0 if s3 <= 0.0 else s3) / r
+        if not self._imperfect_read:
+            # pulley = motor - max(0, tendon length) / R_pulley (slack: no stretch; NaN stays)
+            p0 = m0 - (0.0 if s0 <= 0.0 else s0) / r
+            p1 = m1 - (0.0 if s1 <= 0.0 else s1) / r
+            p2 = m2 - (0.0 if s2 <= 0.0 else s2) / r
+            p3 = m3 - (0.0 if s3 <= 0.0 else s3) / r
+        else:  # the spring takes its share of the tendon's stretch; the zeros are off
+            g0, g1, g2, g3 = self._share
+            z0, z1, z2, z3, y0, y1, y2, y3 = self._zeros
+            p0 = m0 - (0.0 if s0 <= 0.0 else s0 * g0) / r + y0
+            p1 = m1 - (0.0 if s1 <= 0.0 else s1 * g1) / r + y1
+            p2 = m2 - (0.0 if s2 <= 0.0 else s2 * g2) / r + y2
+            p3 = m3 - (0.0 if s3 <= 0.0 else s3 * g3) / r + y3
+            m0, m1, m2, m3 = m0 + z0, m1 + z1, m2 + z2, m3 + z3
         if self._noise:  # std 0.5 count: one draw of 8 normals, motor then pulley
             n = self._rng.standard_normal(8).tolist()
             sm, sp = self._noise_std
@@ -355,6 +451,9 @@ class SimDriver(Driver):
 
     def _write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
         """Rate-limit the servo command to its speed, then advance one control period."""
+        if self._imperfect_write:
+            self._write_imperfect(motor_cmd)
+            return
         c0, c1, c2, c3 = motor_cmd  # four floats (or numpy scalars: the same arithmetic)
         p0, p1, p2, p3 = self._ctrl.tolist()
         s = self._servo_step  # [rad] per control period
@@ -372,6 +471,33 @@ class SimDriver(Driver):
         ctrl[1] = p1 + s if p1 + s < c1 else c1
         ctrl[2] = p2 + s if p2 + s < c2 else c2
         ctrl[3] = p3 + s if p3 + s < c3 else c3
+        if self._nstep == 1:
+            mujoco.mj_step(self._model, self._data)
+        else:
+            mujoco.mj_step(self._model, self._data, self._nstep)
+
+    def _write_imperfect(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
+        """:meth:`_write` through the imperfect path: the command arrives ``latency_ticks``
+        late, is converted with the servo's wrong zero, passes the deadband, the speed limit and
+        the gears' play, then the physics advances one control period."""
+        imp = self.imperfections
+        cmd = [float(c) for c in motor_cmd]
+        if imp.latency_ticks:
+            self._in_flight.append(cmd)
+            cmd = self._in_flight.popleft()
+        s, band, half = self._servo_step, imp.deadband, 0.5 * imp.backlash
+        zero, goal, setpoint, shaft = imp.motor_zero, self._goal, self._setpoint, self._shaft
+        for i in (0, 1, 2, 3):
+            target = cmd[i] - zero[i]
+            g = goal[i]
+            if target - g > band or g - target > band:  # within the deadband: the old goal
+                g = goal[i] = target
+            x = setpoint[i]  # the profile: at most s per period toward the goal
+            x = setpoint[i] = x - s if g < x - s else (x + s if g > x + s else g)
+            y = shaft[i]  # the output shaft moves once the set-point has taken up the play
+            shaft[i] = x - half if y < x - half else (x + half if y > x + half else y)
+        ctrl = self._ctrl
+        ctrl[0], ctrl[1], ctrl[2], ctrl[3] = shaft
         if self._nstep == 1:
             mujoco.mj_step(self._model, self._data)
         else:

@@ -1,4 +1,4 @@
-"""``seagrip sim ...`` and ``seagrip experiment ...``: simulation commands of the CLI."""
+"""``seagrip sim ...``, ``seagrip experiment ...`` and ``seagrip tune``: the simulation commands."""
 
 from __future__ import annotations
 
@@ -106,42 +106,77 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _executor_options(args: argparse.Namespace):
+    """The executor of ``--executor``, ``--jobs`` and ``--ray-address``; errors name the option."""
+    from .executor import open_executor
+
+    if args.jobs < 1:
+        raise ConfigError("--jobs", f"must be >= 1, got {args.jobs}")
+    try:
+        return open_executor(args.executor, args.jobs, args.ray_address)
+    except ConfigError as exc:
+        option = {"executor": "--executor", "ray_address": "--ray-address", "jobs": "--jobs"}
+        raise exc.renamed(option.get(exc.field, exc.field)) from None
+
+
+def _gains_error(exc: ConfigError) -> ConfigError:
+    return exc.renamed("--gains" if exc.field == "gains" else f"--gains {exc.field}")
+
+
 def _experiment_run(args: argparse.Namespace) -> int:
     import json
+    import shutil
     import time
+    from dataclasses import replace
     from pathlib import Path
 
     os.environ.setdefault("MUJOCO_GL", "disable")  # trials render nothing (figures: matplotlib)
-    from .experiment import ProgressBar, RunnerConfig, run_trials, write_outputs
+    from .executor import ProgressBar
+    from .experiment import RunnerConfig, write_outputs
+    from .gains import apply_gains, load_gains
     from .scenario import resolve_scenario
 
     if args.jobs < 1:
         raise ConfigError("--jobs", f"must be >= 1, got {args.jobs}")
     if args.seed is not None and args.seed < 0:
         raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
+    if args.replicates is not None and args.replicates < 1:
+        raise ConfigError("--replicates", f"must be >= 1, got {args.replicates}")
+    if not 50 <= args.rate <= 2000:
+        raise ConfigError("--rate", f"must be within [50, 2000] Hz, got {args.rate}")
     scenario = resolve_scenario(args.scenario)  # validated before any trial runs
+    grasp = scenario.grasp
+    if args.gains:
+        try:
+            grasp = apply_gains(grasp, load_gains(args.gains))
+        except ConfigError as exc:
+            raise _gains_error(exc) from None
+        scenario = replace(scenario, grasp=grasp)
     seed = scenario.seed if args.seed is None else args.seed
-    specs = scenario.trials(seed)
+    specs = scenario.trials(seed, replicates=args.replicates, ideal=args.ideal)
     if args.only:
         wanted = set(args.only.split(","))
         unknown = wanted - set(scenario.labels)
         if unknown:
             raise ConfigError("--only", f"{sorted(unknown)} not in {scenario.labels}")
         specs = [s for s in specs if s.controller.label in wanted]
-    if not 50 <= args.rate <= 2000:
-        raise ConfigError("--rate", f"must be within [50, 2000] Hz, got {args.rate}")
-    config = RunnerConfig(
-        grasp=scenario.grasp, noise=not args.no_noise, control_period=1.0 / args.rate
-    )
+    config = RunnerConfig(grasp=grasp, noise=not args.no_noise, control_period=1.0 / args.rate)
     labels = [c for c in scenario.labels if any(s.controller.label == c for s in specs)]
-    bar = None if args.quiet else ProgressBar(f"{scenario.name} ({len(specs)} trials)")
-    start = time.perf_counter()
-    results = run_trials(specs, config, jobs=args.jobs, progress=bar)
-    wall = time.perf_counter() - start
+    with _executor_options(args) as executor:
+        bar = None if args.quiet else ProgressBar(f"{scenario.name} ({len(specs)} trials)")
+        start = time.perf_counter()
+        results = executor.map(specs, config, progress=bar)
+        wall = time.perf_counter() - start
+        workers = executor.workers
+    out = Path(args.out)
+    replicates = scenario.replicates if args.replicates is None else args.replicates
     summary = write_outputs(
-        Path(args.out), scenario.name, scenario.experiment, labels, results, wall, args.jobs,
-        seed, figures=not args.no_figures,
+        out, scenario.name, scenario.experiment, labels, results, wall, workers, seed,
+        figures=not args.no_figures, replicates=replicates,
+        nuisance=scenario.nuisance_description(ideal=args.ideal),
     )  # fmt: skip
+    if args.gains:  # the outputs keep the gains they were made with
+        shutil.copyfile(args.gains, out / "gains.toml")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -150,23 +185,92 @@ def _experiment_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _torque_target(text: str) -> str | float:
+    try:
+        return float(text)
+    except ValueError:
+        return text  # a name, checked with the other settings
+
+
+def _tune(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "disable")
+    from .executor import ProgressBar
+    from .gains import apply_gains, load_gains
+    from .scenario import resolve_scenario
+    from .tune import TuneSettings, TuneStudy, format_outcome, stderr_note
+
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
+    if args.replicates is not None and args.replicates < 1:
+        raise ConfigError("--replicates", f"must be >= 1, got {args.replicates}")
+    if args.budget < 1:
+        raise ConfigError("--budget", f"must be >= 1, got {args.budget}")
+    scenario = resolve_scenario(args.scenario)
+    base = scenario.grasp
+    if args.gains:
+        try:
+            base = apply_gains(base, load_gains(args.gains))
+        except ConfigError as exc:
+            raise _gains_error(exc) from None
+    settings = TuneSettings(
+        scenario=scenario,
+        source=args.scenario,
+        budget=args.budget,
+        seed=args.seed,
+        replicates=args.replicates,
+        params=args.params.split(",") if args.params else None,
+        torque_tolerance=args.torque_tolerance,
+        torque_target=_torque_target(args.torque_target),
+        base=base,
+        allow_test_set=args.allow_test_set,
+    )
+    try:
+        study = TuneStudy(settings, args.out, note=stderr_note)  # everything checked first
+    except ConfigError as exc:
+        if exc.field in ("budget", "torque_tolerance", "torque_target", "params", "out", "seed"):
+            raise exc.renamed("--" + exc.field.replace("_", "-")) from None
+        raise
+    with _executor_options(args) as executor:
+        bar = None
+        if not args.quiet:
+            bar = ProgressBar(f"tune {scenario.name} (evaluations)", note=study.best_note)
+        outcome = study.run(executor, progress=bar)
+    print(format_outcome(outcome))
+    return 0
+
+
 def format_summary(summary: dict) -> str:
-    """The summary as a human-readable table (degrees and N*m)."""
+    """The summary as a human-readable table (percent, degrees and N*m), then the paired
+    comparisons."""
+
+    def fmt(v, spec):
+        return format(v, spec) if v is not None else "-"
+
     rows = [
-        f"{'controller':<16}{'trials':>7}{'success':>9}{'fingertip':>10}{'envelop':>9}"
-        f"{'limit':>7}{'pose chg':>10}{'|tau| 0':>9}{'|tau| 1':>9}"
+        f"{'controller':<16}{'trials':>7}{'success':>9}{'95% CI':>14}{'held':>8}{'fingertip':>10}"
+        f"{'envelop':>9}{'limit':>7}{'caged':>7}{'pose chg mean/median':>22}{'|tau| 0':>9}"
+        f"{'|tau| 1':>9}"
     ]
     for label, c in summary["controllers"].items():
         o = c["outcomes"]
-
-        def fmt(v, spec):
-            return format(v, spec) if v is not None else "-"
-
+        lo, hi = c.get("success_ci95") or (None, None)
+        ci = f"{fmt(lo and lo * 100, '.1f')}-{fmt(hi and hi * 100, '.1f')}%"
+        pose = (
+            f"{fmt(c['pose_change_deg_mean'], '.2f')}/{fmt(c.get('pose_change_deg_median'), '.2f')}"
+        )
         rows.append(
-            f"{label:<16}{c['trials']:>7}{c['success_rate'] * 100:>8.1f}%"
+            f"{label:<16}{c['trials']:>7}{c['success_rate'] * 100:>8.1f}%{ci:>14}"
+            f"{c.get('held_rate', c['success_rate']) * 100:>7.1f}%"
             f"{o['fingertip'] * 100:>9.1f}%{o['enveloping'] * 100:>8.1f}%"
-            f"{o['joint_limit'] * 100:>6.1f}%{fmt(c['pose_change_deg_mean'], '>8.2f'):>8} deg"
+            f"{o['joint_limit'] * 100:>6.1f}%{o.get('caged', 0.0) * 100:>6.1f}%"
+            f"{pose:>18} deg"
             f"{fmt(c['torque_initial_mean'], '>9.3f'):>9}{fmt(c['torque_final_mean'], '>9.3f'):>9}"
+        )
+    for comp in summary.get("comparisons", []):
+        rows.append(
+            f"{comp['a']} vs {comp['b']}: {comp['pairs']} pairs, {comp['a_only']} "
+            f"{comp['a']}-only, {comp['b_only']} {comp['b']}-only, "
+            f"exact McNemar p = {comp['p_value']:.3g}"
         )
     rows.append(
         f"wall {summary['wall_s']:.1f} s for {summary['sim_s']:.1f} s simulated "
@@ -185,8 +289,18 @@ def build_experiment_parser() -> argparse.ArgumentParser:
         "scenario", help="paper-fingertip | paper-envelop | paper-transition | FILE.toml"
     )
     run.add_argument("--out", required=True, help="output directory")
-    run.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    run.add_argument("--seed", type=int, default=None, help="base noise seed (default: scenario)")
+    _add_executor_options(run)
+    run.add_argument("--seed", type=int, default=None, help="base seed (default: scenario)")
+    run.add_argument(
+        "--replicates", type=int, default=None, metavar="N",
+        help="trials per condition, each its own seed (default: the scenario's)",
+    )  # fmt: skip
+    run.add_argument("--ideal", action="store_true", help="the ideal bench: every nuisance off")
+    run.add_argument(
+        "--gains", metavar="FILE",
+        help="a TOML file with a [grasp] table (e.g. seagrip tune's best.toml) applied over "
+        "the scenario's",
+    )  # fmt: skip
     run.add_argument(
         "--rate", type=float, default=250.0,
         help="control rate [Hz] of the simulated loop (default 250; the daemon runs 500)",
@@ -200,13 +314,88 @@ def build_experiment_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_executor_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--jobs", type=int, default=1,
+        help="worker processes, or the CPUs of a local Ray instance (default 1)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--executor", choices=("process", "ray"), default="process",
+        help="where trials run: local worker processes, or Ray tasks (the cluster of "
+        "--ray-address or RAY_ADDRESS, else a local Ray instance; needs seagrip[cluster]) "
+        "(default process)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--ray-address", default=None, metavar="HOST:PORT",
+        help="with --executor ray: the head of an existing Ray cluster (default: RAY_ADDRESS)",
+    )  # fmt: skip
+
+
+def build_tune_parser() -> argparse.ArgumentParser:
+    from .tune import DEFAULT_TORQUE_TOLERANCE, GROUPS
+
+    parser = argparse.ArgumentParser(
+        prog="seagrip tune",
+        description="Tune the MIMO gains (b, w, the torque ramp) and the sequencer's touch and "
+        "settle thresholds on a development scenario, with optuna. Success first, then pose "
+        "change, at a matched final torque (--torque-target). The study lives in --out: a "
+        "stopped run resumes, a larger --budget extends it. Writes best.toml (a [grasp] "
+        "table for scenario files, seagripd's config and experiment run --gains) and "
+        "evaluations.csv.",
+    )
+    parser.add_argument("scenario", help="a development scenario file (not a paper-* sweep)")
+    parser.add_argument(
+        "--budget", type=int, required=True, metavar="N",
+        help="evaluations in the study, the starting gains' included",
+    )  # fmt: skip
+    parser.add_argument("--out", required=True, metavar="DIR", help="study directory")
+    _add_executor_options(parser)
+    parser.add_argument(
+        "--seed", type=int, default=None,
+        help="base seed of the trials and of the sampler (default: the scenario's)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--replicates", type=int, default=None, metavar="N",
+        help="trials per condition in each evaluation (default: the scenario's)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--params", default=None, metavar="LIST",
+        help="comma-separated parameters or groups to tune ("
+        + ", ".join(f"{g}: {' '.join(n)}" for g, n in GROUPS.items())
+        + "; default: all)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--torque-tolerance", type=float, default=DEFAULT_TORQUE_TOLERANCE, metavar="F",
+        help="relative band around the target torque that a candidate's final torque must "
+        f"stay in (default {DEFAULT_TORQUE_TOLERANCE})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--torque-target", default="start", metavar="start|baselines|N",
+        help="the final torque to match: the starting gains', the scenario's fixed-ratio "
+        "baselines' (ftr-R, run once), or N [N*m] (default start)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--gains", metavar="FILE", help="start from this [grasp] table over the scenario's"
+    )
+    parser.add_argument(
+        "--allow-test-set", action="store_true",
+        help="tune even on a paper sweep or on its conditions (the results stop being "
+        "held-out evidence)",
+    )  # fmt: skip
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=_tune)
+    return parser
+
+
 def main(argv: list[str]) -> int:
-    """Entry point: ``argv`` starts with the command word (``sim`` or ``experiment``)."""
+    """Entry point: ``argv`` starts with the command word (``sim``, ``experiment``, ``tune``)."""
     command, rest = argv[0], argv[1:]
     if command == "sim":
         parser = build_parser()
     elif command == "experiment":
         parser = build_experiment_parser()
+    elif command == "tune":
+        parser = build_tune_parser()
     else:
         print(f"seagrip: unknown command {command!r}", file=sys.stderr)
         return 2

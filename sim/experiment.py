@@ -3,10 +3,13 @@
 One trial is the daemon's :class:`~seagrip.controllers.supervisor.Supervisor` over a
 :class:`SimDriver` in lock-step (``read`` -> ``step`` -> ``write``), as fast as the machine
 allows, with the grasp submitted as a request; then a ground-truth score
-(:mod:`seagrip.sim.scoring`). Trials are independent and run in parallel worker processes.
+(:mod:`seagrip.sim.scoring`). A trial on the randomised bench carries its drawn nuisances
+(:mod:`seagrip.sim.nuisance`): they go into the scene's physics and the sim driver's sensing and
+actuation, never into the controller. Trials are independent and run in parallel worker
+processes.
 
-Outputs (DESIGN section 6): ``trials.csv`` (one row per trial), ``summary.json`` and
-``figures/*.png``.
+Outputs: ``trials.csv`` (one row per trial, the drawn nuisances in its ``nz_*`` columns),
+``summary.json`` (:mod:`seagrip.sim.summary`) and ``figures/*.png``.
 """
 
 from __future__ import annotations
@@ -14,13 +17,11 @@ from __future__ import annotations
 import csv
 import json
 import math
-import multiprocessing
 import os
-import sys
 import time
-from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,8 +38,10 @@ from seagrip.controllers.vocabulary import (
     TransitionRequest,
 )
 
+from .nuisance import COLUMNS as NUISANCE_COLUMNS
+from .nuisance import Nuisance
 from .objects import ObjectSpec
-from .scoring import KINDS, ScoringConfig, score_grasp, smallest_width, torque_magnitude
+from .scoring import LimitWatch, ScoringConfig, score_grasp, smallest_width, torque_magnitude
 
 
 @dataclass(frozen=True)
@@ -57,16 +60,19 @@ class ControllerLabel:
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """Everything that defines one trial."""
+    """Everything that defines one trial: the condition, its replicate, the sensor-noise seed
+    and the drawn nuisances (None: the ideal bench)."""
 
     index: int
     experiment: str  # fingertip | envelop | transition
     controller: ControllerLabel
     obj: ObjectSpec
-    location: float  # [m]
+    location: float  # [m] nominal (the drawn placement offsets are in ``nuisance``)
     distal_angle: float | None  # [rad]; None for the underactuated variant
-    friction: float
-    seed: int
+    friction: float  # nominal pad friction (the drawn spread is in ``nuisance``)
+    seed: int  # sensor noise
+    replicate: int = 0
+    nuisance: Nuisance | None = None
 
 
 @dataclass(frozen=True)
@@ -87,18 +93,23 @@ class RunnerConfig:
 
 @dataclass
 class TrialResult:
+    """One row of ``trials.csv`` (:meth:`row`): the condition, the outcome, the score and the
+    drawn nuisances (``nuisance``: the ``nz_*`` columns, None on the ideal bench)."""
+
     index: int
     experiment: str
     controller: str
     object: str
-    location_mm: float
+    location_mm: float  # nominal
     distal_angle_deg: float | None
-    friction: float
+    friction: float  # nominal
+    replicate: int
     seed: int
     outcome: str  # sequencer outcome
     reason: str
-    success: bool
-    kind: str
+    success: bool  # as the experiment defines it (scoring)
+    held: bool  # the object is in the hand at the end
+    kind: str  # fingertip | enveloping | joint_limit | caged | failed
     score_reason: str
     pose_change_deg: float | None
     torque_initial: float | None  # [N*m] at touch
@@ -106,9 +117,19 @@ class TrialResult:
     touch_time_s: float | None
     sim_s: float
     wall_s: float
+    nuisance: dict[str, float | int] | None = None
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns."""
+        out = asdict(self)
+        drawn = out.pop("nuisance") or {}
+        out.update({name: drawn.get(name) for name in NUISANCE_COLUMNS})
+        return out
 
 
-CSV_FIELDS = [f for f in TrialResult.__dataclass_fields__]
+CSV_FIELDS = [f for f in TrialResult.__dataclass_fields__ if f != "nuisance"] + list(
+    NUISANCE_COLUMNS
+)
 
 
 def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResult:
@@ -133,17 +154,23 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         variant="underactuated" if ua else "sea",
         ua_ratio=ctrl.ratio if ua else None,
     )
+    nuisance = spec.nuisance
+    imperfections = None
+    if nuisance is not None:
+        scene = nuisance.scene(scene)
+        imperfections = nuisance.imperfections()
     wall0 = time.perf_counter()
     with SimDriver(
-        scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise, params=params
-    ) as driver:
+        scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise,
+        params=params, imperfections=imperfections,
+    ) as driver:  # fmt: skip
         dt = driver.control_period
         supervisor = Supervisor(
             params,
             driver.motor_limits[0],
             driver.motor_limits[1],
             dt,
-            grasp=cfg.grasp,
+            grasp=_calibrated(cfg.grasp, nuisance),
             open_pose=driver.open_pose_motor(),
             underactuated_ratio=ctrl.ratio if ua else None,
         )
@@ -154,6 +181,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         if not reply.ok:
             raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
         trial = _TrialLog(ctrl)
+        limits = LimitWatch(params, cfg.scoring)
         holding_since: float | None = None
         transition_done = ctrl.kind != "transition"
         for _ in range(int(round(cfg.max_time / dt))):
@@ -162,6 +190,8 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
             state = out.state
             if trial.record(out.events, state) and trial.touch_q is None:
                 trial.touch_q = evaluator.joint_angles()
+            if trial.touch_q is not None:  # from the touch on: did a joint bear on a limit?
+                limits.observe(evaluator)
             phase = state.phase
             if phase == Phase.HOLD:
                 if holding_since is None:
@@ -179,8 +209,9 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         # the hand still holds (a transition that timed out keeps holding): judge by ground truth
         holding = supervisor.phase is Phase.HOLD
         score = score_grasp(
-            evaluator, params, trial.touch_q, holding, cfg.scoring, smallest_width(spec.obj)
-        )
+            evaluator, params, trial.touch_q, holding, cfg.scoring, smallest_width(spec.obj),
+            experiment=spec.experiment, bore_on_limit=limits.bore,
+        )  # fmt: skip
         final_tau = trial.measured_torques(state.tau)
         sim_s = evaluator.time
     return TrialResult(
@@ -193,11 +224,13 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
             None if spec.distal_angle is None else round(math.degrees(spec.distal_angle), 3)
         ),
         friction=spec.friction,
+        replicate=spec.replicate,
         seed=spec.seed,
         outcome=trial.outcome or "none",
         reason=trial.reason or "",
         success=score.success,
-        kind=score.kind if score.success else "failed",
+        held=score.held,
+        kind=score.kind,
         score_reason=score.reason,
         pose_change_deg=score.pose_change_deg,
         torque_initial=None if trial.touch_tau is None else torque_magnitude(trial.touch_tau),
@@ -205,7 +238,16 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         touch_time_s=trial.touch_t,
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
+        nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
     )
+
+
+def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:
+    """``grasp`` with the bench's calibrated tendon compliance where it leaves it open: a
+    calibrated bench knows its nominal cable stretch (0 on the ideal bench, which has none)."""
+    if grasp.tendon_compliance is not None:
+        return grasp
+    return replace(grasp, tendon_compliance=0.0 if nuisance is None else nuisance.cable_stretch)
 
 
 class _TrialLog:
@@ -251,95 +293,7 @@ def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     return GraspRequest(grasp_type, Controller.TORQUE_RATIO, ctrl.ratio, cfg.squeeze_torque, distal)
 
 
-# --- sweeps ---------------------------------------------------------------------------------
-
-
-def _run_one(args: tuple[TrialSpec, RunnerConfig]) -> TrialResult:
-    spec, cfg = args
-    return run_trial(spec, cfg)
-
-
-def run_trials(
-    specs: list[TrialSpec],
-    config: RunnerConfig | None = None,
-    jobs: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[TrialResult]:
-    """Run ``specs`` on ``jobs`` worker processes; results in the order of ``specs``."""
-    cfg = config or RunnerConfig()
-    results: list[TrialResult] = []
-    total = len(specs)
-    if progress:
-        progress(0, total)
-    work = [(s, cfg) for s in specs]
-    if jobs <= 1:
-        for k, item in enumerate(work, 1):
-            results.append(_run_one(item))
-            if progress:
-                progress(k, total)
-    else:
-        ctx = multiprocessing.get_context("fork" if sys.platform != "win32" else "spawn")
-        with ctx.Pool(processes=jobs) as pool:
-            for k, res in enumerate(pool.imap_unordered(_run_one, work, chunksize=1), 1):
-                results.append(res)
-                if progress:
-                    progress(k, total)
-    results.sort(key=lambda r: r.index)
-    return results
-
-
-class ProgressBar:
-    """A one-line progress bar on a stream (stderr by default)."""
-
-    def __init__(self, label: str, stream=None, width: int = 30):
-        self.label = label
-        self.stream = stream or sys.stderr
-        self.width = width
-        self.start = time.perf_counter()
-
-    def __call__(self, done: int, total: int) -> None:
-        frac = done / total if total else 1.0
-        filled = int(round(self.width * frac))
-        elapsed = time.perf_counter() - self.start
-        bar = "#" * filled + "." * (self.width - filled)
-        self.stream.write(f"\r{self.label} [{bar}] {done}/{total} {elapsed:5.1f} s")
-        if done >= total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 # --- outputs --------------------------------------------------------------------------------
-
-
-def summarize(results: Iterable[TrialResult], labels: list[str]) -> dict:
-    """The ``controllers`` section of ``summary.json`` (DESIGN section 6)."""
-    by_label: dict[str, list[TrialResult]] = {label: [] for label in labels}
-    for r in results:
-        by_label.setdefault(r.controller, []).append(r)
-    out = {}
-    for label, rows in by_label.items():
-        n = len(rows)
-        outcomes = {k: 0.0 for k in KINDS}
-        for r in rows:
-            outcomes[r.kind] += 1
-        successes = [r for r in rows if r.success]
-        changes = [r.pose_change_deg for r in successes if r.pose_change_deg is not None]
-        t_init = [r.torque_initial for r in successes if r.torque_initial is not None]
-        t_final = [r.torque_final for r in successes if r.torque_final is not None]
-        out[label] = {
-            "trials": n,
-            "success_rate": len(successes) / n if n else 0.0,
-            "outcomes": {k: (v / n if n else 0.0) for k, v in outcomes.items()},
-            "caged": (sum(1 for r in rows if r.score_reason == "caged") / n) if n else 0.0,
-            "pose_change_deg_mean": _mean(changes),
-            "torque_initial_mean": _mean(t_init),
-            "torque_final_mean": _mean(t_final),
-        }
-    return out
-
-
-def _mean(values: list[float]) -> float | None:
-    return float(np.mean(values)) if values else None
 
 
 def write_outputs(
@@ -352,20 +306,37 @@ def write_outputs(
     jobs: int,
     seed: int,
     figures: bool = True,
+    *,
+    replicates: int | None = None,
+    nuisance: dict | str | None = None,
 ) -> dict:
-    """Write ``trials.csv``, ``summary.json`` and the figures; returns the summary."""
+    """Write ``trials.csv``, ``summary.json`` and the figures; returns the summary.
+
+    ``replicates``: of the sweep (default: counted from ``results``); ``nuisance``: what the
+    trials were drawn from (:meth:`Scenario.nuisance_description
+    <seagrip.sim.scenario.Scenario.nuisance_description>`; default: ``"ideal"`` when no trial
+    has drawn nuisances, else None, unknown).
+    """
+    from .summary import comparisons, summarize
+
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "trials.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
         writer.writeheader()
         for r in results:
-            row = asdict(r)
-            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+            writer.writerow({k: ("" if v is None else v) for k, v in r.row().items()})
+    if replicates is None:
+        replicates = 1 + max((r.replicate for r in results), default=0)
+    if nuisance is None and all(r.nuisance is None for r in results):
+        nuisance = "ideal"
     summary = {
         "scenario": scenario_name,
         "experiment": experiment,
         "controllers": summarize(results, labels),
+        "comparisons": comparisons(results, labels),
         "trials": len(results),
+        "replicates": replicates,
+        "nuisance": nuisance,
         "wall_s": round(wall_s, 3),
         "sim_s": round(sum(r.sim_s for r in results), 3),
         "jobs": jobs,
@@ -375,7 +346,9 @@ def write_outputs(
     if figures:
         from .report import write_figures
 
-        paths = write_figures(out_dir / "figures", results, labels)
+        paths = write_figures(
+            out_dir / "figures", results, labels, summary=summary, title=scenario_name
+        )
         summary["figures"] = [str(p.relative_to(out_dir)) for p in paths]
     with open(out_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=2)

@@ -1,20 +1,38 @@
-"""Figures in the style of the paper's Fig. 6-8 (matplotlib, PNG, headless).
+"""Figures of a sweep (matplotlib, Agg, PNG), in the style of the paper's Fig. 6-8.
 
+* ``success.png``: per controller, the success rate split into the kinds of final state
+  (fingertip solid, enveloping dotted, joint limit hatched, as in the paper), the trials held
+  but not a success (caged; in envelop and transition sweeps also the grasps that did not
+  envelop) as an open bar above it, the 95 % Wilson interval of the success rate as a whisker,
+  the number of trials under each bar, and the paper's rate as a red diamond where the sweep
+  covers the paper's conditions.
+* ``pose_change.png``: per controller, the pose change of the successful trials [deg] on a log
+  axis (so that a fraction of a degree is as readable as 80): the median with its interquartile
+  range as a whisker, the mean as a cross with its value written beside it, the paper's mean as
+  a red diamond.
 * ``vs_fixed_ratio.png`` / ``vs_underactuated.png`` (Fig. 6 and 8; ``results.png`` for other
-  sweeps): top row, stacked success rate per controller split into fingertip / enveloping /
-  joint-limit successes (solid, dotted, hatched as in the paper) for each swept dimension
-  (object, location, touch pose, friction) and overall; bottom row, mean pose change [deg] of
-  the successful trials.
-* ``torque.png`` (Fig. 7): torque magnitude before (at touch) and after squeezing.
+  sweeps): the same two rates for each swept dimension (object, location, touch pose, friction)
+  and overall, with whiskers, the trials per bar under each group (``n=24/8`` when the
+  controllers' counts differ) and the paper's values on the overall panels.
+* ``torque.png`` (Fig. 7): torque magnitude at the touch and at the end of the successful
+  trials, with the values written on the bars, so that rates can be read at matched torque.
+
+Every title starts with the scenario's name.
 """
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+
+from seagrip.controllers.statistics import percentile, wilson_interval
+
+from .scoring import SUCCESS_KINDS
+from .summary import summarize
 
 DIMENSIONS: dict[str, tuple[str, Callable]] = {
     "object": ("object", lambda r: r.object.replace("_", "\n")),
@@ -27,6 +45,30 @@ KIND_STYLE = {
     "fingertip": {"hatch": "", "alpha": 1.0},
     "enveloping": {"hatch": "..", "alpha": 0.55},
     "joint_limit": {"hatch": "//", "alpha": 0.55},
+}
+HELD_STYLE = {"fill": False, "linestyle": ":", "linewidth": 0.8}
+PAPER_STYLE = {"marker": "D", "color": "red", "markersize": 5, "linestyle": "none", "zorder": 5}
+MIN_POSE_DEG = 0.01  # [deg] floor of the log axis (a change below it is drawn at it)
+
+# The paper's results (section VI), each for the paper's own sweep of that experiment.
+PAPER_SUCCESS: dict[str, dict[str, float]] = {
+    "fingertip": {
+        "mimo": 0.9167,
+        "ftr-0.3": 0.7222,
+        "ftr-0.4": 0.7639,
+        "ftr-0.5": 0.6667,
+        "ua-0.3": 0.8750,
+        "ua-0.4": 0.7500,
+        "ua-0.5": 0.8750,
+    },
+    "transition": {"mimo-then-0.5": 0.8333},
+}
+PAPER_ENVELOP_SUCCESS = 1.0  # both controllers, enveloping sweep
+PAPER_POSE_CHANGE_DEG: dict[str, float] = {
+    "mimo": 9.96,
+    "ftr-0.3": 41.55,
+    "ftr-0.4": 31.93,
+    "ftr-0.5": 81.14,
 }
 
 
@@ -43,74 +85,214 @@ def _pyplot():
     return plt
 
 
-def _groups(results, key: Callable, labels: Sequence[str]):
-    """{label: {group: [results]}} and the ordered list of groups."""
-    table: dict[str, dict[str, list]] = {label: defaultdict(list) for label in labels}
-    order: list[str] = []
-    for r in results:
-        g = key(r)
-        if g not in order:
-            order.append(g)
-        table.setdefault(r.controller, defaultdict(list))[g].append(r)
-    return table, order
+def _experiment(results) -> str | None:
+    kinds = {r.experiment for r in results}
+    return kinds.pop() if len(kinds) == 1 else None
+
+
+def _conditions(rows) -> set[tuple]:
+    return {
+        (r.object, round(float(r.location_mm), 3), _angle(r.distal_angle_deg), float(r.friction))
+        for r in rows
+    }
+
+
+def paper_values(results, labels: Sequence[str]) -> tuple[dict[str, float], dict[str, float]]:
+    """The paper's success rate and mean pose change [deg] per label, for the labels whose
+    trials cover exactly the paper's conditions of the same experiment (``paper-*.toml``);
+    empty elsewhere, since the paper's figures belong to its own sweep."""
+    from .scenario import resolve_scenario
+
+    experiment = _experiment(results)
+    if experiment is None:
+        return {}, {}
+    paper = resolve_scenario(f"paper-{experiment}")
+    paper_specs = paper.trials()
+    success, pose = {}, {}
+    for label in labels:
+        rows = [r for r in results if r.controller == label]
+        expected = {
+            (s.obj.name, round(s.location * 1000, 3),
+             _angle(None if s.distal_angle is None else round(math.degrees(s.distal_angle), 3)),
+             float(s.friction))
+            for s in paper_specs
+            if s.controller.label == label
+            or (s.controller.kind == label.split("-")[0] and experiment == "envelop")
+        }  # fmt: skip
+        if not rows or not expected or _conditions(rows) != expected:
+            continue
+        if experiment == "envelop":
+            success[label] = PAPER_ENVELOP_SUCCESS
+        elif label in PAPER_SUCCESS.get(experiment, {}):
+            success[label] = PAPER_SUCCESS[experiment][label]
+        if experiment == "fingertip" and label in PAPER_POSE_CHANGE_DEG:
+            pose[label] = PAPER_POSE_CHANGE_DEG[label]
+    return success, pose
 
 
 def _colors(labels: Sequence[str]) -> dict[str, tuple]:
-    plt = _pyplot()
-    cmap = plt.get_cmap("tab10")
+    cmap = _pyplot().get_cmap("tab10")
     return {label: cmap(i % 10) for i, label in enumerate(labels)}
 
 
-def _bars(results, labels: Sequence[str], dimension: str):
-    """(axis title, results by label and group, groups, colours, bar width, group positions)."""
-    title, key = DIMENSIONS[dimension]
-    table, groups = _groups(results, key, labels)
-    return title, table, groups, _colors(labels), 0.8 / max(len(labels), 1), np.arange(len(groups))
+def _success_kinds(rows) -> tuple[str, ...]:
+    experiment = _experiment(rows) or "fingertip"
+    return SUCCESS_KINDS[experiment]
 
 
-def _success_panel(ax, results, labels: Sequence[str], dimension: str) -> None:
-    title, table, groups, colors, width, x = _bars(results, labels, dimension)
+def _rate_bars(ax, xs, groups: Sequence[list], width: float, color) -> None:
+    """Stacked success bars at ``xs`` (one per list of rows in ``groups``) with their Wilson
+    whiskers, the held-only part open above them."""
+    keep = [k for k, rows in enumerate(groups) if rows]
+    if not keep:
+        return
+    xs = np.asarray(xs, dtype=float)[keep]
+    groups = [groups[k] for k in keep]
+    n = np.array([len(rows) for rows in groups], dtype=float)
+    kinds = _success_kinds([r for rows in groups for r in rows])
+    bottom = np.zeros(len(groups))
+    for kind, style in KIND_STYLE.items():
+        if kind not in kinds:
+            continue
+        frac = np.array([sum(1 for r in rows if r.kind == kind) for rows in groups]) / n
+        ax.bar(xs, frac * 100, width, bottom=bottom * 100, color=color, alpha=style["alpha"],
+               hatch=style["hatch"], edgecolor="black", linewidth=0.4)  # fmt: skip
+        bottom += frac
+    held_only = (
+        np.array(
+            [sum(1 for r in rows if r.kind != "failed" and r.kind not in kinds) for rows in groups]
+        )
+        / n
+    )
+    if held_only.any():
+        ax.bar(xs, held_only * 100, width, bottom=bottom * 100, edgecolor=color, **HELD_STYLE)
+    wins = [sum(1 for r in rows if r.success) for rows in groups]
+    bounds = np.array([wilson_interval(w, int(m)) for w, m in zip(wins, n, strict=True)])
+    rate = np.array(wins) / n
+    ax.errorbar(xs, rate * 100, yerr=[(rate - bounds[:, 0]) * 100, (bounds[:, 1] - rate) * 100],
+                fmt="none", ecolor="black", elinewidth=0.8, capsize=2)  # fmt: skip
+
+
+def _pose_values(rows) -> list[float]:
+    return sorted(
+        max(r.pose_change_deg, MIN_POSE_DEG)
+        for r in rows
+        if r.success and r.pose_change_deg is not None
+    )
+
+
+def _pose_marks(ax, xs, groups: Sequence[list], width: float, color, *, annotate: bool) -> None:
+    """Median bars with interquartile whiskers and the means as crosses (log axis), at ``xs``
+    (one per list of rows in ``groups``); ``annotate`` writes each mean beside its cross."""
+    stats = []
+    for x, rows in zip(xs, groups, strict=True):
+        values = _pose_values(rows)
+        if values:
+            q1, median, q3 = (percentile(values, q) for q in (25.0, 50.0, 75.0))
+            stats.append((x, q1, median, q3, float(np.mean(values))))
+    if not stats:
+        return
+    x, q1, median, q3, mean = (np.array(col) for col in zip(*stats, strict=True))
+    ax.bar(x, median - MIN_POSE_DEG, width, bottom=MIN_POSE_DEG, color=color, edgecolor="black",
+           linewidth=0.4)  # fmt: skip
+    ax.errorbar(x, median, yerr=[median - q1, q3 - median], fmt="none", ecolor="black",
+                elinewidth=0.8, capsize=2)  # fmt: skip
+    ax.plot(x, mean, marker="x", color="black", markersize=4, linestyle="none")
+    if annotate:
+        for xi, m in zip(x, mean, strict=True):
+            ax.annotate(f"{m:.2g}", (xi, m), xytext=(5, 0), textcoords="offset points",
+                        ha="left", va="center", fontsize=6)  # fmt: skip
+
+
+def _log_pose_axis(ax) -> None:
+    from matplotlib.ticker import NullLocator
+
+    ax.set_yscale("log")
+    ax.yaxis.set_minor_locator(NullLocator())  # decades only (minor log ticks cost seconds)
+    ax.set_ylim(bottom=MIN_POSE_DEG)
+    ax.grid(axis="y", which="major", linewidth=0.3, alpha=0.6)
+
+
+def _title(title: str | None, text: str) -> str:
+    return f"{title}: {text}" if title else text
+
+
+def _groups(rows, key: Callable) -> tuple[dict[str, list], list[str]]:
+    table: dict[str, list] = defaultdict(list)
+    order: list[str] = []
+    for r in rows:
+        g = key(r)
+        if g not in order:
+            order.append(g)
+        table[g].append(r)
+    return table, order
+
+
+def _by_label(results, labels: Sequence[str]) -> dict[str, list]:
+    table: dict[str, list] = {label: [] for label in labels}
+    for r in results:
+        if r.controller in table:
+            table[r.controller].append(r)
+    return table
+
+
+def success_figure(results, labels: Sequence[str], out: Path, title: str | None = None) -> Path:
+    """``success.png``: per-controller success with whiskers, n and the paper's rates."""
+    plt = _pyplot()
+    table, colors = _by_label(results, labels), _colors(labels)
+    paper, _ = paper_values(results, labels)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.8 * len(labels) + 2.5), 3.6))
     for k, label in enumerate(labels):
-        bottom = np.zeros(len(groups))
-        for kind, style in KIND_STYLE.items():
-            frac = np.array(
-                [
-                    _fraction(table[label].get(g, []), lambda r, kind=kind: r.kind == kind)
-                    for g in groups
-                ]
-            )
-            ax.bar(
-                x + (k - (len(labels) - 1) / 2) * width, frac * 100, width, bottom=bottom * 100,
-                color=colors[label], alpha=style["alpha"], hatch=style["hatch"],
-                edgecolor="black", linewidth=0.4,
-                label=label if kind == "fingertip" else None,
-            )  # fmt: skip
-            bottom += frac
-    ax.set_xticks(x, groups, fontsize=7)
-    ax.set_xlabel(title, fontsize=8)
+        _rate_bars(ax, [k], [table[label]], 0.7, colors[label])
+        if label in paper:
+            ax.plot([k], [paper[label] * 100], **PAPER_STYLE)
+    ticks = [f"{label}\nn={len(table[label])}" for label in labels]
+    ax.set_xticks(range(len(labels)), ticks, fontsize=8)
     ax.set_ylim(0, 105)
+    ax.set_ylabel("success rate [%]")
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, facecolor="grey", alpha=s["alpha"], hatch=s["hatch"],
+                      edgecolor="black", label=kind.replace("_", " "))
+        for kind, s in KIND_STYLE.items()
+        if kind in _success_kinds(results)
+    ]  # fmt: skip
+    handles.append(plt.Rectangle((0, 0), 1, 1, edgecolor="grey", label="held, not a success",
+                                 **HELD_STYLE))  # fmt: skip
+    if paper:
+        handles.append(plt.Line2D([], [], label="paper", **PAPER_STYLE))
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(_title(title, "success rate, whisker = 95 % Wilson interval"), fontsize=9)
+    return _save(fig, out)
 
 
-def _pose_panel(ax, results, labels: Sequence[str], dimension: str) -> None:
-    title, table, groups, colors, width, x = _bars(results, labels, dimension)
+def pose_figure(results, labels: Sequence[str], out: Path, title: str | None = None) -> Path:
+    """``pose_change.png``: median, interquartile range and mean of the pose change [deg]."""
+    plt = _pyplot()
+    table, colors = _by_label(results, labels), _colors(labels)
+    _, paper = paper_values(results, labels)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.8 * len(labels) + 2.5), 3.6))
     for k, label in enumerate(labels):
-        means = []
-        for g in groups:
-            vals = [
-                r.pose_change_deg
-                for r in table[label].get(g, [])
-                if r.success and r.pose_change_deg is not None
-            ]
-            means.append(float(np.mean(vals)) if vals else 0.0)
-        ax.bar(x + (k - (len(labels) - 1) / 2) * width, means, width, color=colors[label],
-               label=label, edgecolor="black", linewidth=0.4)  # fmt: skip
-    ax.set_xticks(x, groups, fontsize=7)
-    ax.set_xlabel(title, fontsize=8)
+        _pose_marks(ax, [k], [table[label]], 0.7, colors[label], annotate=True)
+        if label in paper:
+            ax.plot([k], [paper[label]], **PAPER_STYLE)
+    ax.set_xticks(range(len(labels)), labels, fontsize=8)
+    _log_pose_axis(ax)
+    ax.set_ylabel("pose change [deg] (log)")
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, facecolor="grey", edgecolor="black",
+                      label="median, whisker = IQR"),
+        plt.Line2D([], [], marker="x", color="black", linestyle="none", label="mean (value)"),
+    ]  # fmt: skip
+    if paper:
+        handles.append(plt.Line2D([], [], label="paper (mean)", **PAPER_STYLE))
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(_title(title, "pose change of the successful trials"), fontsize=9)
+    return _save(fig, out)
 
 
 def results_figure(results, labels: Sequence[str], out: Path, title: str = "") -> Path:
-    """The paper's Fig. 6 / Fig. 8 layout: success (top) and pose change (bottom) per swept
-    dimension, overall last."""
+    """The paper's Fig. 6 / Fig. 8 layout: success (top) and pose change (bottom, log axis) per
+    swept dimension, overall last."""
     plt = _pyplot()
     dims = [
         d for d in DIMENSIONS
@@ -119,47 +301,69 @@ def results_figure(results, labels: Sequence[str], out: Path, title: str = "") -
     with_pose = any(r.pose_change_deg is not None for r in results)
     rows = 2 if with_pose else 1
     fig, axes = plt.subplots(rows, len(dims), figsize=(3.0 * len(dims), 2.8 * rows), squeeze=False)
+    table, colors = _by_label(results, labels), _colors(labels)
+    width = 0.8 / max(len(labels), 1)
+    paper_success, paper_pose = paper_values(results, labels)
     for c, dim in enumerate(dims):
-        _success_panel(axes[0][c], results, labels, dim)
+        name, key = DIMENSIONS[dim]
+        _, groups = _groups(results, key)
+        x = np.arange(len(groups))
+        counts: list[list[int]] = [[] for _ in groups]
+        for k, label in enumerate(labels):
+            by_group, _ = _groups(table[label], key)
+            cells = [by_group.get(group, []) for group in groups]
+            for g, cell in enumerate(cells):
+                if cell and len(cell) not in counts[g]:
+                    counts[g].append(len(cell))
+            xs = x + (k - (len(labels) - 1) / 2) * width
+            _rate_bars(axes[0][c], xs, cells, width, colors[label])
+            if with_pose:
+                _pose_marks(axes[1][c], xs, cells, width, colors[label], annotate=False)
+            if dim == "overall" and label in paper_success:
+                axes[0][c].plot(xs, [paper_success[label] * 100], **PAPER_STYLE)
+            if dim == "overall" and with_pose and label in paper_pose:
+                axes[1][c].plot(xs, [paper_pose[label]], **PAPER_STYLE)
+        ticks = [f"{g}\nn={'/'.join(map(str, m))}" for g, m in zip(groups, counts, strict=True)]
+        axes[0][c].set_xticks(x, ticks, fontsize=7)
+        for r in range(1, rows):
+            axes[r][c].set_xticks(x, groups, fontsize=7)
+            axes[r][c].set_xlabel(name, fontsize=8)
+        axes[0][c].set_ylim(0, 105)
         if with_pose:
-            _pose_panel(axes[1][c], results, labels, dim)
+            _log_pose_axis(axes[1][c])
     axes[0][0].set_ylabel("success rate [%]", fontsize=8)
     if with_pose:
-        axes[1][0].set_ylabel("pose change [deg]", fontsize=8)
-    # outside the last panel: inside it would hide the bars of the last controller
-    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        axes[1][0].set_ylabel("pose change [deg] (log)", fontsize=8)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colors[label], label=label) for label in labels]
+    if paper_success:
+        handles.append(plt.Line2D([], [], label="paper", **PAPER_STYLE))
+    axes[0][-1].legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.suptitle(
-        (title + ": " if title else "")
-        + "success solid = fingertip, dotted = enveloping, hatched = joint limit",
-        fontsize=9,
-    )
+        _title(title, "success solid = fingertip, dotted = enveloping, hatched = joint limit, "
+               "open = held only; whisker = 95 % Wilson; n = trials per bar;\n"
+               "pose change of the successes: median, whisker = IQR, x = mean"),
+        fontsize=8,
+    )  # fmt: skip
     return _save(fig, out)
 
 
-def torque_figure(results, labels: Sequence[str], out: Path) -> Path:
+def torque_figure(results, labels: Sequence[str], out: Path, title: str | None = None) -> Path:
+    """``torque.png`` (Fig. 7): mean torque magnitude at touch and at the end, successes."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(max(4.0, 1.0 * len(labels) + 2), 3.4))
     x = np.arange(len(labels))
-    before, after = [], []
-    for label in labels:
-        rows = [r for r in results if r.controller == label and r.success]
-        before.append(_mean([r.torque_initial for r in rows]))
-        after.append(_mean([r.torque_final for r in rows]))
+    summary = summarize(results, labels)
+    before = [summary[label]["torque_initial_mean"] or 0.0 for label in labels]
+    after = [summary[label]["torque_final_mean"] or 0.0 for label in labels]
     ax.bar(x - 0.2, before, 0.4, label="initial touch", color="#9ecae1", edgecolor="black")
-    ax.bar(x + 0.2, after, 0.4, label="final grasp", color="#08519c", edgecolor="black")
-    ax.set_xticks(x, labels)
+    bars = ax.bar(x + 0.2, after, 0.4, label="final grasp", color="#08519c", edgecolor="black")
+    ax.bar_label(bars, fmt="%.2f", fontsize=7, padding=2)
+    ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel("torque magnitude |tau| [N*m]")
+    ax.set_ylim(0, max([*after, *before, 0.1]) * 1.15)
     ax.legend(fontsize=8)
+    ax.set_title(_title(title, "torque magnitude of the successful trials"), fontsize=9)
     return _save(fig, out)
-
-
-def _fraction(rows, predicate) -> float:
-    return sum(1 for r in rows if predicate(r)) / len(rows) if rows else 0.0
-
-
-def _mean(values) -> float:
-    vals = [v for v in values if v is not None]
-    return float(np.mean(vals)) if vals else 0.0
 
 
 def _save(fig, out: Path) -> Path:
@@ -170,26 +374,40 @@ def _save(fig, out: Path) -> Path:
     return out
 
 
-def write_figures(out_dir: Path, results, labels: Sequence[str]) -> list[Path]:
-    """The figures for ``results`` into ``out_dir``; returns the files written.
+def write_figures(
+    fig_dir: Path,
+    results,
+    labels: Sequence[str],
+    summary: dict | None = None,
+    title: str | None = None,
+) -> list[Path]:
+    """The figures of ``results`` into ``fig_dir``; returns the files written.
 
-    When the sweep has MIMO with both the fixed torque ratio and the underactuated baselines,
-    ``vs_fixed_ratio.png`` and ``vs_underactuated.png`` show them against MIMO as the paper's
-    Fig. 6 and Fig. 8 do; otherwise ``results.png`` shows every controller. ``torque.png`` is
-    Fig. 7.
+    ``title``: the scenario's name, at the start of every title. ``summary``: accepted for the
+    callers that have it; every figure is drawn from ``results`` (the same numbers, computed
+    by :func:`~seagrip.sim.summary.summarize`). When the sweep has MIMO with both the fixed
+    torque ratio and the underactuated baselines, ``vs_fixed_ratio.png`` and
+    ``vs_underactuated.png`` show them against MIMO as the paper's Fig. 6 and Fig. 8 do;
+    otherwise ``results.png`` shows every controller.
     """
+    del summary  # the figures recompute from the rows, so they cannot disagree with them
+    fig_dir = Path(fig_dir)
+    labels = [label for label in labels if any(r.controller == label for r in results)]
     ftr = [lab for lab in labels if lab.startswith("ftr-")]
     ua = [lab for lab in labels if lab.startswith("ua-")]
-    written = []
+    written = [
+        success_figure(results, labels, fig_dir / "success.png", title),
+        pose_figure(results, labels, fig_dir / "pose_change.png", title),
+    ]
     if "mimo" in labels and ftr and ua:
-        for name, group, title in (
+        for name, group, caption in (
             ("vs_fixed_ratio.png", ftr, "MIMO vs fixed torque ratio (Fig. 6)"),
             ("vs_underactuated.png", ua, "MIMO vs underactuated (Fig. 8)"),
         ):
             chosen = ["mimo", *group]
             subset = [r for r in results if r.controller in chosen]
-            written.append(results_figure(subset, chosen, out_dir / name, title))
+            written.append(results_figure(subset, chosen, fig_dir / name, _title(title, caption)))
     else:
-        written.append(results_figure(results, labels, out_dir / "results.png"))
-    written.append(torque_figure(results, labels, out_dir / "torque.png"))
+        written.append(results_figure(results, labels, fig_dir / "results.png", title or ""))
+    written.append(torque_figure(results, labels, fig_dir / "torque.png", title))
     return written

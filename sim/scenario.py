@@ -4,7 +4,7 @@
 
     experiment = "fingertip"            # fingertip | envelop | transition
     controllers = ["mimo", "ftr-0.4", "ua-0.4"]
-    seed = 0                            # optional: base of the per-trial noise seeds
+    seed = 0                            # optional: base of the per-trial seeds
 
     [[objects]]                         # a paper object by name ...
     name = "big_cylinder"
@@ -20,6 +20,11 @@
     locations = [0.10, 0.12, 0.14]      # m from the palm, on the centre line
     distal_angles_deg = [0, 30, 60]     # initial touch poses (ignored for ua-* controllers)
     friction = [1.2, 0.4]
+    replicates = 1                      # optional: trials per condition, each its own draw
+
+    [nuisance]                          # optional: over the paper bench's defaults, e.g.
+    placement_lateral_mm = 5.0          # (sim/nuisance.py documents every key)
+    latency_ticks = 0
 
     [grasp]                             # optional GraspConfig overrides (SI), e.g.
     squeeze_torque = 0.5
@@ -28,6 +33,17 @@ Controller labels: ``mimo``; ``ftr-R`` fixed torque ratio R; ``ua-R`` the physic
 underactuated variant with pulley ratio R; ``mimo-then-R`` (transition experiments) a MIMO
 fingertip grasp, then joint torque control with ratio R. Every problem is reported as one
 :class:`ConfigError` naming the field, before any trial runs.
+
+Every scenario runs on the randomised bench by default: each trial draws the nuisances of the
+paper's hand-placed bench (:class:`~seagrip.sim.nuisance.NuisanceConfig`'s defaults, with the
+file's ``[nuisance]`` keys over them); ``Scenario.trials(ideal=True)`` turns them all off.
+
+Seeds. Each replicate of a condition (object, location, friction) has its own nuisance seed,
+:func:`~seagrip.sim.nuisance.condition_seed` of the base seed, the condition's indices and the
+replicate; it does not depend on the controller or the touch pose, so every controller and every
+touch pose of a condition and replicate meets the same bench (common random numbers: paired
+comparisons compare the controllers, not their luck). The sensor noise has a seed per trial,
+``base * 1000003 + index``.
 """
 
 from __future__ import annotations
@@ -42,12 +58,16 @@ from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
 
 from .experiment import ControllerLabel, TrialSpec
+from .nuisance import Nuisance, NuisanceConfig, condition_seed
 from .objects import PAPER_OBJECTS, SHAPES, ObjectSpec
 
 EXPERIMENTS: tuple[str, ...] = ("fingertip", "envelop", "transition")
-TOP_KEYS = {"experiment", "controllers", "objects", "sweep", "grasp", "seed", "name"}
+TOP_KEYS = {"experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance"}
 OBJECT_KEYS = {"name", "shape", "sides", "diameter", "size_x", "size_y", "mass", "yaw_deg"}
-SWEEP_KEYS = {"locations", "distal_angles_deg", "friction"}
+SWEEP_KEYS = {"locations", "distal_angles_deg", "friction", "replicates"}
+MAX_REPLICATES = 1000
+LOCATION_RANGE = (0.03, 0.2)  # [m] object centres the scene accepts
+FRICTION_RANGE = (0.05, 3.0)  # pad friction coefficients the scene accepts
 
 
 @dataclass(frozen=True)
@@ -63,37 +83,73 @@ class Scenario:
     friction: tuple[float, ...]
     seed: int = 0
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    replicates: int = 1
+    nuisance: NuisanceConfig = field(default_factory=NuisanceConfig)
 
     @property
     def labels(self) -> list[str]:
         return [c.label for c in self.controllers]
 
-    def trials(self, seed: int | None = None) -> list[TrialSpec]:
-        """Every trial of the sweep; the underactuated variant skips the touch-angle dimension."""
+    def trials(
+        self, seed: int | None = None, replicates: int | None = None, ideal: bool = False
+    ) -> list[TrialSpec]:
+        """Every trial of the sweep, replicate by replicate; the underactuated variant skips the
+        touch-angle dimension.
+
+        ``seed``: the base seed (default the scenario's); ``replicates``: trials per condition
+        (default the scenario's); ``ideal``: no nuisances at all (the perfect bench). The seeds
+        are in the module docstring.
+        """
         base = self.seed if seed is None else seed
+        if isinstance(base, bool) or not isinstance(base, int) or base < 0:
+            raise ConfigError("seed", f"must be a non-negative integer, got {base!r}")
+        count = self.replicates if replicates is None else replicates
+        _check_replicates("replicates", count)
+        config = None if ideal else self.nuisance
+        draws: dict[tuple[int, int, int, int], Nuisance] = {}
         out: list[TrialSpec] = []
-        for ctrl in self.controllers:
-            angles: tuple[float | None, ...] = (
-                self.distal_angles if ctrl.uses_touch_angle else (None,)
-            )
-            for obj in self.objects:
-                for loc in self.locations:
-                    for angle in angles:
-                        for mu in self.friction:
-                            index = len(out)
-                            out.append(
-                                TrialSpec(
-                                    index=index,
-                                    experiment=self.experiment,
-                                    controller=ctrl,
-                                    obj=obj,
-                                    location=loc,
-                                    distal_angle=angle,
-                                    friction=mu,
-                                    seed=base * 1_000_003 + index,
+        for rep in range(count):
+            for ctrl in self.controllers:
+                angles: tuple[float | None, ...] = (
+                    self.distal_angles if ctrl.uses_touch_angle else (None,)
+                )
+                for i, obj in enumerate(self.objects):
+                    for j, loc in enumerate(self.locations):
+                        for angle in angles:
+                            for k, mu in enumerate(self.friction):
+                                index = len(out)
+                                drawn = None
+                                if config is not None:  # one draw per condition and replicate
+                                    cell = (i, j, k, rep)
+                                    if cell not in draws:
+                                        draws[cell] = config.draw(condition_seed(base, *cell))
+                                    drawn = draws[cell]
+                                out.append(
+                                    TrialSpec(
+                                        index=index,
+                                        experiment=self.experiment,
+                                        controller=ctrl,
+                                        obj=obj,
+                                        location=loc,
+                                        distal_angle=angle,
+                                        friction=mu,
+                                        seed=base * 1_000_003 + index,
+                                        replicate=rep,
+                                        nuisance=drawn,
+                                    )
                                 )
-                            )
         return out
+
+    def nuisance_description(self, ideal: bool = False) -> dict[str, float | int] | str:
+        """What the trials are drawn from, for ``summary.json``: the ``[nuisance]`` sizes by key,
+        or ``"ideal"``."""
+        return "ideal" if ideal else self.nuisance.as_dict()
+
+
+def _check_replicates(where: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_REPLICATES:
+        raise ConfigError(where, f"must be an integer in [1, {MAX_REPLICATES}], got {value!r}")
+    return value
 
 
 def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel:
@@ -210,12 +266,28 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
     for key in sweep:
         if key not in SWEEP_KEYS:
             raise ConfigError(f"sweep.{key}", f"unknown key; valid: {sorted(SWEEP_KEYS)}")
-    locations = _number_list(sweep, "locations", "sweep.locations", 0.03, 0.2)
-    friction = _number_list(sweep, "friction", "sweep.friction", 0.05, 3.0)
+    locations = _number_list(sweep, "locations", "sweep.locations", *LOCATION_RANGE)
+    friction = _number_list(sweep, "friction", "sweep.friction", *FRICTION_RANGE)
     if "distal_angles_deg" in sweep:
         angles_deg = _number_list(sweep, "distal_angles_deg", "sweep.distal_angles_deg", 0, 90)
     else:
         angles_deg = (0.0,)
+    replicates = _check_replicates("sweep.replicates", sweep.get("replicates", 1))
+    nuisance = NuisanceConfig.from_mapping(data.get("nuisance", {}))
+    depth = nuisance.placement_depth_mm / 1000  # [m]
+    for i, loc in enumerate(locations):
+        if not (LOCATION_RANGE[0] <= loc - depth and loc + depth <= LOCATION_RANGE[1]):
+            raise ConfigError(
+                "nuisance.placement_depth_mm", f"moves sweep.locations[{i}] = {loc} m outside "
+                f"[{LOCATION_RANGE[0]}, {LOCATION_RANGE[1]}] m",
+            )  # fmt: skip
+    spread = nuisance.friction_spread
+    for i, mu in enumerate(friction):
+        if not (FRICTION_RANGE[0] <= mu * (1 - spread) and mu * (1 + spread) <= FRICTION_RANGE[1]):
+            raise ConfigError(
+                "nuisance.friction_spread", f"moves sweep.friction[{i}] = {mu} outside "
+                f"[{FRICTION_RANGE[0]}, {FRICTION_RANGE[1]}]",
+            )  # fmt: skip
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", f"must be a non-negative integer, got {seed!r}")
@@ -236,6 +308,8 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
         friction=friction,
         seed=seed,
         grasp=grasp,
+        replicates=replicates,
+        nuisance=nuisance,
     )
 
 
@@ -254,7 +328,14 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-BUILTINS: tuple[str, ...] = ("paper-fingertip", "paper-envelop", "paper-transition")
+BUILTINS: tuple[str, ...] = (
+    "paper-fingertip",  # the test set: the paper's sweeps
+    "paper-envelop",
+    "paper-transition",
+    "dev-fingertip",  # the development set: tuning happens here
+    "dev-envelop",
+    "dev-transition",
+)
 
 
 def resolve_scenario(name_or_path: str) -> Scenario:

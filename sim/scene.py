@@ -13,12 +13,23 @@ The ``underactuated`` variant is the paper's physical baseline: one tendon per f
 joint pulleys (``R_pulley*theta_motor - R_p*q_p - R_d*q_d``), the distal/proximal torque ratio set
 by the joint pulley radii; the distal SEAs are present but connected to nothing.
 
-The fingers move in the horizontal x-y plane on a frictionless table, so gravity plays no part
-in the plane and is left out; the object slides on x, y and turns about z only.
+The fingers move in the horizontal x-y plane, so gravity plays no part in the plane. On the
+ideal bench the table is frictionless and gravity is left out: the object slides on x, y and
+turns about z only. With ``table_friction`` the object also slides on z and rests under gravity on
+the table plane, which alone of the fingers and the palm it collides with: the table's friction
+(elliptic cone, several contact points under the object's base) resists its sliding and turning,
+proportionally to its weight.
+
+The bench's imperfections that are physics (:mod:`seagrip.sim.nuisance` draws them) are fields
+of :class:`SceneSpec`: the object's placement offset, its yaw and mass (in ``obj``), each finger's
+pad friction, the table friction, each SEA spring's true stiffness, the tendon's stretch and the
+pads' contact softness. Their defaults are the ideal bench, whose model is the same as without
+them.
 """
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Literal
@@ -35,17 +46,36 @@ from .objects import PAPER_OBJECTS, ObjectSpec
 Variant = Literal["sea", "underactuated"]
 MAX_TIMESTEP = 0.002  # [s] longest physics step (contact solref is twice this)
 OBJECT_BODY = "object"
+RIGID_TIMECONST = 0.004  # [s] contact time constant of every geom (MuJoCo solref)
+GRAVITY = 9.81  # [m/s^2] (only with table friction: the object's weight loads the table)
+TABLE_GROUP = 2  # contype/conaffinity bit of the table: it collides with the object alone
 
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """One scene: an optional object on the centre line, the fingertip friction, the variant."""
+    """One scene: an optional object near the centre line, the pads, the variant, and the
+    physical imperfections of the bench (all off by default).
+
+    ``lateral_offset`` [m]: the object's centre off the centre line (x); ``friction_scale``:
+    each finger's pad friction as a multiple of ``friction``; ``table_friction``: Coulomb
+    coefficient between object and table (0: frictionless, no gravity); ``spring_scale``: each
+    SEA spring's true stiffness as a multiple of the nominal one (``[p1, d1, p2, d2]``; the
+    controller keeps believing the nominal one); ``cable_compliance`` [m/N]: stretch of the
+    tendon between SEA pulley and joint per newton of tension; ``pad_timeconst`` [s]: time
+    constant of the pad contacts (MuJoCo solref; 0: the rigid 4 ms of every other contact).
+    """
 
     obj: ObjectSpec | None = PAPER_OBJECTS["big_cylinder"]
     location: float = 0.12  # [m] object centre from the palm face, on the centre line
     friction: float = 1.2  # fingertip friction coefficient (paper: 1.2 rubber, 0.4 vinyl)
     variant: Variant = "sea"
     ua_ratio: float | None = None  # distal/proximal torque ratio of the underactuated variant
+    lateral_offset: float = 0.0  # [m]
+    friction_scale: tuple[float, float] = (1.0, 1.0)
+    table_friction: float = 0.0
+    spring_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    cable_compliance: float = 0.0  # [m/N]
+    pad_timeconst: float = 0.0  # [s]
 
     def __post_init__(self) -> None:
         if not (isinstance(self.location, int | float) and 0.03 <= self.location <= 0.2):
@@ -58,6 +88,51 @@ class SceneSpec:
             isinstance(self.ua_ratio, int | float) and 0.05 <= self.ua_ratio <= 2.0
         ):
             raise ConfigError("ua_ratio", f"must be within [0.05, 2.0], got {self.ua_ratio!r}")
+        _check_number("lateral_offset", self.lateral_offset, -0.05, 0.05, "m")
+        _check_vector("friction_scale", self.friction_scale, 2, 0.05, 3.0)
+        for i, scale in enumerate(self.friction_scale):
+            if not 0.05 <= self.friction * scale <= 3.0:
+                raise ConfigError(
+                    f"friction_scale[{i}]",
+                    f"gives a pad friction of {self.friction * scale:.3g}, outside [0.05, 3.0]",
+                )
+        _check_number("table_friction", self.table_friction, 0.0, 2.0)
+        _check_vector("spring_scale", self.spring_scale, 4, 0.5, 2.0)
+        _check_number("cable_compliance", self.cable_compliance, 0.0, 1e-3, "m/N")
+        _check_number("pad_timeconst", self.pad_timeconst, 0.0, 0.1, "s")
+        if 0.0 < self.pad_timeconst < RIGID_TIMECONST:
+            raise ConfigError(
+                "pad_timeconst",
+                f"must be 0 (rigid) or at least {RIGID_TIMECONST} s, got {self.pad_timeconst}",
+            )
+
+
+def _check_number(name: str, value: object, low: float, high: float, unit: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(name, f"must be a finite number, got {value!r}")
+    if not low <= value <= high:
+        raise ConfigError(name, f"must be within [{low:g}, {high:g}]{' ' + unit if unit else ''},"
+                          f" got {value!r}")  # fmt: skip
+
+
+def _check_vector(name: str, values: object, n: int, low: float, high: float) -> None:
+    if not isinstance(values, tuple) or len(values) != n:
+        raise ConfigError(name, f"must be a tuple of {n} numbers, got {values!r}")
+    for i, v in enumerate(values):
+        _check_number(f"{name}[{i}]", v, low, high)
+
+
+def spring_stiffness(params: GripperParams, scene: SceneSpec, index: int) -> float:
+    """[N/m] true linear stiffness of SEA ``index``'s torsion spring seen along its tendon
+    (``K_spring * spring_scale / R_pulley**2``)."""
+    sea = params.sea
+    return sea.spring_stiffness * scene.spring_scale[index] / sea.pulley_radius**2
+
+
+def spring_share(params: GripperParams, scene: SceneSpec, index: int) -> float:
+    """The part of SEA ``index``'s tendon stretch taken by its spring, the rest by the cable:
+    ``1 / (1 + k_spring * cable_compliance)`` (1 without cable stretch)."""
+    return 1.0 / (1.0 + spring_stiffness(params, scene, index) * scene.cable_compliance)
 
 
 def finger_sign(finger: int) -> float:
@@ -118,11 +193,12 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
     g, servo, sea = params.geometry, params.servo, params.sea
     root = ET.Element("mujoco", model="seagrip")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    table = scene.obj is not None and scene.table_friction > 0
     ET.SubElement(
         root,
         "option",
         timestep=f"{MAX_TIMESTEP}",
-        gravity="0 0 0",
+        gravity=f"0 0 {-GRAVITY}" if table else "0 0 0",
         integrator="implicitfast",
         cone="elliptic",
         impratio="10",
@@ -133,7 +209,9 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
         visual, "headlight", ambient="0.45 0.45 0.45", diffuse="0.4 0.4 0.4", specular="0 0 0"
     )
     default = ET.SubElement(root, "default")
-    ET.SubElement(default, "geom", solref="0.004 1", solimp="0.95 0.99 0.001", condim="3")
+    ET.SubElement(
+        default, "geom", solref=f"{RIGID_TIMECONST} 1", solimp="0.95 0.99 0.001", condim="3"
+    )
     asset = ET.SubElement(root, "asset")
     ET.SubElement(asset, "material", name="finger", rgba="0.25 0.3 0.35 1")
     ET.SubElement(asset, "material", name="pad", rgba="0.1 0.1 0.1 1")
@@ -153,10 +231,18 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
         specular="0.1 0.1 0.1",
     )
     ET.SubElement(world, "camera", name="top", pos="0 0.09 0.42", xyaxes="1 0 0 0 1 0", fovy="45")
-    ET.SubElement(
-        world, "geom", name="table", type="plane", size="0.3 0.3 0.01", pos="0 0.1 -0.012",
-        material="table", contype="0", conaffinity="0",
-    )  # fmt: skip
+    if table:  # the object's base rests on it; priority: its friction is the contact's
+        ET.SubElement(
+            world, "geom", name="table", type="plane", size="0.3 0.3 0.01",
+            pos=f"0 0.1 {-scene.obj.height / 2}", material="table", contype=f"{TABLE_GROUP}",
+            conaffinity=f"{TABLE_GROUP}", priority="2",
+            friction=f"{scene.table_friction} 0.005 0.0001",
+        )  # fmt: skip
+    else:
+        ET.SubElement(
+            world, "geom", name="table", type="plane", size="0.3 0.3 0.01", pos="0 0.1 -0.012",
+            material="table", contype="0", conaffinity="0",
+        )  # fmt: skip
     palm_half_x = g.base_offset_x + g.link_width
     ET.SubElement(
         world, "geom", name="palm", type="box", size=f"{palm_half_x} 0.015 {g.link_height / 2}",
@@ -172,7 +258,6 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
     _add_object(world, scene)
 
     tendons = ET.SubElement(root, "tendon")
-    stiffness = sea.spring_stiffness / sea.pulley_radius**2  # [N/m]
     for finger in (0, 1):
         p_name, d_name = JOINT_NAMES[2 * finger], JOINT_NAMES[2 * finger + 1]
         routes = (
@@ -181,6 +266,9 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
             else [(p_name, [(p_name, radii[0])]), (d_name, [(d_name, radii[1])])]
         )
         for sea_name, joints in routes:
+            index = JOINT_NAMES.index(sea_name)
+            # [N/m] the spring in series with the cable (the cable's compliance adds)
+            stiffness = spring_stiffness(params, scene, index) * spring_share(params, scene, index)
             tendon = ET.SubElement(
                 tendons, "fixed", name=f"tendon_{sea_name}", stiffness=f"{stiffness:.6g}",
                 springlength="-100 0",
@@ -208,7 +296,10 @@ def _add_finger(world: ET.Element, params: GripperParams, scene: SceneSpec, fing
     g = params.geometry
     side = finger_sign(finger)
     axis = f"0 0 {side:g}"  # positive angle = flexion toward the centre line, for both fingers
-    pad = {"priority": "1", "friction": f"{scene.friction} 0.005 0.0001", "material": "pad"}
+    mu = scene.friction * scene.friction_scale[finger]
+    pad = {"priority": "1", "friction": f"{mu} 0.005 0.0001", "material": "pad"}
+    if scene.pad_timeconst > 0:  # the pads' priority makes their solref the contact's
+        pad["solref"] = f"{scene.pad_timeconst} 1"
     hw, hh = g.link_width / 2, g.link_height / 2
     p_name, d_name = JOINT_NAMES[2 * finger], JOINT_NAMES[2 * finger + 1]
     prox = ET.SubElement(
@@ -260,14 +351,20 @@ def _add_object(world: ET.Element, scene: SceneSpec) -> None:
     obj = scene.obj
     if obj is None:
         return
+    x = f"{scene.lateral_offset}" if scene.lateral_offset else "0"
     body = ET.SubElement(
-        world, "body", name=OBJECT_BODY, pos=f"0 {scene.location} 0",
+        world, "body", name=OBJECT_BODY, pos=f"{x} {scene.location} 0",
         euler=f"0 0 {obj.yaw}",
     )  # fmt: skip
-    for name, kind, axis in (("object_x", "slide", "1 0 0"), ("object_y", "slide", "0 1 0"),
-                             ("object_yaw", "hinge", "0 0 1")):  # fmt: skip
-        ET.SubElement(body, "joint", name=name, type=kind, axis=axis, damping="0.002")
+    dofs = [("object_x", "slide", "1 0 0"), ("object_y", "slide", "0 1 0"),
+            ("object_yaw", "hinge", "0 0 1")]  # fmt: skip
     common = {"name": "object_geom", "mass": f"{obj.mass}", "material": "object"}
+    if scene.table_friction > 0:  # it rests on the table under gravity, collides with it too
+        dofs.append(("object_z", "slide", "0 0 1"))
+        both = f"{1 | TABLE_GROUP}"
+        common.update(contype=both, conaffinity=both)
+    for name, kind, axis in dofs:
+        ET.SubElement(body, "joint", name=name, type=kind, axis=axis, damping="0.002")
     h = obj.height / 2
     if obj.shape == "cylinder":
         ET.SubElement(body, "geom", type="cylinder", size=f"{obj.diameter / 2} {h}", **common)

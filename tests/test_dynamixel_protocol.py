@@ -244,7 +244,8 @@ def test_control_tables_are_data():
 def chain():
     faults = ServoFaults(seed=1)
     emu = ServoBusEmulator({1: "XM430-W350", 2: "XL430-W250"}, faults=faults)
-    with emu, ServoBus(emu.port, 4_000_000, timeout=0.01, budget=0.1, retries=2) as bus:
+    # generous limits: a retry caused by a stalled host would eat one of the drops a test injects
+    with emu, ServoBus(emu.port, 4_000_000, timeout=0.05, budget=0.3, retries=2) as bus:
         for sid in (1, 2):  # factory return delay is 500 us; make the tests fast
             bus.write_item(sid, XL430_W250.table["return_delay_time"], 0)
         yield emu, bus

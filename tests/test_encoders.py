@@ -116,9 +116,9 @@ def test_reader_over_slcan_calibrates_and_flags_a_stalled_encoder():
             assert r.stale == (False, False) and r.faults == ()
             faults.stalled.add(1)
             time.sleep(0.4)
-            reader.poll()
+            # (polled until p1 is fresh again: a stalled host can age every channel for a moment)
+            assert wait_for(lambda: reader.poll() >= 0 and reader.reading().stale == (False, True))
             r = reader.reading()
-            assert r.stale == (False, True)
             assert any(f.startswith("d1: encoder stale") for f in r.faults)
         finally:
             reader.close()

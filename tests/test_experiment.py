@@ -12,6 +12,7 @@ import pytest
 from seagrip.sim.cli import main as sim_main
 from seagrip.sim.experiment import CSV_FIELDS, ControllerLabel, TrialSpec, run_trial
 from seagrip.sim.objects import PAPER_OBJECTS, ObjectSpec
+from seagrip.sim.scoring import KINDS
 
 SMALL = """
 name = "small"
@@ -46,9 +47,15 @@ def test_small_scenario_end_to_end(tmp_path: Path, capsys):
     assert [r["controller"] for r in rows] == ["mimo", "ftr-0.5", "ua-0.4"]
     for r in rows:
         assert r["object"] == "big_cylinder" and float(r["location_mm"]) == 120.0
-        assert r["kind"] in ("fingertip", "enveloping", "joint_limit", "failed")
+        assert r["kind"] in KINDS
         assert float(r["sim_s"]) > 0.5
+        assert r["replicate"] == "0" and r["held"] in ("True", "False")
     assert rows[2]["distal_angle_deg"] == ""  # not a dimension of the underactuated variant
+    # the randomised bench by default: every controller of the one condition drew the same
+    # nuisances (one nuisance seed), each trial its own sensor-noise seed
+    assert {r["nz_seed"] for r in rows} == {rows[0]["nz_seed"]} and rows[0]["nz_seed"]
+    assert len({r["seed"] for r in rows}) == 3
+    assert {r["nz_lateral_mm"] for r in rows} == {rows[0]["nz_lateral_mm"]}
 
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["controllers"]) == {"mimo", "ftr-0.5", "ua-0.4"}
@@ -57,10 +64,12 @@ def test_small_scenario_end_to_end(tmp_path: Path, capsys):
             "trials", "success_rate", "outcomes", "pose_change_deg_mean",
             "torque_initial_mean", "torque_final_mean",
         }  # fmt: skip
-        assert set(entry["outcomes"]) == {"fingertip", "enveloping", "joint_limit", "failed"}
+        assert set(entry["outcomes"]) == set(KINDS)
         assert sum(entry["outcomes"].values()) == pytest.approx(1.0)
         assert entry["trials"] == 1
     assert summary["wall_s"] > 0 and summary["sim_s"] > 1.0
+    assert summary["replicates"] == 1
+    assert {c["b"] for c in summary["comparisons"]} == {"ftr-0.5", "ua-0.4"}
     mimo = summary["controllers"]["mimo"]
     assert mimo["success_rate"] == 1.0 and mimo["pose_change_deg_mean"] < 3.0
     assert mimo["torque_final_mean"] > 2 * mimo["torque_initial_mean"]

@@ -57,9 +57,12 @@ class JointPlant:
         self.t = 0.0
         self.filter = ProprioceptionFilter(self.model)
 
+    def pulley(self) -> np.ndarray:
+        """Pulley angles [rad]: the joint map of the joint angles (the tendons do not stretch)."""
+        return self.model.pulley_angle(self.q)
+
     def sense(self):
-        pulley = self.model.pulley_angle(self.q)
-        return self.filter.update(self.t, self.motor.copy(), pulley)
+        return self.filter.update(self.t, self.motor.copy(), self.pulley())
 
     def contact_torque(self) -> np.ndarray:
         tau = np.zeros(4)
@@ -81,7 +84,7 @@ class JointPlant:
         max_speed = self.params.servo.max_speed
         for _ in range(self.substeps):
             self.motor += np.clip((self.cmd - self.motor) / 0.004, -max_speed, max_speed) * h
-            pulley = self.model.pulley_angle(self.q)
+            pulley = self.pulley()
             tendon = np.maximum(self.model.joint_torque(self.motor, pulley), 0.0)
             torque = tendon - self.k_ext * (self.q - self.rest) - self.damping * self.qd
             torque += self.contact_torque()
@@ -240,6 +243,31 @@ def test_transition_from_hold_settles_back_to_hold():
     assert plant.q[1] == pytest.approx(0.75, abs=0.03)
 
 
+def test_transition_pulls_at_the_pull_ratio_then_grasps_at_the_requested_one():
+    plant = JointPlant(object_sum=-0.6, distal_walls=math.radians(30) + 0.02)
+    cfg = GraspConfig(transition_pull_torque=0.25, transition_torque=0.4)
+    seq = GraspSequencer(DEFAULT_PARAMS, GraspRequest(distal_angle=math.radians(30)), cfg)
+    run(seq, plant, 4.0, until=lambda s: s.phase is Phase.HOLD)
+    plant.distal_walls = 0.75  # the object face the distal links now wrap onto
+    seq.request_transition(0.5)
+    torques = []
+
+    def record(s):
+        torques.append(plant.sense().tau)
+        return s.phase is Phase.HOLD
+
+    events = run(seq, plant, 6.0, until=record)
+    (done,) = kinds(events, "grasp_done")
+    assert done["outcome"] == "holding" and done["stage"] == "transition"
+    torques = np.array(torques)
+    # first the pull-in: distal = proximal (cfg.transition_pull_ratio = 1) at the pull torque
+    pulling = np.all(np.abs(torques - 0.25) < 0.02, axis=1)
+    assert pulling.sum() * DT > 0.05
+    # then the grasp at the requested ratio and the transition torque
+    np.testing.assert_allclose(torques[-1], [0.4, 0.2, 0.4, 0.2], atol=0.01)
+    assert seq.sea_modes == ("torque",) * 4
+
+
 def test_underactuated_sequence_uses_proximal_only():
     plant = JointPlant(object_sum=-0.6, distal_walls=0.3)
     seq = UnderactuatedGraspSequencer(
@@ -291,6 +319,17 @@ def test_config_from_mapping_names_bad_field():
     with pytest.raises(ConfigError) as info:
         GraspConfig.from_mapping({"mimo": {"b": [1, 2, 3]}})
     assert info.value.field == "mimo.b"
+    for key, bad in (
+        ("transition_pull_ratio", 0.0),
+        ("transition_pull_ratio", 2.5),
+        ("tendon_compliance", -1e-6),
+        ("tendon_compliance", 0.01),
+        ("transition_pull_time", 0.0),
+    ):
+        with pytest.raises(ConfigError) as info:
+            GraspConfig.from_mapping({key: bad})
+        assert info.value.field == f"grasp.{key}"
+    assert GraspConfig.from_mapping({"tendon_compliance": 0}).tendon_compliance == 0
 
 
 def test_fingers_closed_geometry():

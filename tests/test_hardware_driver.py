@@ -8,6 +8,7 @@ effect: after every fault the servo's goal is the last command written.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 
@@ -15,6 +16,9 @@ import numpy as np
 import pytest
 
 from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.safety import SafetyConfig
+from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.vocabulary import ClearFaultRequest
 from seagrip.drivers.emulators import Emulators, EncoderFaults, ServoFaults
 from seagrip.drivers.errors import DriverConfigError, DriverError, DriverTimeout
 from seagrip.drivers.hardware import HardwareDriver
@@ -125,14 +129,24 @@ def test_a_lost_sync_write_is_reported_and_never_left_in_effect(rig):
     emu.servo_bus.faults.drop_next(1)  # the next packet is the sync write
     drv.write(base + 0.10)
     r = drv.read()
-    assert not r.status.ok
+    # one lost broadcast: reported and counted, the reading itself is fresh
+    assert r.status.ok, r.status
     assert any("goal not applied" in f for f in r.status.faults), r.status.faults
-    assert r.status.stale == (True, True, True, True)
+    assert drv.counters()["lost_writes"] == 1
     drv.write(base + 0.15)  # the next tick's write repairs it
     r = drv.read()
-    assert r.status.ok, r.status
+    assert r.status.ok and not r.status.faults, r.status
     expected = emu.mounting.motor_counts(0, base[0] + 0.15)
     assert goal_counts(emu, "p1") == expected
+    np.testing.assert_allclose(drv.held_command(), base + 0.15, atol=MOTOR_Q)
+    # two in a row: the servos do not follow their commands, the reading is stale
+    for step in (0.20, 0.25):
+        emu.servo_bus.faults.drop_next(1)
+        drv.write(base + step)
+        r = drv.read()
+    assert r.status.stale == (True, True, True, True), r.status
+    drv.write(base + 0.3)
+    assert drv.read().status.ok
 
 
 def test_added_latency_within_the_attempt_time_only_slows_the_tick(rig):
@@ -217,6 +231,9 @@ def test_wrong_servo_model_is_refused_on_open(rig):
         ({"port": "/dev/null", "servo_model": "AX-12"}, "servo_model"),
         ({"port": "/dev/null", "operating_mode": "pwm"}, "operating_mode"),
         ({"port": "/dev/null", "bogus": 1}, "bogus"),
+        ({"port": "/dev/null", "tick_budget": -0.001}, "tick_budget"),
+        ({"port": "/dev/null", "control_period": "fast"}, "control_period"),
+        ({"port": "/dev/null", "reboot_on_alert": "yes"}, "hardware.reboot_on_alert"),
     ],
 )  # fmt: skip
 def test_bad_config_names_the_field(cfg, field):
@@ -315,3 +332,76 @@ def test_xm430_servos_work_too():
             np.testing.assert_allclose(r.motor, emu.sim.read().motor, atol=2.5 * MOTOR_Q)
             assert drv.servo_item("p1", "present_current") == 0  # the XM430 has current sensing
         assert not any(s.torque_enabled for s in emu.servo_bus.servos.values())
+
+
+# --- hardware alerts: at start, and cleared by clear_fault through the supervisor -----------------
+def test_an_alert_at_start_is_cleared_by_a_reboot_or_refused_with_what_to_do(rig, caplog):
+    emu, drv = rig
+    emu.servo_bus.raise_hardware_error(emu.servo_ids["p2"], 0x20)  # overload, torque off
+    with caplog.at_level(logging.WARNING, logger="seagrip.drivers.hardware"):
+        drv.open()
+    assert "servo 3 (p2): latched hardware error (overload): rebooting it" in caplog.text
+    assert drv.counters()["reboots"] == 1
+    assert emu.servo_bus.servos[3].torque_enabled and emu.servo_bus.servos[3].hardware_error == 0
+    assert wait_encoders(drv).status.ok
+    drv.close()
+
+    emu.servo_bus.raise_hardware_error(emu.servo_ids["p2"], 0x20)
+    strict = HardwareDriver(
+        port=emu.servo_port, can_interface="slcan", can_channel=emu.can_channel,
+        calibration=emu.calibration(), reboot_on_alert=False, **BUS,
+    )  # fmt: skip
+    with pytest.raises(DriverError) as refused:
+        strict.open()
+    text = str(refused.value)
+    assert "servo 3 (p2): latched hardware error (overload)" in text
+    assert "seagrip servo reboot --port" in text and "reboot_on_alert = true" in text
+    assert not strict.is_open
+
+    emu.servo_bus.faults.hardware_error[3] = 0x20  # a cause that stays: a reboot cannot help
+    with pytest.raises(DriverError, match=r"servo 3 \(p2\): .*still latched after a reboot"):
+        drv.open()
+    assert not drv.is_open
+
+
+def test_overload_then_clear_fault_recovers_without_a_restart(rig):
+    emu, drv = rig
+    drv.open()
+    wait_encoders(drv)
+    low, high = drv.motor_limits
+    supervisor = Supervisor(
+        drv.params,
+        low,
+        high,
+        0.002,
+        SafetyConfig(stale_ticks=3),
+        open_pose=emu.sim.open_pose_motor(),
+    )
+    supervisor.start(drv.read(), 0.0, held=drv.held_command())
+    now = 0.0
+
+    def tick(n: int):
+        nonlocal now
+        out = None
+        for _ in range(n):
+            now += 0.002
+            out = run_tick(supervisor, drv, now)
+            time.sleep(0.002)
+        return out.state
+
+    tick(50)
+    emu.servo_bus.raise_hardware_error(emu.servo_ids["d1"], 0x20)
+    state = tick(10)
+    assert state.phase == "fault" and state.fault["code"] == "stale_reading", state.fault
+    assert "d1: servo hardware error: overload (torque off)" in state.fault["message"]
+    assert not emu.servo_bus.servos[2].torque_enabled
+    held = state.cmd
+    reply = apply_request(supervisor, drv, ClearFaultRequest(), now)
+    assert reply.ok, reply  # no good reading needed first: the reboot gives one
+    assert emu.servo_bus.servos[2].torque_enabled and drv.counters()["reboots"] == 1
+    state = tick(1)
+    assert state.phase == "idle" and state.fault is None
+    step = np.max(np.abs(np.subtract(state.cmd, held)))
+    assert step < 0.05, (state.cmd, held)  # from what the servos hold: no jump
+    state = tick(100)
+    assert state.phase == "idle" and state.fault is None

@@ -188,3 +188,18 @@ def test_hil_thread_mode_calibrates_and_exposes_emulators_and_ground_truth():
         np.testing.assert_allclose(r.motor, sensed.motor, atol=3e-3)
         assert drv.emulators.servo_bus.received > 0
     assert drv.emulators is None  # stopped with the driver
+
+
+def test_hil_clear_faults_starts_new_emulators_when_they_went_away():
+    drv = make_driver("hil", {"emulator": "thread", "object": "none"})
+    with drv:
+        old = drv.emulators
+        old.stop()  # what the emulator process dying looks like to the driver
+        with pytest.raises(DeviceNotConnected, match="connect it again"):
+            drv.read()
+        drv.clear_faults()  # a "replug": new emulators, a fresh scene, the same driver
+        assert drv.emulators is not old and drv.counters()["reopens"] == 1
+        end = time.monotonic() + 2.0
+        while not (r := drv.read()).status.ok and time.monotonic() < end:
+            time.sleep(0.01)
+        assert r.status.ok, r.status

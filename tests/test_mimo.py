@@ -14,6 +14,7 @@ from seagrip.controllers.mimo import (
     MimoController,
     MimoGains,
     gain_matrices,
+    tendon_stretch,
 )
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import SeaModel
@@ -170,3 +171,65 @@ def test_anti_windup_at_the_command_limit():
     ctrl.set_reference(q_des=q - 0.1, tau_des=sense.tau)
     leaving = [ctrl.step(sense, DT) for _ in range(20)]
     assert np.all(leaving[-1] < 0.3 - 0.05)
+
+
+class StretchyPlant(JointPlant):
+    """The scripted plant with tendons that stretch ``compliance`` [m/N] between the SEA pulley
+    and the joint: spring and cable in series, so the pulley reads ahead of the joint under
+    tension."""
+
+    def __init__(self, compliance: float, **kwargs):
+        super().__init__(**kwargs)
+        sea = self.params.sea
+        self._a = compliance * sea.spring_stiffness / sea.pulley_radius**2  # cable / spring
+
+    def pulley(self) -> np.ndarray:
+        unstretched = self.model.pulley_angle(self.q)
+        stretched = (unstretched + self._a * self.motor) / (1 + self._a)
+        return np.where(self.motor > unstretched, stretched, unstretched)
+
+
+def test_tendon_stretch_maps_torque_to_the_angle_reading():
+    model = SeaModel(DEFAULT_PARAMS)
+    k = tendon_stretch(model, 5e-6)
+    np.testing.assert_allclose(k, 5e-6 / 0.008**2)  # every joint pulley: 8 mm
+    ctrl = MimoController(model, np.zeros(4), np.ones(4), tendon_compliance=5e-6)
+    np.testing.assert_allclose(
+        ctrl.corrected_angles(np.full(4, 0.5), np.full(4, 0.64)), 0.5 - 0.05, atol=1e-12
+    )
+    assert np.all(tendon_stretch(model, 0.0) == 0.0)
+    for bad in (-1e-6, float("nan"), "5e-6"):
+        with pytest.raises(ConfigError) as info:
+            tendon_stretch(model, bad)
+        assert info.value.field == "tendon_compliance"
+
+
+@pytest.mark.parametrize("corrected", [False, True])
+def test_stretching_tendons_bleed_the_squeeze_unless_corrected(corrected):
+    """With stretching tendons the pulleys read the joints further flexed the harder they pull;
+    the angle integral, regulating the readings, then winds the squeeze back to the touch
+    torque. Fed back corrected for the stretch, the squeeze holds."""
+    compliance = 5e-6
+    plant = StretchyPlant(compliance, object_sum=-0.2, distal_walls=0.52, contact_stiffness=400.0)
+    plant.q = np.array([-0.1, 0.5, -0.1, 0.5])
+    plant.motor = plant.model.pulley_angle(plant.q) + 0.1
+    plant.cmd = plant.motor.copy()
+    for _ in range(300):  # a light touch
+        plant.step(plant.cmd)
+    model = SeaModel(DEFAULT_PARAMS)
+    assumed = compliance if corrected else 0.0
+    sense = plant.sense()
+    q_des = sense.q - tendon_stretch(model, assumed) * sense.tau  # the touch pose
+    ctrl = MimoController(model, q_des, np.full(4, 0.8), MimoGains(ramp_time=0.3), assumed)
+    ctrl.reset(sense, plant.cmd)
+    norms = []
+    for _ in range(int(6.0 / DT)):
+        plant.step(ctrl.step(sense, DT))
+        sense = plant.sense()
+        norms.append(np.linalg.norm(sense.tau))
+    peak, final = max(norms), norms[-1]
+    assert peak > 0.8
+    if corrected:
+        assert final > 0.9 * peak
+    else:
+        assert final < 0.5 * peak

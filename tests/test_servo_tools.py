@@ -96,6 +96,7 @@ def test_the_driver_says_how_to_recover_from_a_latched_alert_at_start_up():
             "calibration": emu.calibration(),
             "timeout": 0.05,
             "budget": 0.25,
+            "reboot_on_alert": False,  # (the default reboots it, logged)
         }
         drv = make_driver("hardware", cfg)
         with pytest.raises(DriverError) as err:

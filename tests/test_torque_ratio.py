@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_grasp_sequencer import DT, JointPlant
 
+from seagrip.controllers.base import Proprioception
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import SeaModel, open_pose_motor
 from seagrip.controllers.sensing import ProprioceptionFilter
@@ -52,6 +53,32 @@ def test_ratio_change_is_ramped_and_bumpless():
         plant.step(ctrl.step(sense, DT))
         sense = plant.sense()
     np.testing.assert_allclose(sense.tau[[1, 3]], 0.32, atol=0.01)
+
+
+@pytest.mark.parametrize(
+    ("ratio", "start"),
+    [(1.0, [0.4, 0.4, 0.3, 0.3]), (0.5, [0.7, 0.35, 0.6, 0.3])],
+)
+def test_start_at_ratio_lowers_the_larger_torque_of_each_finger(ratio, start):
+    """Taking over a grasp (the transition after MIMO): the setpoints start from the measured
+    torques with the ratio already holding, never above what is measured."""
+    model = SeaModel(DEFAULT_PARAMS)
+    q = np.array([0.1, 0.5, 0.1, 0.5])
+    pulley = model.pulley_angle(q)
+    measured = np.array([0.7, 0.4, 0.6, 0.3])
+    motor = pulley + measured / model.torque_per_deflection
+    sense = Proprioception(0.0, motor, pulley, q, np.zeros(4), model.joint_torque(motor, pulley))
+    plain = TorqueRatioController(model, 0.3, ratio, ramp_time=0.3)
+    plain.reset(sense, motor)
+    np.testing.assert_allclose(plain.setpoints, measured, atol=1e-9)
+    ctrl = TorqueRatioController(model, 0.3, ratio, ramp_time=0.3, start_at_ratio=True)
+    ctrl.reset(sense, motor)
+    np.testing.assert_allclose(ctrl.setpoints, start, atol=1e-9)
+    first = ctrl.step(sense, DT)
+    assert np.max(np.abs(first - motor)) < DEFAULT_PARAMS.servo.max_speed * DT  # bumpless
+    for _ in range(200):
+        ctrl.step(sense, DT)
+    np.testing.assert_allclose(ctrl.setpoints, ratio_targets(0.3, ratio), atol=1e-9)
 
 
 def test_joint_torque_control_holds_untargeted_actuators():

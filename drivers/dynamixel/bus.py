@@ -2,11 +2,17 @@
 time budget.
 
 Each transaction (ping, read, write, sync read, reboot) is sent, answered and checked; a timeout,
-CRC or length error is retried while the budget lasts and then raised as :class:`DriverTimeout`
-(nothing usable arrived in time) or :class:`BusFault` (bytes arrived but were corrupt). A status
-packet whose error number is set raises :class:`ServoError` at once: the servo understood and
-refused, so retrying would not help. The hardware-alert bit is not an error of the transaction:
-it is recorded in :attr:`ServoBus.alerts` for the caller to decode and report.
+CRC or length error (and a servo reporting a CRC error in the instruction it got) is retried
+while the budget lasts and then raised as :class:`DriverTimeout` (nothing arrived in time) or
+:class:`CorruptReply` (bytes arrived but none valid in time: a timeout and a bus fault at once).
+A caller with a deadline of its own (the control tick) passes it: no attempt waits past it, and
+a retry starts only while its wire time and half an attempt's ``timeout`` are left before it. A
+status packet whose error number is set otherwise raises :class:`ServoError` at once: the servo
+understood and refused, so retrying would not help. The hardware-alert bit is not an error of
+the transaction: it is recorded in :attr:`ServoBus.alerts` for the caller to decode and report.
+
+Every OS error of the port (open, read, write, close) is a :class:`DeviceNotConnected`, and so is
+a port that reports data and returns none (a hung-up tty: the adapter was unplugged).
 
 Sync write has no reply (broadcast), so the bus cannot know whether it arrived; the hardware
 driver reads the goal back in the next tick's sync read to find out.
@@ -26,6 +32,11 @@ from . import protocol2 as p2
 from .tables import Item
 
 BITS_PER_BYTE = 10  # 8N1
+
+
+class CorruptReply(DriverTimeout, BusFault):
+    """Replies came, but none valid (CRC, length or framing errors) within the time allowed:
+    as transient as a timeout (retried, counted), and a bus fault."""
 
 
 class ServoError(BusFault):
@@ -54,6 +65,7 @@ class BusStats:
     retries: int = 0
     timeouts: int = 0  # attempts that ran out of time
     corrupt: int = 0  # attempts that got CRC, length or framing errors
+    crc_errors: int = 0  # ... of which CRC errors (a reply's, or one a servo reported)
     failures: int = 0  # transactions that raised after their retries
     skipped_bytes: int = 0  # garbage discarded while looking for headers
     unexpected: int = 0  # packets from ids that were not asked (or echoes)
@@ -111,7 +123,11 @@ class ServoBus:
                 self.low_latency_active = True
             except (ValueError, OSError, AttributeError):
                 self.low_latency_active = False
-        self._fd = self._serial.fileno()
+        try:
+            self._fd = self._serial.fileno()
+        except (OSError, ValueError) as exc:
+            self._serial = None
+            raise DeviceNotConnected(f"port {self.port!r}: {exc}") from exc
         self._reader.clear()
 
     def set_baudrate(self, baudrate: int) -> None:
@@ -127,12 +143,14 @@ class ServoBus:
         self.baudrate = baudrate
 
     def close(self) -> None:
+        """Close the port; :class:`DeviceNotConnected` if the OS reports an error (the port is
+        released all the same)."""
         if self._serial is not None:
+            serial_port, self._serial, self._fd = self._serial, None, -1
             try:
-                self._serial.close()
-            finally:
-                self._serial = None
-                self._fd = -1
+                serial_port.close()
+            except (OSError, ValueError) as exc:  # pyserial's SerialException is an OSError
+                raise DeviceNotConnected(f"servo bus {self.port!r}: close: {exc}") from exc
 
     @property
     def is_open(self) -> bool:
@@ -161,6 +179,32 @@ class ServoBus:
         return n_bytes * BITS_PER_BYTE / self.baudrate
 
     # --- raw I/O ------------------------------------------------------------------------------
+    def _read_ready(self) -> bytes:
+        """What is waiting on the port, which select() reported readable: b"" if nothing after
+        all; :class:`DeviceNotConnected` for an OS error or a hang-up (readable, yet no data)."""
+        try:
+            data = os.read(self._fd, 4096)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError as exc:
+            raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
+        if not data:
+            raise DeviceNotConnected(
+                f"servo bus {self.port!r}: hung up (readable but no data: the adapter was "
+                "unplugged or lost power)"
+            )
+        return data
+
+    def _select(self, timeout: float) -> bool:
+        """The port has something to read within ``timeout`` [s]."""
+        if self._fd < 0:
+            raise DeviceNotConnected(f"servo bus {self.port!r} is not open")
+        try:
+            ready, _, _ = select.select([self._fd], [], [], timeout)
+        except (OSError, ValueError) as exc:
+            raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
+        return bool(ready)
+
     def _send(self, packet: bytes, drain: bool = True) -> None:
         if self._fd < 0:
             raise DeviceNotConnected(f"servo bus {self.port!r} is not open")
@@ -180,17 +224,8 @@ class ServoBus:
 
     def _drain(self) -> None:
         self._reader.clear()
-        while True:
-            ready, _, _ = select.select([self._fd], [], [], 0)
-            if not ready:
-                return
-            try:
-                if not os.read(self._fd, 4096):
-                    return
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError as exc:
-                raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
+        while self._select(0) and self._read_ready():
+            pass
 
     def _collect_fixed(
         self, ids: Sequence[int], size: int, deadline: float
@@ -202,7 +237,6 @@ class ServoBus:
         n = 11 + size
         expected = n * len(ids)
         buf = bytearray()
-        fd = self._fd
         last_look = False
         while len(buf) < expected:
             remaining = deadline - time.perf_counter()
@@ -210,14 +244,8 @@ class ServoBus:
                 if last_look:
                     break
                 last_look, remaining = True, 0.0  # see _collect
-            ready, _, _ = select.select([fd], [], [], remaining)
-            if ready:
-                try:
-                    buf += os.read(fd, 4096)
-                except (BlockingIOError, InterruptedError):
-                    continue
-                except OSError as exc:
-                    raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
+            if self._select(remaining):
+                buf += self._read_ready()
         if len(buf) != expected:
             self._reader.feed(buf)
             return None
@@ -256,15 +284,8 @@ class ServoBus:
                     # One more look before giving up: if this process was descheduled past
                     # the deadline, the answer may be waiting already.
                     last_look, remaining = True, 0.0
-                ready, _, _ = select.select([self._fd], [], [], remaining)
-                if ready:
-                    try:
-                        data = os.read(self._fd, 4096)
-                    except (BlockingIOError, InterruptedError):
-                        continue
-                    except OSError as exc:
-                        raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
-                    reader.feed(data)
+                if self._select(remaining):
+                    reader.feed(self._read_ready())
                 continue
             packet = p2.decode(raw)
             if packet.error is None or packet.id not in ids or packet.id in got:
@@ -274,24 +295,35 @@ class ServoBus:
         return got
 
     def _transact(
-        self, packet: bytes, ids: Sequence[int], reply_params: int | None, what: str
+        self,
+        packet: bytes,
+        ids: Sequence[int],
+        reply_params: int | None,
+        what: str,
+        deadline: float | None = None,
     ) -> dict[int, p2.Packet]:
         """Send ``packet`` and collect one status from each id, retrying within the budget.
 
         reply_params: expected parameter count of each status (None: any)
+        deadline: ``time.perf_counter()`` by which the transaction must be over, retries
+        included (the caller's, e.g. the control tick's); None: the budget alone
         """
         self.stats.transactions += 1
         start = time.perf_counter()
-        budget_end = start + self.budget
+        end = start + self.budget
+        hard = deadline is not None
+        if hard and deadline < end:
+            end = deadline
         reply_bytes = len(ids) * (11 + (reply_params or 0))
-        attempt_time = self.timeout + self.wire_time(len(packet) + reply_bytes)
+        wire = self.wire_time(len(packet) + reply_bytes)
+        attempt_time = self.timeout + wire
         last: _Attempt | None = None
         attempts = 0
         got: dict[int, p2.Packet] = {}  # statuses so far, kept across the attempts
         for attempt in range(self.retries + 1):
             now = time.perf_counter()
-            if attempt and now >= budget_end:
-                break
+            if attempt and (now >= end or (hard and end - now < wire + self.timeout / 2)):
+                break  # no time left for another attempt to be answered
             if attempt:
                 self.stats.retries += 1
             attempts += 1
@@ -299,16 +331,23 @@ class ServoBus:
             # same transaction is as good as the answer to the retry (same request, no write in
             # between), and waiting for either keeps a slow bus from failing every attempt.
             self._send(packet, drain=attempt == 0)
-            deadline = min(now + attempt_time, max(budget_end, now + attempt_time * 0.5))
+            if hard:
+                attempt_end = min(now + attempt_time, end)
+            else:  # the last attempt may overrun the budget by half an attempt
+                attempt_end = min(now + attempt_time, max(end, now + attempt_time * 0.5))
             try:
                 replies = None
                 if reply_params is not None and attempt == 0:
-                    replies = self._collect_fixed(ids, reply_params, deadline)
+                    replies = self._collect_fixed(ids, reply_params, attempt_end)
                 if replies is None:
-                    replies = self._collect(ids, deadline, got)
+                    replies = self._collect(ids, attempt_end, got)
                 for device_id, reply in list(replies.items()):
+                    err = reply.status_error
+                    if err.number == p2.ErrorNumber.CRC:
+                        # the servo got our instruction corrupted: as transient as a bad reply
+                        got.pop(device_id, None)
+                        raise p2.CrcError(f"servo {device_id} reports a CRC error in the request")
                     if reply_params is not None and len(reply.params) != reply_params:
-                        err = reply.status_error
                         if err.number:
                             raise ServoError(device_id, err, what, self.port)
                         got.pop(device_id, None)  # wait for a well-formed one
@@ -322,6 +361,8 @@ class ServoBus:
                 continue
             except p2.ProtocolError as exc:
                 self.stats.corrupt += 1
+                if isinstance(exc, p2.CrcError):
+                    self.stats.crc_errors += 1
                 last = _Attempt("corrupt", str(exc))
                 continue
             finally:
@@ -337,13 +378,13 @@ class ServoBus:
                     raise ServoError(device_id, err, what, self.port)
             return replies
         self.stats.failures += 1
-        assert last is not None
         elapsed = (time.perf_counter() - start) * 1e3
+        assert last is not None  # the first attempt always runs
         message = f"{what}: {last.message} after {attempts} attempt(s) in {elapsed:.2f} ms"
         self.stats.last_failure = message
         if last.kind == "timeout":
             raise DriverTimeout(message)
-        raise BusFault(message)
+        raise CorruptReply(message)
 
     # --- instructions -------------------------------------------------------------------------
     def ping(self, device_id: int) -> tuple[int, int]:
@@ -370,14 +411,8 @@ class ServoBus:
                 remaining = deadline - time.perf_counter()
                 if remaining <= 0:
                     return found
-                ready, _, _ = select.select([self._fd], [], [], remaining)
-                if ready:
-                    try:
-                        self._reader.feed(os.read(self._fd, 4096))
-                    except (BlockingIOError, InterruptedError):
-                        pass
-                    except OSError as exc:
-                        raise DeviceNotConnected(f"servo bus {self.port!r}: {exc}") from exc
+                if self._select(remaining):
+                    self._reader.feed(self._read_ready())
                 continue
             try:
                 packet = p2.decode(raw)
@@ -391,10 +426,12 @@ class ServoBus:
             alert = packet.status_error.alert
             found[packet.id] = (params[0] | params[1] << 8, params[2], alert)
 
-    def read(self, device_id: int, address: int, size: int) -> bytes:
+    def read(self, device_id: int, address: int, size: int, deadline: float | None = None) -> bytes:
+        """``size`` bytes of servo ``device_id``'s control table from ``address``; ``deadline``:
+        see :meth:`_transact`."""
         packet = p2.read(device_id, address, size)
-        reply = self._transact(packet, [device_id], size, f"read id {device_id} @{address}")
-        return reply[device_id].params
+        what = f"read id {device_id} @{address}"
+        return self._transact(packet, [device_id], size, what, deadline)[device_id].params
 
     def write(self, device_id: int, address: int, data: bytes) -> None:
         packet = p2.write(device_id, address, data)
@@ -403,9 +440,14 @@ class ServoBus:
     def reboot(self, device_id: int) -> None:
         self._transact(p2.reboot(device_id), [device_id], 0, f"reboot id {device_id}")
 
-    def sync_read(self, address: int, size: int, ids: Sequence[int]) -> dict[int, bytes]:
+    def sync_read(
+        self, address: int, size: int, ids: Sequence[int], deadline: float | None = None
+    ) -> dict[int, bytes]:
+        """``size`` bytes from ``address`` of each servo of ``ids``, in one transaction;
+        ``deadline``: ``time.perf_counter()`` by which it must be over, retries included."""
         packet = p2.sync_read(address, size, ids)
-        replies = self._transact(packet, ids, size, f"sync read @{address} ids {list(ids)}")
+        what = f"sync read @{address} ids {list(ids)}"
+        replies = self._transact(packet, ids, size, what, deadline)
         return {i: replies[i].params for i in ids}
 
     def sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
@@ -414,8 +456,8 @@ class ServoBus:
         self._send(p2.sync_write(address, size, data))
 
     # --- by control-table item ----------------------------------------------------------------
-    def read_item(self, device_id: int, item: Item) -> int:
-        data = self.read(device_id, item.address, item.size)
+    def read_item(self, device_id: int, item: Item, deadline: float | None = None) -> int:
+        data = self.read(device_id, item.address, item.size, deadline)
         return int.from_bytes(data, "little", signed=item.signed)
 
     def write_item(self, device_id: int, item: Item, value: int) -> None:

@@ -43,6 +43,8 @@ class Emulators:
     sim_kwargs: arguments of :class:`~seagrip.drivers.sim.SimDriver` (scene, control_period, ...)
     servo_model: control table of every emulated servo
     frame_rate: encoder frames per second per encoder [Hz]
+    servo_link, can_link: stable paths (symlinks) to the two ptys, given to drivers instead of
+    the pty names, so that emulators started again come back on the same paths (a replug)
     """
 
     def __init__(
@@ -56,6 +58,8 @@ class Emulators:
         mounting: Mounting | None = None,
         servo_faults: ServoFaults | None = None,
         encoder_faults: EncoderFaults | None = None,
+        servo_link: str | None = None,
+        can_link: str | None = None,
     ):
         from ..sim import SimDriver
 
@@ -68,11 +72,20 @@ class Emulators:
         self.mounting = mounting or Mounting()
         self.sim = SimDriver(**dict(sim_kwargs or {}))
         self.servo_bus = ServoBusEmulator(
-            {self.servo_ids[n]: servo_model for n in JOINT_NAMES}, faults=servo_faults
+            {self.servo_ids[n]: servo_model for n in JOINT_NAMES},
+            faults=servo_faults,
+            link=servo_link,
         )
-        self.encoder_board = EncoderBoardEmulator(
-            [self.encoder_ids[n] for n in JOINT_NAMES], frame_rate=frame_rate, faults=encoder_faults
-        )
+        try:
+            self.encoder_board = EncoderBoardEmulator(
+                [self.encoder_ids[n] for n in JOINT_NAMES],
+                frame_rate=frame_rate,
+                faults=encoder_faults,
+                link=can_link,
+            )
+        except BaseException:
+            self.servo_bus.stop()
+            raise
         self.plant = SimPlant(
             self.sim,
             self.servo_bus,
@@ -97,6 +110,8 @@ class Emulators:
             "servo_port": self.servo_port,
             "can_interface": "slcan",
             "can_channel": self.can_channel,
+            "servo_pty": self.servo_bus.pty_path,
+            "can_pty": self.encoder_board.pty_path,
             "servo_ids": self.servo_ids,
             "encoder_ids": self.encoder_ids,
         }

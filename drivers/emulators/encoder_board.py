@@ -30,7 +30,10 @@ class EncoderBoardEmulator:
         frame_rate: float = 1000.0,
         base_id: int = DEFAULT_BASE_ID,
         faults: EncoderFaults | None = None,
+        link: str | None = None,
     ):
+        """link: a stable path (symlink) to the pty to give python-can as ``channel`` (see
+        :class:`~.pty.PtyPair`); None: the pty's own path."""
         if frame_rate <= 0:
             raise DriverConfigError("frame_rate", f"must be positive, got {frame_rate!r}")
         self.encoder_ids = list(encoder_ids)
@@ -41,8 +44,9 @@ class EncoderBoardEmulator:
         self._seq = {i: 0 for i in self.encoder_ids}
         self._last = {i: b"" for i in self.encoder_ids}
         self._restart_frames = {i: 3 for i in self.encoder_ids}  # "board restarted" bit
-        self._pty = PtyPair()
+        self._pty = PtyPair(link)
         self.channel = self._pty.path
+        self.pty_path = self._pty.pty_path
         self._open = False
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []

@@ -14,6 +14,8 @@ class ServoFaults:
 
     drop_rate: probability that an instruction packet is ignored (no effect, no reply)
     corrupt_rate: probability that a reply has one byte flipped (the CRC then fails)
+    request_corrupt_rate: probability that an instruction packet arrives with one bit flipped
+    (the servo's CRC check fails: it answers a CRC error, or nothing to a broadcast)
     latency: extra delay before each reply [s]
     hardware_error: servo id -> Hardware Error Status bits to raise (alert bit, torque off)
     """
@@ -23,8 +25,10 @@ class ServoFaults:
     latency: float = 0.0
     hardware_error: dict[int, int] = field(default_factory=dict)
     seed: int | None = None
+    request_corrupt_rate: float = 0.0
     _drop_next: int = 0
     _corrupt_next: int = 0
+    _corrupt_request_next: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def __post_init__(self) -> None:
@@ -39,6 +43,18 @@ class ServoFaults:
         """Corrupt the next ``n`` replies."""
         with self._lock:
             self._corrupt_next += n
+
+    def corrupt_request_next(self, n: int = 1) -> None:
+        """Corrupt the next ``n`` instruction packets on their way to the servos."""
+        with self._lock:
+            self._corrupt_request_next += n
+
+    def take_corrupt_request(self) -> bool:
+        with self._lock:
+            if self._corrupt_request_next:
+                self._corrupt_request_next -= 1
+                return True
+        return self.request_corrupt_rate > 0 and self._rng.random() < self.request_corrupt_rate
 
     def take_drop(self) -> bool:
         with self._lock:

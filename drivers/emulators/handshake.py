@@ -132,9 +132,31 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
         os.killpg(proc.pid, sig)
 
 
+def hardware_config(
+    info: Mapping[str, Any], calibration: str | os.PathLike[str], **hardware: Any
+) -> str:
+    """A seagripd config (TOML text) whose ``hardware`` driver opens the emulator of handshake
+    ``info`` with the calibration file ``calibration``; ``hardware``: more ``[hardware]`` keys
+    (numbers, strings, booleans)."""
+    section: dict[str, Any] = {
+        "port": info["servo_port"],
+        "can_interface": info["can_interface"],
+        "can_channel": info["can_channel"],
+        "calibration": os.fspath(calibration),
+        **hardware,
+    }
+    lines = ['driver = "hardware"', "", "[hardware]"]
+    lines += [f"{key} = {json.dumps(value)}" for key, value in section.items()]
+    for table in ("servo_ids", "encoder_ids"):
+        ids = ", ".join(f"{name} = {number}" for name, number in info[table].items())
+        lines.append(f"{table} = {{ {ids} }}")
+    return "\n".join(lines) + "\n"
+
+
 __all__ = [
     "START_TIMEOUT",
     "EmulatorProcess",
+    "hardware_config",
     "emulate_command",
     "read_handshake",
     "write_handshake",

@@ -225,8 +225,12 @@ class ServoBusEmulator:
         *,
         check_baud: bool = False,
         bauds: Mapping[int, int] | None = None,
+        link: str | None = None,
     ):
         """servos: id -> model name (e.g. ``{1: "XM430-W350", ...}``).
+
+        link: a stable path (symlink) to the pty to give drivers as ``port`` (see
+        :class:`~.pty.PtyPair`); None: the pty's own path.
 
         check_baud: a servo hears only packets sent at its own Baud Rate (the line rate the
         driver set on the pty), as on a real bus; off, every servo answers at any rate.
@@ -246,8 +250,9 @@ class ServoBusEmulator:
         self.check_baud = check_baud
         self.faults = faults or ServoFaults()
         self.lock = threading.Lock()  # guards servo memory against the physics thread
-        self._pty = PtyPair()
+        self._pty = PtyPair(link)
         self.port = self._pty.path
+        self.pty_path = self._pty.pty_path
         self._reader = p2.PacketReader()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -297,6 +302,8 @@ class ServoBusEmulator:
 
     def _handle_raw(self, raw: bytes) -> None:
         self.received += 1
+        if self.faults.take_corrupt_request():
+            raw = self.faults.corrupt(raw)  # noise on the wire: the CRC check below fails
         self.log.append(raw)
         try:
             packet = p2.decode(raw, status=False)

@@ -1,0 +1,208 @@
+"""The statistics of a sweep: per-controller rates with intervals, and paired comparisons.
+
+:func:`summarize` gives ``summary.json``'s ``controllers`` section, :func:`comparisons` its
+``comparisons`` list. The rows are trial results (:class:`~seagrip.sim.experiment.TrialResult`)
+with the attributes ``controller``, ``experiment``, ``object``, ``location_mm``,
+``distal_angle_deg``, ``friction``, ``replicate``, ``success``, ``held``, ``kind``,
+``pose_change_deg``, ``torque_initial`` and ``torque_final``.
+
+Per controller:
+
+* ``success_rate`` and ``success_ci95``: the fraction of successful trials and its 95 % Wilson
+  score interval ``[low, high]``; ``held_rate`` and ``held_ci95`` the same for "object in the
+  hand at the end, caged included" (the success of the envelop and transition experiments
+  needs an enveloping grasp; held is the looser reading, reported beside it).
+* ``outcomes``: the fraction of trials of each kind of final state (:data:`KINDS`; they sum
+  to 1).
+* ``pose_change_deg_mean``, ``pose_change_deg_median`` and ``pose_change_deg_iqr`` (the
+  ``[25th, 75th]`` percentiles, not their difference): the pose change of the successful
+  trials [deg], as the paper computes it for successes only. ``None`` without a success.
+* ``torque_initial_mean`` and ``torque_final_mean``: the mean torque magnitude [N*m] of the
+  successful trials at the touch and at the end, so that success and pose change can be read
+  at the torque each controller reached.
+
+Paired comparisons (:func:`comparisons`): the reference controller against each other one, over
+the trials run in the same conditions and with the same replicate. Two trials pair when they
+share ``(experiment, object, location_mm, distal_angle_deg, friction, replicate)``; the test is
+the exact McNemar test on the discordant pairs (:func:`~seagrip.controllers.statistics.
+mcnemar_exact`). A controller without the touch-pose dimension (the underactuated variant,
+``distal_angle_deg`` None) has one trial per cell ``(experiment, object, location_mm, friction,
+replicate)`` where the reference has one per touch pose. Pairing each of its trials with the
+reference's three would count the same trial three times and make the test look stronger than it
+is, so the unit is then the cell: the reference scores the fraction of its touch poses that
+succeeded, the cell is discordant when that fraction and the other trial's 0 or 1 differ, and
+the sign test runs on those cells (the same binomial test; ``unit`` says which one was used).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.statistics import mcnemar_exact, percentile, wilson_interval
+
+from .scoring import KINDS
+
+
+def _replicate(row) -> int:
+    return int(getattr(row, "replicate", 0))
+
+
+def _held(row) -> bool:
+    held = getattr(row, "held", None)
+    return row.kind != "failed" if held is None else bool(held)
+
+
+def _by_label(results: Iterable, labels: Sequence[str]) -> dict[str, list]:
+    table: dict[str, list] = {label: [] for label in labels}
+    for r in results:
+        table.setdefault(r.controller, []).append(r)
+    return table
+
+
+def _present(values: Iterable[float | None]) -> list[float]:
+    return [v for v in values if v is not None]
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def summarize(results: Iterable, labels: Sequence[str]) -> dict[str, dict]:
+    """``summary.json``'s ``controllers`` section: one entry per label (the module docstring
+    defines every field); labels found in ``results`` but not in ``labels`` come last."""
+    out = {}
+    for label, rows in _by_label(results, labels).items():
+        n = len(rows)
+        counts = dict.fromkeys(KINDS, 0)
+        for r in rows:
+            if r.kind not in counts:
+                raise ConfigError("kind", f"{r.kind!r} of a {label} trial is not one of {KINDS}")
+            counts[r.kind] += 1
+        wins = [r for r in rows if r.success]
+        held = sum(1 for r in rows if _held(r))
+        changes = sorted(r.pose_change_deg for r in wins if r.pose_change_deg is not None)
+        out[label] = {
+            "trials": n,
+            "success_rate": len(wins) / n if n else 0.0,
+            "success_ci95": list(wilson_interval(len(wins), n)),
+            "held_rate": held / n if n else 0.0,
+            "held_ci95": list(wilson_interval(held, n)),
+            "outcomes": {k: (v / n if n else 0.0) for k, v in counts.items()},
+            "pose_change_deg_mean": _mean(changes),
+            "pose_change_deg_median": percentile(changes, 50.0) if changes else None,
+            "pose_change_deg_iqr": (
+                [percentile(changes, 25.0), percentile(changes, 75.0)] if changes else None
+            ),
+            "torque_initial_mean": _mean(
+                [r.torque_initial for r in wins if r.torque_initial is not None]
+            ),
+            "torque_final_mean": _mean(
+                [r.torque_final for r in wins if r.torque_final is not None]
+            ),
+        }
+    return out
+
+
+def trial_key(row) -> tuple:
+    """The conditions of a trial that its paired trial shares (module docstring)."""
+    return (
+        row.experiment,
+        row.object,
+        round(float(row.location_mm), 6),
+        None if row.distal_angle_deg is None else round(float(row.distal_angle_deg), 6),
+        round(float(row.friction), 6),
+        _replicate(row),
+    )
+
+
+def cell_key(row) -> tuple:
+    """:func:`trial_key` without the touch pose."""
+    experiment, obj, location, _, friction, replicate = trial_key(row)
+    return experiment, obj, location, friction, replicate
+
+
+def _unique(rows: list, label: str) -> dict[tuple, object]:
+    table: dict[tuple, object] = {}
+    for r in rows:
+        key = trial_key(r)
+        if key in table:
+            raise ConfigError(
+                "results", f"two {label} trials share the conditions {key}: pairing is ambiguous"
+            )
+        table[key] = r
+    return table
+
+
+def compare(a_rows: list, b_rows: list, a: str, b: str) -> dict:
+    """The paired comparison of controller ``a`` against ``b`` (module docstring)."""
+    a_trials, b_trials = _unique(a_rows, a), _unique(b_rows, b)
+    per_cell = any(k[3] is not None for k in a_trials) and all(k[3] is None for k in b_trials)
+    if per_cell:
+        a_cells: dict[tuple, list] = defaultdict(list)
+        for r in a_trials.values():
+            a_cells[cell_key(r)].append(r)
+        b_cells = {cell_key(r): r for r in b_trials.values()}
+        common = [k for k in a_cells if k in b_cells]
+        pairs = [(a_cells[k], [b_cells[k]]) for k in common]
+        paired_a = sum(len(a_cells[k]) for k in common)
+        paired_b = len(common)
+    else:
+        common = [k for k in a_trials if k in b_trials]
+        pairs = [([a_trials[k]], [b_trials[k]]) for k in common]
+        paired_a = paired_b = len(common)
+    a_only = b_only = 0
+    a_rate = b_rate = 0.0
+    for xs, ys in pairs:
+        x = sum(r.success for r in xs) / len(xs)
+        y = sum(r.success for r in ys) / len(ys)
+        a_rate += x
+        b_rate += y
+        a_only += int(x > y)
+        b_only += int(y > x)
+    n = len(pairs)
+    a_wins = [r for xs, _ in pairs for r in xs if r.success and r.torque_final is not None]
+    b_wins = [r for _, ys in pairs for r in ys if r.success and r.torque_final is not None]
+    return {
+        "a": a,
+        "b": b,
+        "unit": "cell" if per_cell else "trial",
+        "pairs": n,
+        "a_only": a_only,
+        "b_only": b_only,
+        "p_value": mcnemar_exact(a_only, b_only),
+        "a_success_rate": a_rate / n if n else None,
+        "b_success_rate": b_rate / n if n else None,
+        "a_torque_final_mean": _mean([r.torque_final for r in a_wins]),
+        "b_torque_final_mean": _mean([r.torque_final for r in b_wins]),
+        "unpaired": (len(a_trials) - paired_a) + (len(b_trials) - paired_b),
+    }
+
+
+def comparisons(results: Iterable, labels: Sequence[str], reference: str = "mimo") -> list[dict]:
+    """``summary.json``'s ``comparisons``: ``reference`` paired against every other label of
+    ``labels`` that shares conditions with it, in that order; empty when ``reference`` is not
+    among ``labels`` or has no trials.
+
+    Each entry: ``a`` (the reference), ``b``, ``unit`` (``trial`` or ``cell``), ``pairs``,
+    ``a_only`` / ``b_only`` (discordant pairs won by each side), ``p_value`` (exact two-sided
+    McNemar), ``a_success_rate`` / ``b_success_rate`` over the pairs, ``a_torque_final_mean`` /
+    ``b_torque_final_mean`` [N*m] of each side's successful paired trials, and ``unpaired``
+    (trials of either side without a partner).
+    """
+    table = _by_label(results, labels)
+    if reference not in labels or not table[reference]:
+        return []
+    out = []
+    for label in labels:
+        rows = table[label]
+        if label == reference or not rows:
+            continue
+        entry = compare(table[reference], rows, reference, label)
+        if entry["pairs"]:
+            out.append(entry)
+    return out
+
+
+__all__ = ["cell_key", "compare", "comparisons", "summarize", "trial_key"]

@@ -1,0 +1,222 @@
+"""Property-based fuzzing of the file parsers (hypothesis): scenario files (``sim/scenario.py``,
+then the objects they name); the daemon's config is fuzzed in ``test_daemon_fuzz_config.py`` with
+the strategies defined here. Any document, any value of any type, and garbled copies of the
+shipped files: the answer is a valid scenario, or one ``ConfigError`` naming the field, never
+another exception.
+
+Also, through the real ``seagripd`` command: a config value of the wrong type gets the same
+one-line, field-named error as an out-of-range one, and no traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import subprocess
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from seagrip.clients.launch import free_port, seagripd_command
+from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.sequencer import GraspConfig
+from seagrip.sim.objects import ObjectSpec
+from seagrip.sim.scenario import SCENARIO_DIR, load_scenario, parse_object, parse_scenario
+from seagrip.sim.scene import SceneSpec, build_model
+
+REPO = Path(__file__).resolve().parents[1]
+FUZZ = settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+
+# what tomllib can produce
+toml_scalars = (
+    st.booleans()
+    | st.integers(-(2**63), 2**63 - 1)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=16)
+    | st.dates()
+    | st.datetimes()
+    | st.times()
+)
+toml_values = st.recursive(
+    toml_scalars,
+    lambda inner: (
+        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+near_numbers = st.sampled_from([0, 1, -1, 0.0, 0.5, 2, 3, 100, 250.0, 500, 1000, 1e9, -0.0])
+
+
+def keys_of(cls) -> list[str]:
+    if dataclasses.is_dataclass(cls):
+        return [f.name for f in dataclasses.fields(cls)]
+    return [p for p in inspect.signature(cls).parameters if p not in ("self", "hardware")]
+
+
+def section(names: list[str]):
+    return st.dictionaries(
+        st.sampled_from([*names, "bogus"]), near_numbers | toml_values, max_size=4
+    )
+
+
+def garbled_text(path: Path):
+    """The file's text with characters replaced, deleted or inserted."""
+    text = path.read_text()
+
+    @st.composite
+    def build(draw):
+        chars = list(text)
+        for _ in range(draw(st.integers(1, 6))):
+            at = draw(st.integers(0, len(chars)))
+            kind = draw(st.sampled_from(["replace", "delete", "insert"]))
+            piece = draw(st.text(alphabet="=[]\"'#.,-0123456789abcxyz \n\t{}", max_size=4))
+            if kind == "replace" and at < len(chars):
+                chars[at : at + len(piece)] = piece
+            elif kind == "delete":
+                del chars[at : at + draw(st.integers(1, 20))]
+            else:
+                chars[at:at] = piece
+        return "".join(chars)
+
+    return build()
+
+
+# --- scenario files -----------------------------------------------------------------------------
+object_tables = st.fixed_dictionaries(
+    {"name": st.sampled_from(["big_cylinder", "hex", "b"]) | toml_values},
+    optional={
+        "shape": st.sampled_from(["cylinder", "box", "prism", "sphere"]) | toml_values,
+        "sides": st.integers(-1, 40) | toml_values,
+        "diameter": st.floats(0.0, 0.25) | toml_values,
+        "size_x": st.floats(0.0, 0.25),
+        "size_y": st.floats(0.0, 0.25),
+        "mass": st.floats(0.0, 6.0) | toml_values,
+        "yaw_deg": st.floats(-720, 720) | toml_values,
+    },
+)
+scenario_documents = st.fixed_dictionaries(
+    {},
+    optional={
+        "experiment": st.sampled_from(["fingertip", "envelop", "transition", "x"]) | toml_values,
+        "controllers": st.lists(
+            st.sampled_from(["mimo", "ftr-0.4", "ua-0.4", "mimo-then-0.5", "ftr-x", "ua-9"])
+            | toml_values,
+            max_size=4,
+        )
+        | toml_values,
+        "objects": st.lists(object_tables | toml_values, max_size=3) | toml_values,
+        "sweep": st.fixed_dictionaries(
+            {},
+            optional={
+                "locations": st.lists(st.floats(0.0, 0.3) | toml_values, max_size=3),
+                "distal_angles_deg": st.lists(st.floats(-10, 100), max_size=3) | toml_values,
+                "friction": st.lists(st.floats(0.0, 4.0), max_size=3) | toml_values,
+                "speed": toml_values,
+            },
+        )
+        | toml_values,
+        "grasp": section(keys_of(GraspConfig)) | toml_values,
+        "seed": st.integers(-5, 2**40) | toml_values,
+        "name": toml_values,
+    },
+)
+
+
+@FUZZ
+@given(data=scenario_documents)
+def test_any_scenario_document_is_a_scenario_or_a_config_error(data):
+    try:
+        scenario = parse_scenario(data)
+    except ConfigError as exc:
+        assert exc.field and "\n" not in str(exc)
+        return
+    assert scenario.trials()
+
+
+SHIPPED = sorted(SCENARIO_DIR.glob("*.toml"))
+
+
+@FUZZ
+@given(text=st.one_of(*[garbled_text(p) for p in SHIPPED]))
+def test_garbled_scenario_files_are_a_scenario_or_a_config_error(tmp_path, text):
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    try:
+        load_scenario(path)
+    except ConfigError as exc:
+        assert exc.field
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=ValueError,
+    reason="sim/objects.py ObjectSpec accepts sizes and masses MuJoCo cannot build: "
+    "build_model raises ValueError ('mass and inertia of moving bodies must be larger than "
+    "mjMINVAL') for a cylinder of diameter 1e-7 m or mass 1e-12 kg, and ('collinear vertices') "
+    "for a prism of diameter 1e-6 m; a scenario file can name them (a `reset` naming one is "
+    "refused)",
+)
+@settings(max_examples=60, deadline=None)
+@given(table=object_tables)
+@example(table={"name": "tiny", "shape": "cylinder", "diameter": 1e-7})
+def test_every_object_a_file_may_name_builds_a_model(table):
+    """An object that parses (scenario ``[[objects]]``, the sim's ``object`` table, a ``reset``)
+    is one the simulator builds."""
+    try:
+        obj = parse_object(table)
+    except ConfigError:
+        return
+    assert isinstance(obj, ObjectSpec)
+    build_model(DEFAULT_PARAMS, SceneSpec(obj=obj))
+
+
+# --- wrong types through the real command -------------------------------------------------------
+def _seagripd(tmp_path, text: str, driver: str) -> subprocess.CompletedProcess:
+    path = tmp_path / "seagrip.toml"
+    path.write_text(text)
+    listen = f"tcp/127.0.0.1:{free_port()}"
+    return subprocess.run(
+        seagripd_command("--config", str(path), "--driver", driver, "--listen", listen),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+WRONG_TYPES = [
+    ("[sim]\nseed = 'x'\n", "sim", "sim.seed"),
+    ("[sim]\nnoise = 3\n", "sim", "sim.noise"),
+    ("[sim]\nlocation = 'far'\n", "sim", "sim.location"),
+    ("[hardware]\nstale_after = 'x'\n", "hardware", "hardware.stale_after"),
+    ("[loop]\nrate_hz = true\n", "sim", "loop.rate_hz"),
+    ("[safety]\nlease_s = '0.5'\n", "sim", "safety.lease_s"),
+    ("[zenoh]\nshared_memory = 'yes'\n", "sim", "zenoh.shared_memory"),
+    ("[grasp]\nsqueeze_torque = 'high'\n", "sim", "grasp.squeeze_torque"),
+    ("id = 7\n", "sim", "id"),
+    ("[loop]\nrate_hz = 5000\n", "sim", "loop.rate_hz"),  # out of range: the same form
+    pytest.param(
+        "[hil]\nseed = 'x'\n",
+        "hil",
+        "hil.seed",
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason="drivers/registry.py make_driver: the hil factory takes **cfg, so its options "
+            "are not type-checked; seed = 'x' reaches the emulator's command line (exit 1, "
+            "'emulator: exited with status 2', argparse usage lines)",
+        ),
+    ),
+]
+
+
+@pytest.mark.parametrize(("text", "driver", "field"), WRONG_TYPES)
+def test_a_wrong_type_is_a_one_line_field_named_config_error(tmp_path, text, driver, field):
+    out = _seagripd(tmp_path, text, driver)
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode == 2, out.stderr
+    assert "Traceback" not in out.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"seagripd: config error: {field}: "), lines

@@ -1,0 +1,370 @@
+"""Network faults, with a real seagripd, real zenoh sessions and real sockets.
+
+* A router restart: the daemon (a peer connected to the router) and a client of the router
+  reconnect by themselves (``seagrip.clients.transport.LINK_SETTINGS``); during the outage the
+  client API raises at once instead of hanging, and a loopback client of the daemon keeps its
+  state stream.
+* A link that silently stops forwarding (a TCP relay that stops reading, as in zenoh's own
+  reconnect tests): the partitioned client's requests time out, its state is reported stale,
+  then gone once the zenoh lease runs out; the SEA lease it was streaming expires in the daemon,
+  which a loopback client sees (``lease_expired``) without a state gap; when the link forwards
+  again the same client reconnects and commands.
+* A subscriber in a network namespace whose veth link is taken down costs the loopback clients
+  no state gap of 250 ms and no reply of 500 ms (short run here; ``benchmarks/partition.py`` is
+  the 15 s figure).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from seagrip.clients import Gripper, NotConnected, RequestTimeout
+from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.transport import LEASE_MS
+
+ROUTER = """
+import signal, sys, threading, zenoh
+from seagrip.clients.transport import zenoh_config
+session = zenoh.open(zenoh_config(mode="router", listen=sys.argv[1]))
+print("ready", flush=True)
+stop = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
+stop.wait()
+session.close()
+"""
+
+
+def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
+
+
+class Router:
+    """A zenoh router (eclipse-zenoh in a subprocess) listening on ``endpoint``."""
+
+    def __init__(self, endpoint: str):
+        self.endpoint = endpoint
+        self.proc: subprocess.Popen | None = None
+
+    def start(self) -> Router:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", ROUTER, self.endpoint], stdout=subprocess.PIPE, text=True
+        )
+        assert self.proc.stdout.readline().strip() == "ready"
+        return self
+
+    def kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+class Relay:
+    """A TCP relay from a free loopback port to ``target_port``. ``pause()`` makes it stop
+    forwarding without closing anything (bytes wait in the socket buffers, as on a link that
+    went silent); ``resume()`` forwards again."""
+
+    def __init__(self, target_port: int):
+        self.target = ("127.0.0.1", target_port)
+        self._server = socket.create_server(("127.0.0.1", 0))
+        self.port = self._server.getsockname()[1]
+        self._forwarding = threading.Event()
+        self._forwarding.set()
+        self._closed = False
+        self._sockets: list[socket.socket] = []
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def pause(self) -> None:
+        self._forwarding.clear()
+
+    def resume(self) -> None:
+        self._forwarding.set()
+
+    def close(self) -> None:
+        self._closed = True
+        self._forwarding.set()
+        for s in [self._server, *self._sockets]:
+            with contextlib.suppress(OSError):
+                s.close()
+
+    def _accept(self) -> None:
+        while not self._closed:
+            try:
+                downstream, _ = self._server.accept()
+                upstream = socket.create_connection(self.target)
+            except OSError:
+                continue
+            self._sockets += [downstream, upstream]
+            for src, dst in ((downstream, upstream), (upstream, downstream)):
+                threading.Thread(target=self._pump, args=(src, dst), daemon=True).start()
+
+    def _pump(self, src: socket.socket, dst: socket.socket) -> None:
+        while not self._closed:
+            self._forwarding.wait()
+            try:
+                ready, _, _ = select.select([src], [], [], 0.05)
+                if not ready:
+                    continue
+                if not self._forwarding.is_set():  # paused while waiting: leave it unread
+                    continue
+                data = src.recv(65536)
+                if not data:
+                    break
+                dst.sendall(data)
+            except (OSError, ValueError):
+                break
+        for s in (src, dst):
+            with contextlib.suppress(OSError):
+                s.close()
+
+
+class Arrivals:
+    """Arrival times of a gripper's states: the largest gap in a window."""
+
+    def __init__(self, g: Gripper):
+        self.times: list[float] = []
+        g.on_state(lambda _s: self.times.append(time.monotonic()))
+
+    def max_gap(self, start: float, end: float) -> float:
+        window = [t for t in self.times if start <= t <= end]
+        assert len(window) >= 2, "no state in the window"
+        edges = [start, *window, end]
+        return max(b - a for a, b in zip(edges, edges[1:], strict=False))
+
+
+def test_daemon_and_clients_survive_a_router_restart():
+    router = Router(f"tcp/127.0.0.1:{free_port()}").start()
+    try:
+        d = DaemonProcess("--connect", router.endpoint, gripper_id="routed")
+        with (
+            d,
+            Gripper("routed", connect=router.endpoint, timeout=1.0) as remote,
+            d.gripper(timeout=1.0) as local,
+        ):
+            remote.state(timeout=5.0)
+            assert wait_until(lambda: remote.daemon_present is True, 5.0)
+            arrivals = Arrivals(local)
+            router.kill()
+            down = time.monotonic()
+            assert wait_until(lambda: remote.daemon_present is False, 3.0)
+            start = time.monotonic()
+            with pytest.raises(NotConnected):
+                remote.state()
+            with pytest.raises(NotConnected):
+                remote.stop()
+            assert time.monotonic() - start < 1.5  # said at once, no hang
+            time.sleep(0.5)
+            up = time.monotonic()
+            router.start()
+            assert wait_until(lambda: remote.daemon_present is True, 10.0), "no reconnect"
+            reconnect = time.monotonic() - up
+            assert remote.state(max_age=0.2, timeout=2.0).age_s <= 0.2
+            assert remote.stop()["ok"] is True  # commands reach the daemon again
+            assert remote.clear_fault()["ok"] is True
+            assert arrivals.max_gap(down, time.monotonic()) < 0.25
+            print(f"reconnected {reconnect:.2f} s after the router was started again")
+    finally:
+        router.kill()
+
+
+def test_a_link_that_stops_forwarding():
+    with DaemonProcess("--rate", "250", gripper_id="partition") as d:
+        relay = Relay(d.port)
+        try:
+            with (
+                Gripper("partition", connect=f"tcp/127.0.0.1:{relay.port}", timeout=0.5) as far,
+                d.gripper(timeout=1.0) as near,
+            ):
+                far.wait_state(lambda s: s.phase == "idle", timeout=10.0)
+                assert wait_until(lambda: far.daemon_present is True, 3.0)
+                arrivals = Arrivals(near)
+                lease = 0.3
+                for _ in range(5):  # stream SEA setpoints: the daemon holds them for the lease
+                    assert far.set_sea(["torque"] * 4, [0.02] * 4, lease=lease)["ok"] is True
+                    time.sleep(0.05)
+                near.wait_state(lambda s: s.controller == "sea", timeout=1.0)
+                events_before = len(near.events)
+                relay.pause()
+                cut = time.monotonic()
+
+                start = time.monotonic()
+                with pytest.raises(RequestTimeout, match="within 0.5 s"):
+                    far.set_sea(["torque"] * 4, [0.02] * 4, lease=lease)
+                assert time.monotonic() - start < 1.5
+                # the daemon lets the stream's lease expire; a loopback client sees it
+                assert wait_until(
+                    lambda: any(
+                        e.kind == "lease_expired" for e in list(near.events)[events_before:]
+                    ),
+                    lease + 1.0,
+                )
+                expired = near.wait_state(lambda s: s.lease is None, timeout=1.0)
+                assert expired.controller != "sea"
+                with pytest.raises(RequestTimeout, match="more than max_age"):
+                    far.state(max_age=0.2, timeout=0.2)
+                # the zenoh lease: the far client's session gives the link up
+                assert wait_until(lambda: far.daemon_present is False, LEASE_MS / 1e3 + 3.0)
+                gone = time.monotonic() - cut
+                with pytest.raises(NotConnected, match="liveliness token went away"):
+                    far.state()
+                assert arrivals.max_gap(cut, time.monotonic()) < 0.25
+
+                relay.resume()
+                resumed = time.monotonic()
+                assert wait_until(lambda: far.daemon_present is True, 10.0), "no reconnect"
+                back = time.monotonic() - resumed
+                assert far.state(max_age=0.2, timeout=2.0).phase == "idle"
+                assert far.release(timeout=2.0).already_open
+                print(
+                    f"link given up {gone:.2f} s after it went silent, back {back:.2f} s after "
+                    "it forwarded again"
+                )
+        finally:
+            relay.close()
+
+
+# --- a namespace link taken down -----------------------------------------------------------------
+SUBSCRIBER = """
+import sys, time, zenoh
+from seagrip.clients.transport import zenoh_config
+with zenoh.open(zenoh_config(connect=sys.argv[1])) as s:
+    for k in ("state", "event", "stats"):
+        s.declare_subscriber(f"seagrip/{sys.argv[2]}/" + k, lambda _s: None)
+    print("ready", flush=True)
+    time.sleep(float(sys.argv[3]))
+"""
+
+
+def timed(replies: list[float], call, *args, **kwargs):
+    t = time.monotonic()
+    out = call(*args, **kwargs)
+    replies.append(time.monotonic() - t)
+    return out
+
+
+def grasps_and_releases(g: Gripper, seconds: float) -> list[float]:
+    """Grasp, hold, release, again, for ``seconds`` [s], with an ``info`` query every 20 ms in
+    between; returns every reply time [s]."""
+    replies: list[float] = []
+    end = time.monotonic() + seconds
+
+    def meanwhile(done) -> None:
+        while not done() and time.monotonic() < end:
+            timed(replies, g.info)
+            time.sleep(0.02)
+
+    while time.monotonic() < end:
+        handle = timed(replies, g.grasp, type="fingertip")
+        meanwhile(lambda h=handle: h.done)
+        if g.state().phase in ("approach", "squeeze", "hold", "transition"):
+            timed(replies, g.release)
+        meanwhile(lambda: g.state().phase == "idle")
+    g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
+    return replies
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=10)
+
+
+def _netns_possible() -> str | None:
+    if shutil.which("ip") is None:
+        return "needs iproute2 (ip)"
+    if os.geteuid() != 0:
+        return "needs root for ip netns"
+    return None
+
+
+@contextlib.contextmanager
+def namespace_link():
+    """A network namespace joined to this one by a veth pair: yields (namespace, host side
+    interface, host address, namespace address)."""
+    tag = f"{os.getpid() % 100000}"
+    ns, host_if, ns_if = f"sgnf{tag}", f"sgh{tag}", f"sgn{tag}"
+    subnet = 16 + os.getpid() % 200
+    host_ip, ns_ip = f"10.213.{subnet}.1", f"10.213.{subnet}.2"
+    _ip("netns", "add", ns)
+    try:
+        _ip("link", "add", host_if, "type", "veth", "peer", "name", ns_if)
+        _ip("link", "set", ns_if, "netns", ns)
+        _ip("addr", "add", f"{host_ip}/24", "dev", host_if)
+        _ip("link", "set", host_if, "up")
+        _ip("-n", ns, "addr", "add", f"{ns_ip}/24", "dev", ns_if)
+        _ip("-n", ns, "link", "set", ns_if, "up")
+        _ip("-n", ns, "link", "set", "lo", "up")
+        yield ns, host_if, host_ip, ns_ip
+    finally:
+        with contextlib.suppress(subprocess.CalledProcessError):
+            _ip("link", "del", host_if)
+        with contextlib.suppress(subprocess.CalledProcessError):
+            _ip("netns", "del", ns)
+
+
+@pytest.mark.skipif(_netns_possible() is not None, reason=str(_netns_possible()))
+def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
+    try:
+        context = namespace_link()
+        ns, host_if, host_ip, _ = context.__enter__()
+    except subprocess.CalledProcessError as exc:
+        pytest.skip(f"ip netns refused: {exc.stderr}")
+    try:
+        port = free_port()
+        remote_ep = f"tcp/{host_ip}:{free_port()}"
+        with DaemonProcess("--listen", remote_ep, gripper_id="netns", port=port) as d:
+            # three: closing links to unreachable peers blocks a zenoh receive thread each
+            subs = [
+                subprocess.Popen(
+                    [
+                        "ip",
+                        "netns",
+                        "exec",
+                        ns,
+                        sys.executable,
+                        "-c",
+                        SUBSCRIBER,
+                        remote_ep,
+                        "netns",
+                        "30",
+                    ],
+                    stdout=subprocess.PIPE,
+                    text=True,
+                )  # fmt: skip
+                for _ in range(3)
+            ]
+            try:
+                for sub in subs:
+                    assert sub.stdout.readline().strip() == "ready"
+                with d.gripper(timeout=2.0) as g:
+                    g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
+                    arrivals = Arrivals(g)
+                    time.sleep(0.5)  # the remote subscriber receives
+                    _ip("link", "set", host_if, "down")
+                    cut = time.monotonic()
+                    replies = grasps_and_releases(g, seconds=4.0)  # the lease ends at 3 s
+                    end = time.monotonic()
+                    gap = arrivals.max_gap(cut, end)
+                    print(
+                        f"max state gap {gap * 1e3:.0f} ms, max reply {max(replies) * 1e3:.0f} ms"
+                    )
+                    assert gap < 0.25
+                    assert max(replies) < 0.5
+            finally:
+                for sub in subs:
+                    sub.kill()
+                    sub.wait()
+    finally:
+        context.__exit__(None, None, None)
