@@ -24,7 +24,9 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     max_motor_speed = 6.0        # motor command slew limit [rad/s] (servo speed)
     torque_limit_fraction = 1.2  # joint torque cap, as a fraction of the SEA's stall joint torque
     joint_margin = 0.05          # travel beyond a joint limit before flexion is blocked [rad]
-    stale_ticks = 3              # consecutive stale/failed readings that raise a fault
+    stale_ticks = 10             # consecutive stale/failed readings that raise a fault
+    on_shutdown = "hold"         # hold | open | torque_off: what SIGTERM leaves the servos doing
+    adopt_torque = 0.1           # [N*m] above the spring's torque at start: adopt a grasp
     open_speed = 1.5             # speed of the return to the open pose [rad/s]
 
     [sim]                        # passed to SimDriver

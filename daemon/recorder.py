@@ -141,6 +141,9 @@ class FlightRecorder:
                 self._states.append(record)
                 for event in events:
                     self._events.append((event.get(F.T.value, state.t), event))
+                oldest = self._states[0][0]
+                while self._events and self._events[0][0] < oldest:  # older than any state
+                    self._events.popleft()
             for event in events:
                 if event.get(F.KIND.value) == EventKind.FAULT and self.cfg.on_fault:
                     self._fault_due.append((time.monotonic() + self.cfg.fault_post_s, event))

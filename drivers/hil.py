@@ -1,7 +1,7 @@
 """Hardware-in-the-loop: the real :class:`HardwareDriver` against the byte-level emulators,
 backed by the MuJoCo sim, so ``seagripd --driver hil`` needs no other argument.
 
-``make_hil_driver(**cfg)`` builds (does not open) a :class:`HilDriver`. On open it starts the
+``HilDriver(**cfg)`` builds (does not open) a :class:`HilDriver`. On open it starts the
 emulators, in a subprocess (``seagrip emulate``, the default: its own interpreter, so the
 emulated buses do not compete with the daemon for the GIL) or in threads of this process
 (``emulator = "thread"``, which also exposes the emulators for fault injection and the sim's
@@ -241,16 +241,10 @@ def mounting_calibration() -> Calibration:
     return Mounting().calibration()
 
 
-def make_hil_driver(**cfg: Any) -> HilDriver:
-    """The registry's ``hil`` factory: a HilDriver from the ``[driver]`` config section."""
-    return HilDriver(**cfg)
-
-
 __all__ = [
     "DEFAULT_ENCODER_IDS",
     "DEFAULT_SERVO_IDS",
     "HIL_BUS_DEFAULTS",
     "HilDriver",
-    "make_hil_driver",
     "mounting_calibration",
 ]

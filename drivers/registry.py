@@ -15,7 +15,7 @@ from .errors import DriverConfigError
 DRIVERS: dict[str, str] = {
     "sim": "seagrip.drivers.sim:make_sim_driver",
     "hardware": "seagrip.drivers.hardware:HardwareDriver",
-    "hil": "seagrip.drivers.hil:make_hil_driver",
+    "hil": "seagrip.drivers.hil:HilDriver",
 }
 
 
@@ -41,12 +41,25 @@ def make_driver(name: str, config: Mapping[str, Any] | None = None) -> Driver:
             raise DriverConfigError(
                 f"{name}.{key}", f"unknown {name} driver option; valid: {sorted(accepted)}"
             )
-        _check_type(f"{name}.{key}", value, accepted[key].default)
+        _check_type(f"{name}.{key}", value, _kind_of(accepted[key]))
     return factory(**options)
 
 
+def _kind_of(parameter: inspect.Parameter) -> Any:
+    """An example value of the kind the option takes: its default, or for a ``None`` default
+    the first plain type of its annotation (``int | None`` -> ``0``); None when unknown."""
+    if parameter.default is not None and parameter.default is not inspect.Parameter.empty:
+        return parameter.default
+    annotation = parameter.annotation
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
+    for name, example in (("bool", False), ("int", 0), ("float", 0.0), ("str", "")):
+        if name in str(text).replace(" ", "").split("|"):
+            return example
+    return None
+
+
 def _check_type(field: str, value: Any, default: Any) -> None:
-    """``value`` must be of the kind of ``default`` (``None`` or no default: anything)."""
+    """``value`` must be of the kind of ``default`` (``None``: anything)."""
     if value is None or default is None or default is inspect.Parameter.empty:
         return
     if isinstance(default, bool):

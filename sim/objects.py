@@ -35,15 +35,19 @@ class ObjectSpec:
         if self.shape not in SHAPES:
             raise ConfigError(f"{where}.shape", f"{self.shape!r} is not one of {list(SHAPES)}")
         if self.shape in ("cylinder", "prism"):
-            _positive(f"{where}.diameter", self.diameter, upper=0.2)
+            _within(f"{where}.diameter", self.diameter, MIN_SIZE, 0.2, "m")
         if self.shape == "box":
-            _positive(f"{where}.size_x", self.size_x, upper=0.2)
-            _positive(f"{where}.size_y", self.size_y, upper=0.2)
+            _within(f"{where}.size_x", self.size_x, MIN_SIZE, 0.2, "m")
+            _within(f"{where}.size_y", self.size_y, MIN_SIZE, 0.2, "m")
         if self.shape == "prism" and (
-            not isinstance(self.sides, int) or isinstance(self.sides, bool) or self.sides < 3
+            not isinstance(self.sides, int)
+            or isinstance(self.sides, bool)
+            or not 3 <= self.sides <= MAX_SIDES
         ):
-            raise ConfigError(f"{where}.sides", f"must be an integer >= 3, got {self.sides!r}")
-        _positive(f"{where}.mass", self.mass, upper=5.0)
+            raise ConfigError(
+                f"{where}.sides", f"must be an integer in [3, {MAX_SIDES}], got {self.sides!r}"
+            )
+        _within(f"{where}.mass", self.mass, MIN_MASS, 5.0, "kg")
         if not math.isfinite(self.yaw):
             raise ConfigError(f"{where}.yaw_deg", "must be finite")
 
@@ -66,11 +70,16 @@ class ObjectSpec:
         return [(x, y, z) for z in (-h, h) for x, y in ring]
 
 
-def _positive(field: str, value: object, upper: float) -> None:
+MIN_SIZE = 0.001  # [m] smaller objects are below the fingers' resolution (and MuJoCo's)
+MIN_MASS = 0.001  # [kg]
+MAX_SIDES = 64
+
+
+def _within(field: str, value: object, low: float, high: float, unit: str) -> None:
     if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
         raise ConfigError(field, f"must be a number, got {value!r}")
-    if not 0 < value <= upper:
-        raise ConfigError(field, f"must be in (0, {upper}], got {value}")
+    if not low <= value <= high:
+        raise ConfigError(field, f"must be in [{low}, {high}] {unit}, got {value}")
 
 
 PAPER_OBJECTS: dict[str, ObjectSpec] = {

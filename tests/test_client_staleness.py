@@ -86,6 +86,11 @@ def test_a_frozen_daemon_times_out_then_is_gone_then_comes_back(daemon):
         assert wait_until(lambda: g.daemon_present is True, 10.0)
         fresh = g.state(timeout=2.0)
         assert fresh.age_s < 0.5
+        # the stop that timed out may still reach the daemon once it runs again (it is then
+        # e-stopped, the safe side); either way the same Gripper commands it again
+        if wait_until(lambda: g.state().phase == "stopped", 1.0):
+            g.clear_fault(timeout=2.0)
+            assert wait_until(lambda: g.state().phase == "idle", 5.0)
         assert g.release(timeout=2.0).already_open
 
 

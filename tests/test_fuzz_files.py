@@ -152,18 +152,11 @@ def test_garbled_scenario_files_are_a_scenario_or_a_config_error(tmp_path, text)
         assert exc.field
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="sim/objects.py ObjectSpec accepts sizes and masses MuJoCo cannot build: "
-    "build_model raises ValueError ('mass and inertia of moving bodies must be larger than "
-    "mjMINVAL') for a cylinder of diameter 1e-7 m or mass 1e-12 kg, and ('collinear vertices') "
-    "for a prism of diameter 1e-6 m; a scenario file can name them (a `reset` naming one is "
-    "refused)",
-)
 @settings(max_examples=60, deadline=None)
 @given(table=object_tables)
 @example(table={"name": "tiny", "shape": "cylinder", "diameter": 1e-7})
+@example(table={"name": "light", "shape": "cylinder", "diameter": 0.05, "mass": 1e-12})
+@example(table={"name": "speck", "shape": "prism", "sides": 5, "diameter": 1e-6})
 def test_every_object_a_file_may_name_builds_a_model(table):
     """An object that parses (scenario ``[[objects]]``, the sim's ``object`` table, a ``reset``)
     is one the simulator builds."""
@@ -199,17 +192,7 @@ WRONG_TYPES = [
     ("[grasp]\nsqueeze_torque = 'high'\n", "sim", "grasp.squeeze_torque"),
     ("id = 7\n", "sim", "id"),
     ("[loop]\nrate_hz = 5000\n", "sim", "loop.rate_hz"),  # out of range: the same form
-    pytest.param(
-        "[hil]\nseed = 'x'\n",
-        "hil",
-        "hil.seed",
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason="drivers/registry.py make_driver: the hil factory takes **cfg, so its options "
-            "are not type-checked; seed = 'x' reaches the emulator's command line (exit 1, "
-            "'emulator: exited with status 2', argparse usage lines)",
-        ),
-    ),
+    ("[hil]\nseed = 'x'\n", "hil", "hil.seed"),
 ]
 
 
