@@ -900,15 +900,16 @@ def apply_request(
     of a fault needs (reopen a bus that went away, reboot a servo in hardware error; a reset
     that fails refuses the request with what the driver said), after which the supervisor
     starts again from a fresh reading (:meth:`Supervisor.resume`: no command jump, a held
-    object stays held) when its readings were bad; and the scene a sim driver sets up again for
+    object stays held); and the scene a sim driver sets up again for
     ``reset``."""
     if isinstance(request, ResetRequest):
         return _reset_scene(supervisor, driver, request, now)
     if isinstance(request, ClearFaultRequest) and supervisor.phase is Phase.FAULT:
         try:
             driver.clear_faults()
-            if not supervisor.reading_ok:
-                return supervisor.resume(driver.read(), now, request, driver.held_command())
+            held = driver.held_command()  # what the devices hold, else what was last sent
+            held = supervisor.last_cmd if held is None else held
+            return supervisor.resume(driver.read(), now, request, held)
         except Exception as exc:  # noqa: BLE001 - DriverError, or a driver bug: refused either way
             what = str(exc) if isinstance(exc, DriverError) else f"{type(exc).__name__}: {exc}"
             return Reply(False, {}, Code.FAULT_PERSISTS, f"clear_fault: {what}")

@@ -289,25 +289,33 @@ class HardwareDriver(Driver):
     # --- lifecycle ----------------------------------------------------------------------------
     def _open(self) -> None:
         self._lost.clear()
-        self._open_servos()
+        enabled = self._open_servos()
         try:
             self.encoders.open()
             self.encoders.wait_for_frames(self.encoder_timeout)
         except BaseException:
-            # what the servos hold stays held: a failed start never lets go of an object
+            # the servos are left as they were found: an adopted servo keeps holding (a failed
+            # start never lets go of an object), one this open switched on goes limp again
+            self._torque_off_quietly(enabled)
             self._close_ports()
             raise
 
-    def _open_servos(self) -> None:
-        """Open the servo bus and set every servo up, adopting those already set up."""
+    def _open_servos(self) -> list[int]:
+        """Open the servo bus and set every servo up, adopting those already set up; the ids of
+        the servos whose torque this switched on."""
         self.bus.open()
+        kept: list[str] = []
+        enabled: list[int] = []
         try:
             with self.bus.relaxed():
-                kept = [
-                    JOINT_NAMES[i] for i, sid in enumerate(self._ids) if self._setup_servo(i, sid)
-                ]
+                for i, sid in enumerate(self._ids):
+                    if self._setup_servo(i, sid):
+                        kept.append(JOINT_NAMES[i])
+                    else:
+                        enabled.append(sid)
                 self._read_back_goals()
         except BaseException:
+            self._torque_off_quietly(enabled)
             self._close_servo_bus()
             raise
         self._hw_errors.clear()
@@ -459,11 +467,12 @@ class HardwareDriver(Driver):
         except DriverError as exc:
             log.warning("%s", exc)
 
-    def _torque_off_quietly(self) -> list[str]:
+    def _torque_off_quietly(self, ids: list[int] | None = None) -> list[str]:
+        """Torque Enable 0 on ``ids`` (default: every servo); what failed, not raised."""
         failed = []
         item = self.model.table["torque_enable"]
         with self.bus.relaxed():
-            for sid in self._ids:
+            for sid in self._ids if ids is None else ids:
                 try:
                     self.bus.write_item(sid, item, 0)
                 except DeviceNotConnected as exc:

@@ -52,9 +52,10 @@ def _kind_of(parameter: inspect.Parameter) -> Any:
         return parameter.default
     annotation = parameter.annotation
     text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
-    for name, example in (("bool", False), ("int", 0), ("float", 0.0), ("str", "")):
-        if name in str(text).replace(" ", "").split("|"):
-            return example
+    kinds = set(str(text).replace(" ", "").split("|")) - {"None"}
+    examples = {"bool": False, "int": 0, "float": 0.0, "str": ""}
+    if len(kinds) == 1 and (kind := kinds.pop()) in examples:  # a plain "X | None" only
+        return examples[kind]
     return None
 
 

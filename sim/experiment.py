@@ -199,7 +199,11 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
                 if now - holding_since >= cfg.hold_time:
                     if transition_done:
                         break
-                    supervisor.apply(TransitionRequest(ctrl.ratio), now)
+                    reply = supervisor.apply(TransitionRequest(ctrl.ratio), now)
+                    if not reply.ok:
+                        raise ConfigError(
+                            "trial", f"the transition request was refused: {reply.message}"
+                        )
                     transition_done = True
                     holding_since = None
             elif phase in (Phase.RELEASE, Phase.IDLE, Phase.STOPPED, Phase.FAULT):

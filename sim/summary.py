@@ -29,9 +29,12 @@ mcnemar_exact`). A controller without the touch-pose dimension (the underactuate
 ``distal_angle_deg`` None) has one trial per cell ``(experiment, object, location_mm, friction,
 replicate)`` where the reference has one per touch pose. Pairing each of its trials with the
 reference's three would count the same trial three times and make the test look stronger than it
-is, so the unit is then the cell: the reference scores the fraction of its touch poses that
-succeeded, the cell is discordant when that fraction and the other trial's 0 or 1 differ, and
-the sign test runs on those cells (the same binomial test; ``unit`` says which one was used).
+is; scoring the cell by the fraction of the reference's poses that succeeded would favour the
+other side whenever both succeed often (a fraction below 1 loses to a 1 more often than a
+fraction above 0 beats a 0). So the unit is then the cell with one reference trial drawn from
+it: the touch pose rotates from cell to cell (cells in sorted order), every pair is one trial
+against one trial, each of the other side's trials is used once, and the reference's other
+poses count as ``unpaired`` (``unit`` says which pairing was used).
 """
 
 from __future__ import annotations
@@ -144,10 +147,15 @@ def compare(a_rows: list, b_rows: list, a: str, b: str) -> dict:
         for r in a_trials.values():
             a_cells[cell_key(r)].append(r)
         b_cells = {cell_key(r): r for r in b_trials.values()}
-        common = [k for k in a_cells if k in b_cells]
-        pairs = [(a_cells[k], [b_cells[k]]) for k in common]
-        paired_a = sum(len(a_cells[k]) for k in common)
-        paired_b = len(common)
+        common = sorted((k for k in a_cells if k in b_cells), key=repr)
+        # one touch pose of a per cell, rotating through the poses from cell to cell: every pair
+        # is one trial against one trial, and each b trial is used once (a cell's fraction of
+        # successful poses against b's 0 or 1 would favour b whenever both succeed often)
+        pairs = []
+        for i, k in enumerate(common):
+            poses = sorted(a_cells[k], key=lambda r: float(r.distal_angle_deg))
+            pairs.append(([poses[i % len(poses)]], [b_cells[k]]))
+        paired_a = paired_b = len(common)
     else:
         common = [k for k in a_trials if k in b_trials]
         pairs = [([a_trials[k]], [b_trials[k]]) for k in common]

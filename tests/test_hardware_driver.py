@@ -232,7 +232,7 @@ def test_wrong_servo_model_is_refused_on_open(rig):
         ({"port": "/dev/null", "operating_mode": "pwm"}, "operating_mode"),
         ({"port": "/dev/null", "bogus": 1}, "bogus"),
         ({"port": "/dev/null", "tick_budget": -0.001}, "tick_budget"),
-        ({"port": "/dev/null", "control_period": "fast"}, "control_period"),
+        ({"port": "/dev/null", "control_period": "fast"}, "hardware.control_period"),
         ({"port": "/dev/null", "reboot_on_alert": "yes"}, "hardware.reboot_on_alert"),
     ],
 )  # fmt: skip

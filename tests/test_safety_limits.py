@@ -14,7 +14,7 @@ from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.safety import SafetyConfig, SafetyLimits
 from seagrip.controllers.sea import SeaModel
 from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
-from seagrip.controllers.vocabulary import ClearFaultRequest, SeaRequest
+from seagrip.controllers.vocabulary import ClearFaultRequest, ReleaseRequest, SeaRequest
 from seagrip.drivers.errors import BusFault, DriverTimeout
 from seagrip.drivers.sim import SimDriver
 
@@ -127,10 +127,15 @@ def test_stale_readings_fault_hold_and_clear_without_a_jump(core):
     core.driver.stale = False
     tick(core, 1, [ClearFaultRequest()])
     s = tick(core, 1)[0]
-    assert core.replies[0].ok and s["phase"] == "idle" and s["fault"] is None
+    # the tendons still pull (the streamed torque closed the fingers): cleared as at start-up,
+    # the held goals are adopted rather than the hand opened
+    assert core.replies[0].ok and s["fault"] is None
+    assert (s["phase"], s["controller"]) == ("hold", "adopted")
     assert "fault_cleared" in kinds(core)
     step = np.max(np.abs(np.subtract(s["cmd"], hold)))
     assert step <= core.safety_config.max_motor_speed * DT + 1e-9  # no jump
+    tick(core, 1, [ReleaseRequest()])
+    assert core.replies[0].ok
     states = tick(core, 1500)
     assert np.allclose(states[-1]["cmd"], core.open_pose, atol=1e-6)  # back to open, gently
     steps = np.abs(np.diff([st["cmd"] for st in states], axis=0))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -143,11 +144,13 @@ def test_paired_comparisons_per_trial_and_per_cell():
     assert ftr["a_torque_final_mean"] == 1.0 and ftr["b_torque_final_mean"] == 0.7
     assert ftr["unpaired"] == 0
     ua = found["ua-0.4"]
-    # per cell (object x replicate): the big box ties in replicate 1 (3/3 against 1) and loses in
-    # replicate 0 (2/3 against 1); the small box wins both (3/3 against 0)
-    assert (ua["unit"], ua["pairs"], ua["a_only"], ua["b_only"]) == ("cell", 4, 2, 1)
-    assert ua["a_success_rate"] == pytest.approx((2 / 3 + 3) / 4)
-    assert ua["b_success_rate"] == 0.5 and ua["p_value"] == 1.0
+    # per cell (object x replicate), one mimo touch pose per cell, rotating 0, 30, 60, 0 deg over
+    # the sorted cells: the big box ties (mimo 0 and 30 deg hold, so does ua), the small box's two
+    # cells go to mimo (60 and 0 deg hold, ua fails); mimo's 60-deg failure is not drawn
+    assert (ua["unit"], ua["pairs"], ua["a_only"], ua["b_only"]) == ("cell", 4, 2, 0)
+    assert ua["a_success_rate"] == 1.0 and ua["b_success_rate"] == 0.5
+    assert ua["p_value"] == pytest.approx(mcnemar_exact(2, 0))
+    assert ua["unpaired"] == 12 - 4  # the touch poses not drawn
 
 
 def test_pairs_need_the_same_conditions_and_replicate():
@@ -192,3 +195,23 @@ def test_write_figures_on_the_paper_sweep(tmp_path: Path):
     ]  # fmt: skip
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+
+def test_the_per_cell_pairing_does_not_favour_either_side_when_both_are_equal():
+    """Both controllers succeed with 0.9, independently: the test must reject at about its
+    nominal 5 % (a cell scored by its fraction of successful poses rejected in about 70 %)."""
+    rng = random.Random(1)
+    rejected = 0
+    sweeps = 200
+    for _ in range(sweeps):
+        rows = []
+        for cell in range(120):
+            obj, rep = f"object{cell % 8}", cell // 8
+            for angle in (0.0, 30.0, 60.0):
+                row = Row("mimo", obj, distal_angle_deg=angle, replicate=rep)
+                rows.append(row if rng.random() < 0.9 else _failed(row))
+            ua = Row("ua-0.4", obj, distal_angle_deg=None, replicate=rep)
+            rows.append(ua if rng.random() < 0.9 else _failed(ua))
+        (entry,) = comparisons(rows, ["mimo", "ua-0.4"])
+        rejected += entry["p_value"] < 0.05
+    assert rejected / sweeps <= 0.08
