@@ -286,7 +286,9 @@ def build_experiment_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="action", required=True)
     run = sub.add_parser("run", help="run a sweep: built-in name or scenario file")
     run.add_argument(
-        "scenario", help="paper-fingertip | paper-envelop | paper-transition | FILE.toml"
+        "scenario",
+        help="a built-in (the test set: paper-fingertip | paper-envelop | paper-transition; the "
+        "development set: dev-fingertip | dev-envelop | dev-transition) or FILE.toml",
     )
     run.add_argument("--out", required=True, help="output directory")
     _add_executor_options(run)
