@@ -89,6 +89,8 @@ class Workload:
 
     def _grasps(self) -> None:
         with self.run.daemon.gripper(timeout=3.0) as g:
+            recent: collections.deque = collections.deque(maxlen=8)  # why a grasp was dropped
+            g.on_event(lambda e: recent.append(f"{e.kind} {e.details}"))
             while not self._stop.is_set():
                 try:
                     g.wait_state(lambda s: s.phase == "idle", timeout=15.0)
@@ -96,8 +98,14 @@ class Workload:
                     self.counts[f"grasp {outcome}"] += 1
                     if outcome == "holding":
                         self._stop.wait(2.0)
-                        if g.state().phase != "hold":
+                        state = g.state()
+                        if state.phase != "hold":
                             self.counts["dropped while held"] += 1
+                            self.errors.setdefault(
+                                "dropped while held",
+                                f"phase {state.phase}, fault {state.fault}; events: "
+                                + " | ".join(recent),
+                            )
                     if g.state().phase in GRASP_PHASES:
                         g.release().wait(timeout=15.0)
                     g.wait_state(lambda s: s.phase == "idle", timeout=15.0)
