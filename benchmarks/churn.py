@@ -25,8 +25,7 @@ import threading
 import time
 from typing import Any
 
-from load import DeployedPriority, deployed
-from loopstats import MeasuredDaemon, report
+from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, report
 
 from seagrip.clients import SeagripError
 from seagrip.controllers.statistics import format_summary, summarize
@@ -118,13 +117,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--subscribers", type=int, default=50, help="churning sessions")
     parser.add_argument("--seconds", type=float, default=20.0, help="6-60 s")
-    parser.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    parser.add_argument(
-        "--same-priority",
-        action="store_true",
-        help="no Nice=-10 for seagripd (default: as the unit)",
-    )
-    parser.add_argument("--json", action="store_true")
+    add_deployed_options(parser)
     args = parser.parse_args()
     if not 6.0 <= args.seconds <= 60.0:
         parser.error("--seconds: must be within [6, 60]")

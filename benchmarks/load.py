@@ -16,64 +16,17 @@ from __future__ import annotations
 
 import argparse
 import collections
-import contextlib
 import json
 import os
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
 from typing import Any
 
-from loopstats import MeasuredDaemon, report
+from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, report
 
 from seagrip.controllers.statistics import format_summary, summarize
-
-DEPLOYED_NICE = -10  # deploy/seagripd.service: Nice=-10
-
-
-class DeployedPriority:
-    """Start what is started inside at the unit's priority (``Nice=-10``, needs root), and this
-    process and its later children at the normal one again: the daemon as deployed, the load
-    generators as ordinary processes. Without root, everything keeps the normal priority."""
-
-    def __init__(self, enabled: bool = True):
-        self.enabled = enabled
-        self.applied = False
-
-    def __enter__(self) -> DeployedPriority:
-        if self.enabled:
-            try:
-                os.nice(DEPLOYED_NICE)
-                self.applied = True
-            except PermissionError:
-                pass
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.applied:
-            os.nice(-DEPLOYED_NICE)
-
-    def describe(self) -> str:
-        return (
-            f"seagripd at nice {DEPLOYED_NICE} (as deploy/seagripd.service), load at nice 0"
-            if self.applied
-            else "seagripd and load at the same priority"
-        )
-
-
-@contextlib.contextmanager
-def deployed(run: MeasuredDaemon, priority: DeployedPriority) -> Iterator[MeasuredDaemon]:
-    """``with run`` whose daemon was started at the deployed priority."""
-    try:
-        with priority:
-            run.daemon.start()
-        with run:
-            yield run
-    finally:
-        run.daemon.close()
-
 
 SEA = {"v": 1, "modes": ["motor_position"] * 4, "setpoints": [None] * 4, "lease": 0.2}
 MIX = (("sea", 2), ("info", 1), ("malformed", 1))  # kind, weight
@@ -193,13 +146,7 @@ def main() -> int:
     parser.add_argument(
         "--client-rate", type=float, default=0.0, help="requests/s per client (0: unpaced)"
     )
-    parser.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    parser.add_argument(
-        "--same-priority",
-        action="store_true",
-        help="no Nice=-10 for seagripd (default: as the unit)",
-    )
-    parser.add_argument("--json", action="store_true")
+    add_deployed_options(parser)
     args = parser.parse_args()
     if not 2.0 <= args.seconds <= 60.0:
         parser.error("--seconds: must be within [2, 60]")

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import contextlib
+import os
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
 
@@ -120,3 +122,60 @@ def seconds_and_rate(doc: str, rate: float) -> Any:
     parser.add_argument("--seconds", type=float, default=10.0, help="how long [s]")
     parser.add_argument("--rate", type=float, default=rate, help="control rate [Hz]")
     return parser.parse_args()
+
+
+def add_deployed_options(parser: Any, rate: float = 500.0) -> None:
+    """``--rate``, ``--same-priority`` and ``--json``: the options of every benchmark that runs
+    the daemon as deployed (:class:`DeployedPriority`) under a load."""
+    parser.add_argument("--rate", type=float, default=rate, help="control rate [Hz]")
+    parser.add_argument(
+        "--same-priority",
+        action="store_true",
+        help="no Nice=-10 for seagripd (default: as the unit)",
+    )
+    parser.add_argument("--json", action="store_true")
+
+
+DEPLOYED_NICE = -10  # deploy/seagripd.service: Nice=-10
+
+
+class DeployedPriority:
+    """Start what is started inside at the unit's priority (``Nice=-10``, needs root), and this
+    process and its later children at the normal one again: the daemon as deployed, the load
+    generators as ordinary processes. Without root, everything keeps the normal priority."""
+
+    def __init__(self, enabled: bool = True):
+        self.enabled = enabled
+        self.applied = False
+
+    def __enter__(self) -> DeployedPriority:
+        if self.enabled:
+            try:
+                os.nice(DEPLOYED_NICE)
+                self.applied = True
+            except PermissionError:
+                pass
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.applied:
+            os.nice(-DEPLOYED_NICE)
+
+    def describe(self) -> str:
+        return (
+            f"seagripd at nice {DEPLOYED_NICE} (as deploy/seagripd.service), load at nice 0"
+            if self.applied
+            else "seagripd and load at the same priority"
+        )
+
+
+@contextlib.contextmanager
+def deployed(run: MeasuredDaemon, priority: DeployedPriority) -> Iterator[MeasuredDaemon]:
+    """``with run`` whose daemon was started at the deployed priority."""
+    try:
+        with priority:
+            run.daemon.start()
+        with run:
+            yield run
+    finally:
+        run.daemon.close()

@@ -23,8 +23,7 @@ import threading
 import time
 from collections.abc import Iterator
 
-from load import DeployedPriority, deployed
-from loopstats import MeasuredDaemon
+from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed
 
 from seagrip.clients import Gripper
 from seagrip.clients.launch import free_port
@@ -107,13 +106,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=15.0, help="of grasps, 3-50 s")
     parser.add_argument("--remote", type=int, default=3, help="subscribers in the namespace")
-    parser.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    parser.add_argument(
-        "--same-priority",
-        action="store_true",
-        help="no Nice=-10 for seagripd (default: as the unit)",
-    )
-    parser.add_argument("--json", action="store_true")
+    add_deployed_options(parser)
     args = parser.parse_args()
     if not 3.0 <= args.seconds <= 50.0:
         parser.error("--seconds: must be within [3, 50]")

@@ -28,8 +28,7 @@ from typing import Any
 
 import msgpack
 import zenoh
-from load import DeployedPriority, deployed
-from loopstats import MeasuredDaemon
+from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed
 
 from seagrip.clients import SeagripError, protocol
 from seagrip.clients.client import client_config
@@ -148,13 +147,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="how long (default 10)")
     parser.add_argument("--sample", type=float, default=10.0, help="sample period [s], 2-60")
-    parser.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    parser.add_argument(
-        "--same-priority",
-        action="store_true",
-        help="no Nice=-10 for seagripd (default: as the unit)",
-    )
-    parser.add_argument("--json", action="store_true")
+    add_deployed_options(parser)
     args = parser.parse_args()
     if not 2.0 <= args.sample <= 60.0 or args.minutes * 60 < 3 * args.sample:
         parser.error("--sample: 2-60 s, and --minutes at least three samples long")

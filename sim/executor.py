@@ -25,6 +25,7 @@ import os
 import socket
 import sys
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -81,20 +82,21 @@ def open_executor(
     raise ConfigError("executor", f"{executor!r} is not one of {list(EXECUTORS)}")
 
 
-class TrialExecutor:
+class TrialExecutor(ABC):
     """Runs lists of trials; a context manager that closes its workers on exit."""
 
+    @abstractmethod
     def map(
         self, specs: Sequence[TrialSpec], config: RunnerConfig, progress: Progress | None = None
     ) -> list[TrialResult]:
         """Run every spec under ``config``; results in the order of ``specs``."""
-        raise NotImplementedError
 
     @property
+    @abstractmethod
     def workers(self) -> int:
         """Trials that run at once."""
-        raise NotImplementedError
 
+    @abstractmethod
     def close(self) -> None:
         """Stop the workers (idempotent)."""
 
