@@ -29,7 +29,7 @@ import numpy as np
 from seagrip.controllers.statistics import format_summary, summarize
 from seagrip.controllers.vocabulary import JOINT_NAMES
 from seagrip.drivers.dynamixel import protocol2 as p2
-from seagrip.drivers.emulators.handshake import EmulatorProcess
+from seagrip.drivers.emulators.process import EmulatorProcess
 from seagrip.drivers.errors import DriverError
 from seagrip.drivers.hardware import ECHO_ADDRESS, ECHO_SIZE, HardwareDriver
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration

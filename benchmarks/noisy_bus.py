@@ -29,7 +29,7 @@ from typing import Any
 
 from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers.calibration import dump_calibration
-from seagrip.drivers.emulators.handshake import EmulatorProcess, hardware_config
+from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
 from seagrip.drivers.hil import mounting_calibration
 
 BUS_COUNTERS = ("retries", "timeouts", "crc_errors", "failures", "lost_writes")

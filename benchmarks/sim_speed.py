@@ -42,9 +42,9 @@ from seagrip.controllers.vocabulary import (
     SeaMode,
     SeaRequest,
 )
-from seagrip.drivers.sim import SimDriver
-from seagrip.sim.objects import PAPER_OBJECTS
-from seagrip.sim.scene import SceneSpec
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+from seagrip.drivers.mujoco.scene import SceneSpec
 
 SCENE = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"], location=0.12, friction=1.2)
 SQUEEZE_TORQUES = (0.25, 0.1, 0.25, 0.1)  # [N*m] joint torque setpoints of the sea figure

@@ -18,36 +18,44 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from typing import NamedTuple
 
-LAZY_COMMANDS: dict[str, str] = {
-    "experiment": "seagrip.sim.cli",
-    "sim": "seagrip.sim.cli",
-    "tune": "seagrip.sim.cli",
-    "emulate": "seagrip.drivers.cli",
-    "calibrate": "seagrip.drivers.cli",
-    "scan": "seagrip.drivers.cli",
-    "servo": "seagrip.drivers.cli",
-    "demo": "seagrip.clients.demo",
-    "record": "seagrip.clients.record_cli",
-    "dump": "seagrip.clients.record_cli",
-    "foxglove": "seagrip.clients.foxglove_bridge",
-    "plot": "seagrip.sim.recording_plot",
-}
 
-# one line per lazy command for the main help (which must not import them)
-COMMAND_HELP: dict[str, str] = {
-    "experiment": "run a paper sweep or a scenario file in simulation",
-    "tune": "tune controller gains in simulation",
-    "sim": "simulation tools: snapshot of a scene or of a running daemon",
-    "emulate": "servo-bus and encoder-board emulators on ptys, backed by the sim",
-    "calibrate": "zero offsets and spring stiffness -> calibration file",
-    "scan": "find the servos on a bus: model, id and firmware at each baud rate",
-    "servo": "servo bring-up: set-id, set-baud, status, reboot",
-    "demo": "the main job on the MuJoCo sim, end to end",
-    "record": "record state, events and stats to an MCAP file",
-    "dump": "save the daemon's flight recorder to an MCAP file",
-    "plot": "a figure of a recording",
-    "foxglove": "live view in Foxglove",
+class LazyCommand(NamedTuple):
+    """A command whose code lives in its own module, imported only when it runs."""
+
+    module: str  # exposes main(argv: list[str]) -> int with its own argparse
+    help: str  # its line in the main help (which must not import the module)
+
+
+# the one table of those commands
+LAZY_COMMANDS: dict[str, LazyCommand] = {
+    "experiment": LazyCommand(
+        "seagrip.sim.cli", "run a paper sweep or a scenario file in simulation"
+    ),
+    "sim": LazyCommand(
+        "seagrip.sim.cli", "simulation tools: snapshot of a scene or of a running daemon"
+    ),
+    "tune": LazyCommand("seagrip.sim.cli", "tune controller gains in simulation"),
+    "emulate": LazyCommand(
+        "seagrip.drivers.cli", "servo-bus and encoder-board emulators on ptys, backed by the sim"
+    ),
+    "calibrate": LazyCommand(
+        "seagrip.drivers.cli", "zero offsets and spring stiffness -> calibration file"
+    ),
+    "scan": LazyCommand(
+        "seagrip.drivers.cli", "find the servos on a bus: model, id and firmware at each baud rate"
+    ),
+    "servo": LazyCommand("seagrip.drivers.cli", "servo bring-up: set-id, set-baud, status, reboot"),
+    "demo": LazyCommand("seagrip.clients.demo", "the main job on the MuJoCo sim, end to end"),
+    "record": LazyCommand(
+        "seagrip.clients.record_cli", "record state, events and stats to an MCAP file"
+    ),
+    "dump": LazyCommand(
+        "seagrip.clients.record_cli", "save the daemon's flight recorder to an MCAP file"
+    ),
+    "foxglove": LazyCommand("seagrip.clients.foxglove_bridge", "live view in Foxglove"),
+    "plot": LazyCommand("seagrip.sim.recording_plot", "a figure of a recording"),
 }
 
 SIGPIPE_STATUS = 141  # 128 + SIGPIPE, what a shell shows for a command ended by SIGPIPE
@@ -71,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in LAZY_COMMANDS:
-        module = importlib.import_module(LAZY_COMMANDS[argv[0]])
+        module = importlib.import_module(LAZY_COMMANDS[argv[0]].module)
         try:
             return int(module.main(argv) or 0)
         except SystemExit as exc:  # an argparse usage error (already printed) or --help
@@ -81,7 +89,8 @@ def _main(argv: list[str] | None) -> int:
             return 1
     from . import client_cli
 
-    return int(client_cli.main(argv) or 0)
+    lazy_help = {name: command.help for name, command in LAZY_COMMANDS.items()}
+    return int(client_cli.main(argv, lazy_help) or 0)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import queue
 import sys
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, NoReturn
 
 from seagrip.controllers.vocabulary import (
@@ -391,9 +391,9 @@ CLIENT_COMMANDS = (
 )
 
 
-def _parser() -> Parser:
-    from .cli import COMMAND_HELP, LAZY_COMMANDS
-
+def _parser(lazy_help: Mapping[str, str] | None = None) -> Parser:
+    """The main parser: the client commands, then ``lazy_help`` (name -> one-line help), the
+    commands that :mod:`seagrip.clients.cli` runs from their own modules, listed only."""
     parser = Parser(
         prog="seagrip",
         formatter_class=lambda prog: HelpFormatter(prog, max_help_position=16),
@@ -405,8 +405,8 @@ def _parser() -> Parser:
     parser.add_argument("--version", action="version", version=f"seagrip {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_client_commands(sub, common_options())
-    for name in LAZY_COMMANDS:  # listed here, run by their own modules (seagrip NAME --help)
-        sub.add_parser(name, help=COMMAND_HELP.get(name, f"see seagrip {name} --help"))
+    for name, line in (lazy_help or {}).items():  # run by their own modules (seagrip NAME --help)
+        sub.add_parser(name, help=line)
     return parser
 
 
@@ -676,12 +676,12 @@ def _usage(parser: argparse.ArgumentParser, message: str, json_mode: bool) -> in
     return 2
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, lazy_help: Mapping[str, str] | None = None) -> int:
     """Run one client command; the exit status (0 ok, 1 failed, 2 usage error). Usage errors
-    name the argument; no error shows a traceback."""
+    name the argument; no error shows a traceback. ``lazy_help``: see :func:`_parser`."""
     argv = list(sys.argv[1:] if argv is None else argv)
     json_mode = "--json" in argv
-    parser = _parser()
+    parser = _parser(lazy_help)
     try:
         args = parser.parse_args(argv)
     except _UsageError as exc:

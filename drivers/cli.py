@@ -146,7 +146,7 @@ def _emulate_parser() -> argparse.ArgumentParser:
 
 
 def emulate(args: argparse.Namespace) -> int:
-    from seagrip.sim.scene import scene_from_options
+    from seagrip.drivers.mujoco.scene import scene_from_options
 
     from .emulators import Emulators, EncoderFaults, ServoFaults
     from .emulators.handshake import write_handshake
@@ -327,7 +327,7 @@ def calibrate(args: argparse.Namespace) -> int:
 
 
 def _empty_scene():
-    from seagrip.sim.scene import SceneSpec
+    from seagrip.drivers.mujoco.scene import SceneSpec
 
     return SceneSpec(obj=None)
 

@@ -150,7 +150,7 @@ class HilDriver(HardwareDriver):
                 argv += [flag, str(value)]
         if self._seed is not None:
             argv += ["--seed", str(self._seed)]
-        from .emulators.handshake import EmulatorProcess
+        from .emulators.process import EmulatorProcess
 
         self._process = EmulatorProcess(argv)
         try:
@@ -218,14 +218,14 @@ class HilDriver(HardwareDriver):
 
     def open_pose_motor(self) -> np.ndarray:
         """[rad] motor commands of the emulated scene's open pose."""
-        from seagrip.sim.scene import open_pose_motor
+        from seagrip.drivers.mujoco.scene import open_pose_motor
 
         return open_pose_motor(DEFAULT_PARAMS, self._sim_kwargs["scene"])
 
 
 def _scene(obj: str | None, location: float | None, friction: float | None):
-    """The emulated scene (see :func:`seagrip.sim.scene.scene_from_options`)."""
-    from seagrip.sim.scene import scene_from_options
+    """The emulated scene (see :func:`seagrip.drivers.mujoco.scene.scene_from_options`)."""
+    from seagrip.drivers.mujoco.scene import scene_from_options
 
     try:
         return scene_from_options(obj, location, friction)

@@ -13,7 +13,7 @@ from .errors import DriverConfigError
 
 # name -> "module:factory"; the factory takes the driver's config section as keyword arguments.
 DRIVERS: dict[str, str] = {
-    "sim": "seagrip.drivers.sim:make_sim_driver",
+    "sim": "seagrip.drivers.mujoco.driver:make_sim_driver",
     "hardware": "seagrip.drivers.hardware:HardwareDriver",
     "hil": "seagrip.drivers.hil:HilDriver",
 }

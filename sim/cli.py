@@ -14,10 +14,10 @@ def _snapshot(args: argparse.Namespace) -> int:
     from seagrip.controllers.safety import SafetyConfig
     from seagrip.controllers.supervisor import Supervisor, run_tick
     from seagrip.controllers.vocabulary import LEASE, SeaMode, SeaRequest
-    from seagrip.drivers.sim import SimDriver
+    from seagrip.drivers.mujoco.driver import SimDriver
+    from seagrip.drivers.mujoco.scene import scene_from_options
 
     from .render import render_png
-    from .scene import scene_from_options
 
     if args.connect:
         print(render_png(*_running_scene(args), args.out, args.width, args.height))
@@ -79,7 +79,7 @@ def _running_scene(args: argparse.Namespace):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .objects import PAPER_OBJECTS
+    from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
 
     parser = argparse.ArgumentParser(prog="seagrip sim", description="Simulation tools.")
     sub = parser.add_subparsers(dest="action", required=True)

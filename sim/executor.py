@@ -34,7 +34,8 @@ from pathlib import Path
 
 from seagrip.controllers.errors import ConfigError, RequestRejected, SeagripError
 
-from .experiment import RunnerConfig, TrialResult, TrialSpec, run_trial
+from .experiment import run_trial
+from .trial import RunnerConfig, TrialResult, TrialSpec
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 Progress = Callable[[int, int], None]

@@ -6,9 +6,9 @@ perfect bench makes every cell of a sweep one deterministic trial, with the two 
 images of each other. :class:`NuisanceConfig` (a scenario's ``[nuisance]`` table) gives the size
 of each imperfection; :meth:`NuisanceConfig.draw` draws one trial's values (:class:`Nuisance`)
 from that trial's own seed, and the values act as physics in the MuJoCo scene
-(:class:`~seagrip.sim.scene.SceneSpec`) or in the sim driver's sensing and actuation path
-(:class:`~seagrip.drivers.sim.Imperfections`). The controllers are told nothing: they keep the
-nominal :class:`~seagrip.controllers.params.GripperParams`.
+(:class:`~seagrip.drivers.mujoco.scene.SceneSpec`) or in the sim driver's sensing and
+actuation path (:class:`~seagrip.drivers.mujoco.driver.Imperfections`). The controllers are
+told nothing: they keep the nominal :class:`~seagrip.controllers.params.GripperParams`.
 
 Every key (units in the name or below; 0 turns it off):
 
@@ -47,8 +47,8 @@ import numpy as np
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
 from seagrip.controllers.vocabulary import JOINT_NAMES
-
-from .scene import RIGID_TIMECONST, SceneSpec
+from seagrip.drivers.mujoco.driver import Imperfections
+from seagrip.drivers.mujoco.scene import RIGID_TIMECONST, SceneSpec
 
 
 @dataclass(frozen=True)
@@ -234,9 +234,7 @@ class Nuisance:
         )
 
     def imperfections(self):
-        """The sensing and actuation part, for :class:`~seagrip.drivers.sim.SimDriver`."""
-        from seagrip.drivers.sim import Imperfections
-
+        """The sensing and actuation part, for :class:`~seagrip.drivers.mujoco.driver.SimDriver`."""
         return Imperfections(
             motor_zero=self.motor_zero,
             pulley_zero=self.pulley_zero,

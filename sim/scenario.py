@@ -56,14 +56,13 @@ from typing import Any
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
+from seagrip.drivers.mujoco.objects import ObjectSpec, parse_object
 
-from .experiment import ControllerLabel, TrialSpec
 from .nuisance import Nuisance, NuisanceConfig, condition_seed
-from .objects import PAPER_OBJECTS, SHAPES, ObjectSpec
+from .trial import ControllerLabel, TrialSpec
 
 EXPERIMENTS: tuple[str, ...] = ("fingertip", "envelop", "transition")
 TOP_KEYS = {"experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance"}
-OBJECT_KEYS = {"name", "shape", "sides", "diameter", "size_x", "size_y", "mass", "yaw_deg"}
 SWEEP_KEYS = {"locations", "distal_angles_deg", "friction", "replicates"}
 MAX_REPLICATES = 1000
 LOCATION_RANGE = (0.03, 0.2)  # [m] object centres the scene accepts
@@ -202,35 +201,6 @@ def _number_list(data: dict, key: str, where: str, low: float, high: float) -> t
 
 def _parse_object(data: Any, i: int) -> ObjectSpec:
     return parse_object(data, f"objects[{i}]")
-
-
-def parse_object(data: Any, where: str = "object") -> ObjectSpec:
-    """An object from a scenario-file table (a paper object's name alone, or ``shape`` and its
-    sizes); errors name ``<where>.<key>``."""
-    if not isinstance(data, dict):
-        raise ConfigError(where, "must be a table")
-    for key in data:
-        if key not in OBJECT_KEYS:
-            raise ConfigError(f"{where}.{key}", f"unknown key; valid: {sorted(OBJECT_KEYS)}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}.name", "missing or not a string")
-    if "shape" not in data:
-        if name in PAPER_OBJECTS and len(data) == 1:
-            return PAPER_OBJECTS[name]
-        raise ConfigError(
-            f"{where}.shape", f"missing (one of {list(SHAPES)}, or name a paper object: "
-            f"{sorted(PAPER_OBJECTS)})",
-        )  # fmt: skip
-    yaw_deg = data.get("yaw_deg", 0.0)
-    if isinstance(yaw_deg, bool) or not isinstance(yaw_deg, int | float):
-        raise ConfigError(f"{where}.yaw_deg", f"must be a number, got {yaw_deg!r}")
-    kwargs = {k: data[k] for k in ("sides", "diameter", "size_x", "size_y", "mass") if k in data}
-    try:
-        return ObjectSpec(name=name, shape=data["shape"], yaw=math.radians(yaw_deg), **kwargs)
-    except ConfigError as exc:
-        sub = exc.field.split(".", 1)[1] if "." in exc.field else exc.field
-        raise ConfigError(f"{where}.{sub}", str(exc).split(": ", 1)[1]) from None
 
 
 def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:

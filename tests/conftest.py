@@ -57,8 +57,8 @@ class SimLoop:
 
 @pytest.fixture
 def sim_loop():
-    from seagrip.drivers.sim import SimDriver
-    from seagrip.sim.scene import SceneSpec
+    from seagrip.drivers.mujoco.driver import SimDriver
+    from seagrip.drivers.mujoco.scene import SceneSpec
 
     opened = []
 

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from seagrip.clients.cli import COMMAND_HELP, LAZY_COMMANDS, main
+from seagrip.clients.cli import LAZY_COMMANDS, main
 from seagrip.clients.client_cli import CLIENT_COMMANDS
 
 
@@ -32,7 +32,6 @@ def test_the_main_help_lists_every_command(capsys):
         assert re.search(rf"^\s+{re.escape(name)}\s+\S", text, re.M) or re.search(
             rf"^\s+{re.escape(name)}\n\s+\S", text, re.M
         ), name
-    assert set(LAZY_COMMANDS) <= set(COMMAND_HELP), "a lazy command without its one-line help"
 
 
 @pytest.mark.parametrize("command", [*CLIENT_COMMANDS, *LAZY_COMMANDS])

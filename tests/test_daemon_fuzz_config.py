@@ -22,7 +22,7 @@ from seagrip.daemon.ecosystem_config import RecorderConfig, Ros2Config
 from seagrip.daemon.main import build_driver
 from seagrip.drivers.hardware import HardwareDriver
 from seagrip.drivers.hil import HilDriver
-from seagrip.drivers.sim import make_sim_driver
+from seagrip.drivers.mujoco.driver import make_sim_driver
 
 SECTIONS = {
     "loop": keys_of(configuration.LoopConfig),

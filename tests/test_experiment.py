@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS, ObjectSpec
 from seagrip.sim.cli import main as sim_main
 from seagrip.sim.experiment import CSV_FIELDS, ControllerLabel, TrialSpec, run_trial
-from seagrip.sim.objects import PAPER_OBJECTS, ObjectSpec
 from seagrip.sim.scoring import KINDS
 
 SMALL = """

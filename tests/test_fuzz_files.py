@@ -23,9 +23,9 @@ from seagrip.clients.launch import free_port, seagripd_command
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sequencer import GraspConfig
-from seagrip.sim.objects import ObjectSpec
+from seagrip.drivers.mujoco.objects import ObjectSpec
+from seagrip.drivers.mujoco.scene import SceneSpec, build_model
 from seagrip.sim.scenario import SCENARIO_DIR, load_scenario, parse_object, parse_scenario
-from seagrip.sim.scene import SceneSpec, build_model
 
 REPO = Path(__file__).resolve().parents[1]
 FUZZ = settings(

@@ -20,7 +20,8 @@ from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers import cli
 from seagrip.drivers.calibration import load_calibration
 from seagrip.drivers.dynamixel.bus import ServoBus
-from seagrip.drivers.emulators.handshake import EmulatorProcess, read_handshake
+from seagrip.drivers.emulators.handshake import read_handshake
+from seagrip.drivers.emulators.process import EmulatorProcess
 from seagrip.drivers.encoders import unpack_frame
 from seagrip.drivers.errors import DeviceNotConnected, DriverConfigError
 from seagrip.drivers.registry import make_driver

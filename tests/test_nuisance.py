@@ -13,11 +13,11 @@ import pytest
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.drivers.errors import DriverConfigError
-from seagrip.drivers.sim import Imperfections, SimDriver
+from seagrip.drivers.mujoco.driver import Imperfections, SimDriver
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+from seagrip.drivers.mujoco.scene import SceneSpec, build_xml
 from seagrip.sim.experiment import CSV_FIELDS, ControllerLabel, TrialSpec, run_trial
 from seagrip.sim.nuisance import COLUMNS, LIMITS, NuisanceConfig, condition_seed
-from seagrip.sim.objects import PAPER_OBJECTS
-from seagrip.sim.scene import SceneSpec, build_xml
 
 IDEAL = NuisanceConfig.ideal()
 MOTOR_COUNT = 2 * math.pi / DEFAULT_PARAMS.servo.counts_per_rev  # [rad]

@@ -9,8 +9,8 @@ import time
 import numpy as np
 
 from seagrip.clients.launch import DaemonProcess
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
 from seagrip.sim.experiment import ControllerLabel, RunnerConfig, TrialSpec, run_trial
-from seagrip.sim.objects import PAPER_OBJECTS
 
 HOLD_S = 0.3  # [s] the runner's hold before it scores (RunnerConfig.hold_time)
 CONFIG = """

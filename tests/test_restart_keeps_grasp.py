@@ -33,11 +33,11 @@ from seagrip.drivers.dynamixel import protocol2 as p2
 from seagrip.drivers.dynamixel.bus import ServoBus
 from seagrip.drivers.dynamixel.tables import XL430_W250
 from seagrip.drivers.emulators import Emulators
-from seagrip.drivers.emulators.handshake import EmulatorProcess, hardware_config
+from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
 from seagrip.drivers.hardware import HardwareDriver
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
-from seagrip.drivers.sim import SimDriver
-from seagrip.sim.scene import SceneSpec
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.scene import SceneSpec
 
 DT = 0.002
 MOTOR_Q = 2 * math.pi / 4096

@@ -16,7 +16,7 @@ from seagrip.controllers.sea import SeaModel
 from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
 from seagrip.controllers.vocabulary import ClearFaultRequest, ReleaseRequest, SeaRequest
 from seagrip.drivers.errors import BusFault, DriverTimeout
-from seagrip.drivers.sim import SimDriver
+from seagrip.drivers.mujoco.driver import SimDriver
 
 DT = 0.002
 

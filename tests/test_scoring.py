@@ -18,9 +18,9 @@ from seagrip.controllers.vocabulary import (
     GraspType,
     Phase,
 )
-from seagrip.drivers.sim import SimDriver
-from seagrip.sim.objects import PAPER_OBJECTS
-from seagrip.sim.scene import SceneSpec
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+from seagrip.drivers.mujoco.scene import SceneSpec
 from seagrip.sim.scoring import (
     KINDS,
     LimitWatch,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from seagrip.controllers.sequencer import GraspConfig
+from seagrip.drivers.mujoco.objects import ObjectSpec
 from seagrip.sim.experiment import ControllerLabel, RunnerConfig, TrialSpec, run_trial
-from seagrip.sim.objects import ObjectSpec
 from seagrip.sim.scenario import parse_scenario
 
 CYLINDER = ObjectSpec("cylinder_62", "cylinder", diameter=0.062, mass=0.13)

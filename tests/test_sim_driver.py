@@ -16,9 +16,9 @@ from seagrip.drivers import (
     Reading,
     make_driver,
 )
-from seagrip.drivers.sim import SimDriver
-from seagrip.sim.objects import PAPER_OBJECTS, ObjectSpec
-from seagrip.sim.scene import SceneSpec, build_model
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS, ObjectSpec
+from seagrip.drivers.mujoco.scene import SceneSpec, build_model
 
 
 def test_registry_builds_sim_and_rejects_unknown_names():

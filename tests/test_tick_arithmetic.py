@@ -288,8 +288,8 @@ def test_joint_torque_setpoints_ramp_like_the_reference():
 
 
 def test_sim_driver_reading_is_the_numpy_sensor_model():
-    from seagrip.drivers.sim import SimDriver
-    from seagrip.sim.scene import SceneSpec
+    from seagrip.drivers.mujoco.driver import SimDriver
+    from seagrip.drivers.mujoco.scene import SceneSpec
 
     for noise, variant in ((False, "sea"), (True, "sea"), (True, "underactuated")):
         scene = SceneSpec(variant=variant, ua_ratio=0.4 if variant == "underactuated" else None)
@@ -318,7 +318,7 @@ def test_sim_driver_reading_is_the_numpy_sensor_model():
 
 def test_sim_driver_float_io_is_the_array_io():
     from seagrip.drivers.errors import DriverError
-    from seagrip.drivers.sim import SimDriver
+    from seagrip.drivers.mujoco.driver import SimDriver
 
     with SimDriver(seed=3, noise=True) as arrays, SimDriver(seed=3, noise=True) as floats:
         for k in range(200):
@@ -346,7 +346,7 @@ def test_supervisor_takes_readings_of_tuples_and_of_arrays_alike():
     from seagrip.controllers.sequencer import GraspSequencer
     from seagrip.controllers.supervisor import Supervisor
     from seagrip.controllers.vocabulary import Controller, GraspRequest, GraspType
-    from seagrip.drivers.sim import SimDriver
+    from seagrip.drivers.mujoco.driver import SimDriver
 
     request = GraspRequest(GraspType.FINGERTIP, Controller.MIMO)
     with SimDriver(seed=4, noise=True, control_period=DT) as drv:
@@ -421,7 +421,7 @@ def test_touch_test_matches_reference():
 
 
 def test_rounding_trick_is_rint():
-    from seagrip.drivers.sim import _ROUND
+    from seagrip.drivers.mujoco.driver import _ROUND
 
     x = np.concatenate(
         [np.random.default_rng(8).uniform(-3e4, 3e4, 100_000), np.arange(-2000, 2000) + 0.5]

@@ -93,9 +93,9 @@ def test_joint_torque_control_holds_untargeted_actuators():
 
 def test_on_the_mujoco_sim_torque_ratio_reaches_its_torques():
     """The real MuJoCo model with the big cylinder between the fingers."""
-    from seagrip.drivers.sim import SimDriver
-    from seagrip.sim.objects import PAPER_OBJECTS
-    from seagrip.sim.scene import SceneSpec
+    from seagrip.drivers.mujoco.driver import SimDriver
+    from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+    from seagrip.drivers.mujoco.scene import SceneSpec
 
     model = SeaModel(DEFAULT_PARAMS)
     sensing = ProprioceptionFilter(model)
@@ -121,9 +121,9 @@ def test_on_the_mujoco_sim_torque_ratio_reaches_its_torques():
 
 
 def test_proximal_torque_controller_on_the_underactuated_sim():
-    from seagrip.drivers.sim import SimDriver
-    from seagrip.sim.objects import PAPER_OBJECTS
-    from seagrip.sim.scene import SceneSpec
+    from seagrip.drivers.mujoco.driver import SimDriver
+    from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+    from seagrip.drivers.mujoco.scene import SceneSpec
 
     model = SeaModel(DEFAULT_PARAMS)
     sensing = ProprioceptionFilter(model)

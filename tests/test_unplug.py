@@ -23,7 +23,7 @@ from seagrip.clients.errors import RequestRejected
 from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers.calibration import dump_calibration
 from seagrip.drivers.emulators import Emulators
-from seagrip.drivers.emulators.handshake import EmulatorProcess, hardware_config
+from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
 from seagrip.drivers.errors import DeviceNotConnected
 from seagrip.drivers.hardware import HardwareDriver
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration

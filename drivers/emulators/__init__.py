@@ -40,7 +40,8 @@ __all__ = [
 class Emulators:
     """Servo bus + encoder board + real-time sim. Use as a context manager.
 
-    sim_kwargs: arguments of :class:`~seagrip.drivers.sim.SimDriver` (scene, control_period, ...)
+    sim_kwargs: arguments of :class:`~seagrip.drivers.mujoco.driver.SimDriver` (scene,
+        control_period, ...)
     servo_model: control table of every emulated servo
     frame_rate: encoder frames per second per encoder [Hz]
     servo_link, can_link: stable paths (symlinks) to the two ptys, given to drivers instead of
@@ -61,7 +62,7 @@ class Emulators:
         servo_link: str | None = None,
         can_link: str | None = None,
     ):
-        from ..sim import SimDriver
+        from ..mujoco.driver import SimDriver
 
         self.servo_ids = dict(servo_ids or DEFAULT_SERVO_IDS)
         self.encoder_ids = dict(encoder_ids or DEFAULT_ENCODER_IDS)

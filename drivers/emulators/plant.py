@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sim import SimDriver
+from ..mujoco.driver import SimDriver
 from .encoder_board import EncoderBoardEmulator
 from .servo_bus import ServoBusEmulator
 

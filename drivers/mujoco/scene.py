@@ -5,9 +5,9 @@ position actuator of finite stiffness, damping and torque saturation; the torsio
 tendon are one tension-only fixed tendon of length ``R_pulley*theta_motor - R_joint*q`` whose
 stiffness ``K_spring / R_pulley**2`` acts only when that length is positive (the cable pulls, it
 never pushes). The pulley is massless, so its angle follows from the tendon length (see
-:mod:`seagrip.drivers.sim`). Each finger joint has an extension spring, viscous friction and
-mechanical limits. The distal tendon passes through the proximal axis, so its length does not
-depend on the proximal angle (decoupled routing).
+:mod:`seagrip.drivers.mujoco.driver`). Each finger joint has an extension spring, viscous
+friction and mechanical limits. The distal tendon passes through the proximal axis, so its
+length does not depend on the proximal angle (decoupled routing).
 
 The ``underactuated`` variant is the paper's physical baseline: one tendon per finger over both
 joint pulleys (``R_pulley*theta_motor - R_p*q_p - R_d*q_d``), the distal/proximal torque ratio set

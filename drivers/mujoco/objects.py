@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.vocabulary import OBJECT_FIELDS
 
 Shape = Literal["cylinder", "box", "prism"]
 SHAPES: tuple[str, ...] = ("cylinder", "box", "prism")
@@ -51,14 +52,6 @@ class ObjectSpec:
         if not math.isfinite(self.yaw):
             raise ConfigError(f"{where}.yaw_deg", "must be finite")
 
-    @property
-    def half_width(self) -> float:
-        """[m] half the extent across the centre line (x) at the initial yaw, for placement."""
-        if self.shape == "cylinder" or self.shape == "prism":
-            return self.diameter / 2  # type: ignore[operator]
-        c, s = abs(math.cos(self.yaw)), abs(math.sin(self.yaw))
-        return 0.5 * (self.size_x * c + self.size_y * s)  # type: ignore[operator]
-
     def prism_vertices(self) -> list[tuple[float, float, float]]:
         """Vertices [m] of the regular prism (a corner on +x at yaw 0)."""
         r = self.diameter / 2  # type: ignore[operator]
@@ -88,3 +81,32 @@ PAPER_OBJECTS: dict[str, ObjectSpec] = {
     "small_cylinder": ObjectSpec("small_cylinder", "cylinder", diameter=0.047, mass=0.08),
     "small_box": ObjectSpec("small_box", "box", size_x=0.039, size_y=0.039, mass=0.06),
 }
+
+
+def parse_object(data: Any, where: str = "object") -> ObjectSpec:
+    """An object from a scenario-file table (a paper object's name alone, or ``shape`` and its
+    sizes); errors name ``<where>.<key>``."""
+    if not isinstance(data, dict):
+        raise ConfigError(where, "must be a table")
+    for key in data:
+        if key not in OBJECT_FIELDS:
+            raise ConfigError(f"{where}.{key}", f"unknown key; valid: {sorted(OBJECT_FIELDS)}")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}.name", "missing or not a string")
+    if "shape" not in data:
+        if name in PAPER_OBJECTS and len(data) == 1:
+            return PAPER_OBJECTS[name]
+        raise ConfigError(
+            f"{where}.shape", f"missing (one of {list(SHAPES)}, or name a paper object: "
+            f"{sorted(PAPER_OBJECTS)})",
+        )  # fmt: skip
+    yaw_deg = data.get("yaw_deg", 0.0)
+    if isinstance(yaw_deg, bool) or not isinstance(yaw_deg, int | float):
+        raise ConfigError(f"{where}.yaw_deg", f"must be a number, got {yaw_deg!r}")
+    kwargs = {k: data[k] for k in ("sides", "diameter", "size_x", "size_y", "mass") if k in data}
+    try:
+        return ObjectSpec(name=name, shape=data["shape"], yaw=math.radians(yaw_deg), **kwargs)
+    except ConfigError as exc:
+        sub = exc.field.split(".", 1)[1] if "." in exc.field else exc.field
+        raise ConfigError(f"{where}.{sub}", str(exc).split(": ", 1)[1]) from None
