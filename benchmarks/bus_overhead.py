@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         t_sync_read, t_poll, t_write, t_tick = [], [], [], []
         failures = 0
         with drv:
-            cmd = drv.read().motor.copy()
+            cmd = np.array(drv.read().motor)
             next_t = time.perf_counter()
             for k in range(args.ticks):
                 next_t += period

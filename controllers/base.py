@@ -3,14 +3,17 @@
 A controller is pure and deterministic: it gets a :class:`Proprioception` (what the SEAs measure,
 already converted to joint space) and the tick length, and returns four motor position commands.
 It never sees contacts, object poses or simulator internals.
+
+The tick has one numeric representation: every vector is four Python floats ordered
+``[p1, d1, p2, d2]`` (a tuple in a :class:`Reading`, lists elsewhere). With four values, plain
+floats are several times cheaper than numpy arrays, whose per-call overhead would dominate.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Any, NamedTuple
-
-import numpy as np
 
 __all__ = ["DriverStatus", "Event", "HandController", "Proprioception", "ReadFailure", "Reading"]
 
@@ -27,15 +30,11 @@ HEALTHY = DriverStatus(ok=True)
 
 
 class Reading(NamedTuple):
-    """One sample of the four SEAs, ordered ``[p1, d1, p2, d2]``: what a driver measures.
-
-    ``motor`` and ``pulley`` are float arrays of shape (4,) (what ``Driver.read`` returns), or,
-    from ``Driver.read_floats``, possibly tuples of four Python floats (the sim driver's form:
-    the tick computes on floats)."""
+    """One sample of the four SEAs, ordered ``[p1, d1, p2, d2]``: what a driver measures."""
 
     t: float  # [s] monotonic time the sample was taken
-    motor: np.ndarray | tuple[float, float, float, float]  # [rad] servo output shaft angles
-    pulley: np.ndarray | tuple[float, float, float, float]  # [rad] pulley angles
+    motor: tuple[float, float, float, float]  # [rad] servo output shaft angles
+    pulley: tuple[float, float, float, float]  # [rad] pulley angles
     status: DriverStatus
 
 
@@ -51,14 +50,15 @@ class ReadFailure(NamedTuple):
 
 
 class Proprioception(NamedTuple):
-    """One tick of sensing, ordered ``[p1, d1, p2, d2]``."""
+    """One tick of sensing, ordered ``[p1, d1, p2, d2]``, each vector a list of four floats
+    (new lists every sample: a reader may keep them)."""
 
     t: float  # [s] monotonic time of the sample
-    motor: np.ndarray  # [rad] servo output shaft angles
-    pulley: np.ndarray  # [rad] pulley angles
-    q: np.ndarray  # [rad] joint angles
-    qd: np.ndarray  # [rad/s] joint velocities (filtered finite difference)
-    tau: np.ndarray  # [N*m] joint torques measured through the springs
+    motor: list[float]  # [rad] servo output shaft angles
+    pulley: list[float]  # [rad] pulley angles
+    q: list[float]  # [rad] joint angles
+    qd: list[float]  # [rad/s] joint velocities (filtered finite difference)
+    tau: list[float]  # [N*m] joint torques measured through the springs
 
 
 class Event(NamedTuple):
@@ -72,9 +72,10 @@ class HandController(ABC):
     """A hand-level controller: proprioception in, motor position commands out."""
 
     @abstractmethod
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
-        """Start from the current sensing and last motor command (bumpless start)."""
+    def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
+        """Start from the current sensing and last motor command [rad] (bumpless start)."""
 
     @abstractmethod
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
-        """One tick of length ``dt`` [s]; returns motor position commands [rad] ``[4]``."""
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        """One tick of length ``dt`` [s] (after :meth:`reset`); returns the four motor position
+        commands [rad] as a new list."""

@@ -6,8 +6,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from .errors import ConfigError
 
 
@@ -24,12 +22,10 @@ def finite(field: str, value: float) -> float:
     return x
 
 
-def four(field: str, values: np.ndarray | Sequence[float], *, copy: bool = False) -> np.ndarray:
-    """``values`` as a float array of shape (4,) (a new one with ``copy``)."""
-    try:
-        out = np.array(values, dtype=float) if copy else np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"expected 4 numbers, got {values!r}") from None
-    if out.shape != (4,):
-        raise ConfigError(field, f"expected 4 numbers, got shape {out.shape}")
-    return out
+def four(field: str, values: Sequence[float]) -> list[float]:
+    """``values`` as a new list of four finite floats."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__len__"):
+        raise ConfigError(field, f"expected 4 numbers, got {values!r}")
+    if len(values) != 4:
+        raise ConfigError(field, f"expected 4 numbers, got {len(values)}")
+    return [finite(f"{field}[{i}]", v) for i, v in enumerate(values)]

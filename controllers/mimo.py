@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .antiwindup import clamp_with_antiwindup
 from .base import HandController, Proprioception
 from .checks import four
 from .errors import ConfigError
@@ -151,8 +152,8 @@ class MimoController(HandController):
     def __init__(
         self,
         model: SeaModel,
-        q_des: np.ndarray,
-        tau_des: np.ndarray,
+        q_des: Sequence[float],
+        tau_des: Sequence[float],
         gains: MimoGains | None = None,
         tendon_compliance: float = 0.0,
     ):
@@ -162,153 +163,104 @@ class MimoController(HandController):
         self.motor_min = servo.min_angle if self.gains.motor_min is None else self.gains.motor_min
         self.motor_max = servo.max_angle if self.gains.motor_max is None else self.gains.motor_max
         self.kp, self.ki = gain_matrices(self.gains.baselines, self.gains.weights)
-        self.q_des = four("q_des", q_des, copy=True)
-        self.tau_des = four("tau_des", tau_des, copy=True)
-        self._ff = model.pulley_angle(self.q_des)  # F u through the joint map [motor rad]
-        # [rad per N*m] joint angle the tendon's stretch adds to the reading under joint torque
-        self._stretch = tendon_stretch(model, tendon_compliance)
-        self._stretch_l = self._stretch.tolist()
-        self._tau_start = self.tau_des.copy()
-        self._elapsed = 0.0
-        self.error = np.zeros(8)  # last e = u - y (for logging and tests)
         self._stacked = np.vstack([self.kp, self.ki])  # [Kp; Ki]: one product per tick
-        self._tau_span = np.zeros(4)
-        # the per-tick arithmetic runs on these lists (four scalars: numpy's per-call overhead
-        # would dominate); the arrays above are the public view
-        self._ff_l = self._ff.tolist()
-        self._q_des_l = self.q_des.tolist()
-        self._tau_start_l = self._tau_start.tolist()
-        self._tau_span_l = [0.0] * 4
-        self._integral_l = [0.0] * 4
-        self._last_cmd_l: list[float] | None = None
+        # [rad per N*m] joint angle the tendon's stretch adds to the reading under joint torque
+        self._stretch = tendon_stretch(model, tendon_compliance).tolist()
+        self.q_des: list[float] = []  # [rad]
+        self._ff: list[float] = []  # F u through the joint map [motor rad]
+        self._set_angles(q_des)
+        self.tau_des = four("tau_des", tau_des)  # [N*m]
+        self._tau_start = list(self.tau_des)  # [N*m] the torque ramp runs from here ...
+        self._tau_span = [0.0] * 4  # [N*m] ... by this much, over ramp_time
+        self._elapsed = 0.0  # [s] since the ramp started
+        self.error = [0.0] * 8  # last e = u - y (for logging and tests)
+        self.integral = [0.0] * 4  # [motor rad] Ki * integral e, with its initial value
+        self._last_cmd: list[float] | None = None
 
     @property
-    def tau_ref(self) -> np.ndarray:
+    def tau_ref(self) -> list[float]:
         """The torque half of ``u`` now [N*m] (ramping from touch to ``tau_des``)."""
         ramp = self.gains.ramp_time
         s = 1.0 if ramp <= 0 else min(self._elapsed / ramp, 1.0)
-        return self._tau_start + s * (self.tau_des - self._tau_start)
+        return [a + s * (b - a) for a, b in zip(self._tau_start, self.tau_des, strict=True)]
 
-    @property
-    def integral(self) -> np.ndarray:
-        """``Ki * integral e`` [motor rad], including the initial value set by :meth:`reset`."""
-        return np.array(self._integral_l)
-
-    def corrected_angles(self, q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    def corrected_angles(self, q: Sequence[float], tau: Sequence[float]) -> list[float]:
         """Joint angles [rad] read through the pulleys ``q`` under joint torques ``tau`` [N*m],
         less the stretch of the tendons: what the joints are at."""
-        return np.asarray(q, dtype=float) - self._stretch * np.asarray(tau, dtype=float)
+        return [qi - k * ti for qi, k, ti in zip(q, self._stretch, tau, strict=True)]
 
-    def set_reference(self, q_des: np.ndarray | None = None, tau_des: np.ndarray | None = None):
+    def set_reference(
+        self, q_des: Sequence[float] | None = None, tau_des: Sequence[float] | None = None
+    ) -> None:
         """New reference ``u``: joint angles [rad] at once, torques [N*m] ramped from now."""
         if q_des is not None:
-            self.q_des = four("q_des", q_des, copy=True)
-            self._ff = self.model.pulley_angle(self.q_des)
-            self._ff_l = self._ff.tolist()
-            self._q_des_l = self.q_des.tolist()
+            self._set_angles(q_des)
         if tau_des is not None:
-            tau_des = four("tau_des", tau_des, copy=True)
-            self._set_ramp(self.tau_ref, tau_des)
+            self._set_ramp(self.tau_ref, four("tau_des", tau_des))
             self._elapsed = 0.0
 
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
+    def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
         """Start at the touch: ramp from the measured torques; first command = ``motor_cmd``."""
         self._elapsed = 0.0
-        self._set_ramp(four("sense.tau", sense.tau, copy=True), self.tau_des)
-        last_cmd = four("motor_cmd", motor_cmd, copy=True)
-        self._last_cmd_l = last_cmd.tolist()
-        e = self._error(sense)
+        self._set_ramp(four("sense.tau", sense.tau), self.tau_des)
+        last_cmd = four("motor_cmd", motor_cmd)
+        self._last_cmd = last_cmd
+        kp_e = self._terms(sense.q, sense.tau)[:4]
         # initial condition of the integrator so that c(0) equals the last command sent
-        self._integral_l = (last_cmd - (self._ff + self.kp @ e)).tolist()
+        self.integral = [c - (f + t) for c, f, t in zip(last_cmd, self._ff, kp_e, strict=True)]
 
-    def _set_ramp(self, tau_start: np.ndarray, tau_des: np.ndarray) -> None:
+    def _set_angles(self, q_des: Sequence[float]) -> None:
+        self.q_des = four("q_des", q_des)
+        self._ff = self.model.pulley_angle(np.array(self.q_des)).tolist()
+
+    def _set_ramp(self, tau_start: list[float], tau_des: list[float]) -> None:
         self._tau_start = tau_start
         self.tau_des = tau_des
-        self._tau_span = self.tau_des - self._tau_start
-        self._tau_start_l = self._tau_start.tolist()
-        self._tau_span_l = self._tau_span.tolist()
+        self._tau_span = [b - a for a, b in zip(tau_start, tau_des, strict=True)]
 
-    def _error(self, sense: Proprioception) -> np.ndarray:
-        e = self.error = np.empty(8)
-        e[:4] = self.q_des - self.corrected_angles(sense.q, sense.tau)
-        e[4:] = self.tau_ref - sense.tau
-        return e
-
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
-        """Eq. 2 for one tick, with the slew/position limits and anti-windup.
-
-        One stacked matrix product ``[Kp; Ki] e`` in numpy, the rest on Python floats (numpy's
-        per-call overhead dominates at this size, and this runs every tick of every trial)."""
-        if self._last_cmd_l is None:
-            self.reset(sense, sense.motor)
-        return np.array(self._step(sense.q.tolist(), sense.tau.tolist(), dt))
-
-    def step_floats(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
-        """:meth:`step` on lists of floats, ``sensed`` as in :attr:`ProprioceptionFilter.lists`
-        ``(motor, pulley, q, qd, tau)``; returns the motor commands [rad] as a new list.
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        """Eq. 2 for one tick of ``dt`` [s], with the slew/position limits and anti-windup.
         :meth:`reset` first."""
-        if self._last_cmd_l is None:
-            raise ConfigError("sense", "MimoController.step_floats before reset()")
-        return list(self._step(sensed[2], sensed[4], dt))
-
-    def _step(self, q: list[float], tau: list[float], dt: float) -> list[float]:
-        """One tick on the joint angles ``q`` [rad] and torques ``tau`` [N*m]."""
+        if self._last_cmd is None:
+            raise ConfigError("sense", "MimoController.step before reset()")
         self._elapsed += dt
+        terms = self._terms(sense.q, sense.tau)
+        ff = self._ff
+        base = [ff[0] + terms[0], ff[1] + terms[1], ff[2] + terms[2], ff[3] + terms[3]]
+        increment = [terms[4] * dt, terms[5] * dt, terms[6] * dt, terms[7] * dt]
+        self._last_cmd = cmd = clamp_with_antiwindup(
+            base,
+            increment,
+            self.integral,
+            self._last_cmd,
+            self.gains.max_command_rate * dt,
+            self.motor_min,
+            self.motor_max,
+        )
+        return list(cmd)
+
+    def _terms(self, q: list[float], tau: list[float]) -> list[float]:
+        """``[Kp e ; Ki e]`` for the joint angles ``q`` [rad] and torques ``tau`` [N*m] (sets
+        :attr:`error`): one matrix product (numpy's one call beats eight Python dot products)."""
         ramp = self.gains.ramp_time
         frac = 1.0 if ramp <= 0 else min(self._elapsed / ramp, 1.0)
         q0, q1, q2, q3 = q
         t0, t1, t2, t3 = tau
-        k0, k1, k2, k3 = self._stretch_l  # tendon stretch: the true angle is below the reading
-        q0 -= k0 * t0
-        q1 -= k1 * t1
-        q2 -= k2 * t2
-        q3 -= k3 * t3
-        d0, d1, d2, d3 = self._q_des_l
-        s0, s1, s2, s3 = self._tau_start_l  # tau_ref = tau_start + frac * (tau_des - tau_start)
-        r0, r1, r2, r3 = self._tau_span_l
-        e = self.error = np.array(
-            [
-                d0 - q0,
-                d1 - q1,
-                d2 - q2,
-                d3 - q3,
-                s0 + frac * r0 - t0,
-                s1 + frac * r1 - t1,
-                s2 + frac * r2 - t2,
-                s3 + frac * r3 - t3,
-            ]
-        )
-        # [Kp e ; Ki e]; ndarray.dot reaches the same BLAS gemv as ``@`` (the same values, as
-        # tests/test_tick_arithmetic.py checks) at half the call overhead
-        terms = self._stacked.dot(e).tolist()
-        last = self._last_cmd_l
-        integral = self._integral_l
-        ff = self._ff_l
-        max_step = self.gains.max_command_rate * dt
-        motor_min, motor_max = self.motor_min, self.motor_max
-        cmd = [0.0] * 4
-        # plain comparisons, not min()/max(): the same values at a fraction of the cost
-        for i in range(4):
-            base = ff[i] + terms[i]
-            increment = terms[4 + i] * dt
-            previous = last[i]
-            low = previous - max_step
-            if motor_min > low:
-                low = motor_min
-            high = previous + max_step
-            if motor_max < high:
-                high = motor_max
-            held = integral[i]
-            wanted = base + held + increment
-            # anti-windup: a row already held at a bound does not integrate further out of it
-            if not ((wanted > high and increment > 0) or (wanted < low and increment < 0)):
-                integral[i] = held = held + increment
-            c = base + held
-            if low > c:
-                c = low
-            cmd[i] = high if high < c else c
-        self._last_cmd_l = cmd
-        return cmd
+        k0, k1, k2, k3 = self._stretch  # tendon stretch: the true angle is below the reading
+        d0, d1, d2, d3 = self.q_des
+        s0, s1, s2, s3 = self._tau_start  # tau_ref = tau_start + frac * (tau_des - tau_start)
+        r0, r1, r2, r3 = self._tau_span
+        self.error = e = [
+            d0 - (q0 - k0 * t0),
+            d1 - (q1 - k1 * t1),
+            d2 - (q2 - k2 * t2),
+            d3 - (q3 - k3 * t3),
+            s0 + frac * r0 - t0,
+            s1 + frac * r1 - t1,
+            s2 + frac * r2 - t2,
+            s3 + frac * r3 - t3,
+        ]
+        return self._stacked.dot(e).tolist()
 
 
 def paper_gain_table(baselines: tuple[float, ...], weights: tuple[float, ...]) -> str:

@@ -85,11 +85,14 @@ ON_SHUTDOWN = ("hold", "open", "torque_off")
 
 
 _UNLIMITED = (False, False, False, False)
+_new_tuple = tuple.__new__  # Limited._make without its Python-level call (every tick)
 
 
 class Limited(NamedTuple):
-    cmd: np.ndarray  # [rad] safe motor commands
-    limited: np.ndarray  # bool [4]: this actuator's command was changed by a limit
+    """The safe motor commands of one tick and what changed them."""
+
+    cmd: list[float]  # [rad] safe motor commands (a new list)
+    limited: Sequence[bool]  # per actuator: a limit changed its command (read-only)
     reasons: tuple[str, ...]  # e.g. ("torque:d1",) for the tick that limited
 
 
@@ -105,8 +108,8 @@ class SafetyLimits:
         self,
         params: GripperParams,
         model: SeaModel,
-        motor_min: np.ndarray,
-        motor_max: np.ndarray,
+        motor_min: Sequence[float],
+        motor_max: Sequence[float],
         *,
         max_motor_speed: float | None = None,
         torque_limit_fraction: float = TORQUE_LIMIT_FRACTION,
@@ -118,62 +121,41 @@ class SafetyLimits:
         self.max_motor_speed = (
             params.servo.max_speed if max_motor_speed is None else max_motor_speed
         )  # [rad/s]
-        self.tau_max = torque_limit_fraction * np.asarray(params.max_joint_torque)  # [N*m]
-        self.joint_upper = np.asarray(params.joint_upper) + joint_margin  # [rad]
-        self.max_deflection = self.tau_max / model.torque_per_deflection  # [rad]
-        self._joint_upper = self.joint_upper.tolist()
-        self._max_deflection = self.max_deflection.tolist()
-        self._motor_min = self.motor_min.tolist()
-        self._motor_max = self.motor_max.tolist()
-        self._bounds = (  # the four lists above in one tuple, for the tick's fast path
-            *self._max_deflection,
-            *self._motor_min,
-            *self._motor_max,
-            *self._joint_upper,
+        tau_max = torque_limit_fraction * np.asarray(params.max_joint_torque)
+        self.tau_max = tau_max.tolist()  # [N*m]
+        self.joint_upper = [q + joint_margin for q in params.joint_upper]  # [rad]
+        self.max_deflection = (tau_max / model.torque_per_deflection).tolist()  # [rad]
+        self._bounds = (  # the four lists in one tuple, for the tick's fast path
+            *self.max_deflection,
+            *self.motor_min,
+            *self.motor_max,
+            *self.joint_upper,
         )
 
-    def apply(
-        self,
-        cmd: np.ndarray,
-        sense: Proprioception,
-        last_cmd: np.ndarray,
-        dt: float,
-        *,
-        slew: bool = True,
-    ) -> Limited:
-        """Limit ``cmd`` [rad] given the measured state and the previous command."""
-        out, limited, reasons = self.limit_floats(
-            np.asarray(cmd, dtype=float).tolist(),
-            sense.q.tolist(),
-            sense.motor.tolist(),
-            sense.pulley.tolist(),
-            np.asarray(last_cmd, dtype=float).tolist(),
-            dt,
-            slew,
-        )
-        return Limited(np.array(out), np.array(limited), reasons)
+    def clip(self, cmd: Sequence[float]) -> list[float]:
+        """``cmd`` [rad] clipped into the actuators' range, as a new list."""
+        return [
+            lo if c < lo else (hi if c > hi else float(c))
+            for c, lo, hi in zip(cmd, self.motor_min, self.motor_max, strict=True)
+        ]
 
-    def limit_floats(
+    def limit(
         self,
         wanted: list[float],
-        q: list[float],
-        motor: list[float],
-        pulley: list[float],
+        sense: Proprioception,
         last: list[float],
         dt: float,
         slew: bool = True,
-    ) -> tuple[list[float], Sequence[bool], tuple[str, ...]]:
-        """:meth:`apply` on lists of floats (four scalars: plain floats are several times
-        cheaper than a dozen numpy calls): the wanted commands [rad], the measured joint
-        angles ``q``, ``motor`` and ``pulley`` angles [rad], the previous commands [rad] and the
-        tick ``dt`` [s]. Returns ``(cmd, limited, reasons)`` as in :class:`Limited`: a new list
-        of commands, a sequence of four bools (read-only) and the reasons."""
+    ) -> Limited:
+        """The wanted commands [rad] through the limits, given the measured state ``sense``,
+        the previous commands [rad] and the tick ``dt`` [s]."""
         step = self.max_motor_speed * dt
         # the common tick: every command inside every limit, returned unchanged (one pass of
         # comparisons on unpacked floats; any NaN compares False and takes the full path)
         w0, w1, w2, w3 = wanted
         l0, l1, l2, l3 = last
-        p0, p1, p2, p3 = pulley
+        p0, p1, p2, p3 = pulley = sense.pulley
+        q = sense.q
         d0, d1, d2, d3, lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3, u0, u1, u2, u3 = self._bounds
         in_slew = not slew or (
             l0 - step <= w0 <= l0 + step
@@ -185,7 +167,8 @@ class SafetyLimits:
         in_range = lo0 <= w0 <= hi0 and lo1 <= w1 <= hi1 and lo2 <= w2 <= hi2 and lo3 <= w3 <= hi3
         joints_in = q[0] <= u0 and q[1] <= u1 and q[2] <= u2 and q[3] <= u3
         if in_slew and in_torque and in_range and joints_in:
-            return [w0, w1, w2, w3], _UNLIMITED, ()
+            return _new_tuple(Limited, ([w0, w1, w2, w3], _UNLIMITED, ()))
+        motor = sense.motor
         out = [0.0] * 4
         limited = [False] * 4
         reasons: list[str] = []
@@ -195,7 +178,7 @@ class SafetyLimits:
             )
             out[i] = c
             limited[i] = not (abs(c - wanted[i]) <= 1e-12)
-        return out, limited, tuple(reasons)
+        return Limited(out, limited, tuple(reasons))
 
     def _limit_one(
         self,
@@ -221,16 +204,16 @@ class SafetyLimits:
             if bounded != c:
                 c = bounded
                 reasons.append(f"slew:{JOINT_NAMES[i]}")
-        if q > self._joint_upper[i]:
+        if q > self.joint_upper[i]:
             blocked = min(c, motor if motor > previous else previous)
             if blocked != c:
                 c = blocked
                 reasons.append(f"joint:{JOINT_NAMES[i]}")
-        cap = pulley + self._max_deflection[i]
+        cap = pulley + self.max_deflection[i]
         if c > cap:
             c = cap
             reasons.append(f"torque:{JOINT_NAMES[i]}")
-        low, high = self._motor_min[i], self._motor_max[i]
+        low, high = self.motor_min[i], self.motor_max[i]
         ranged = low if low > c else c
         ranged = high if high < ranged else ranged
         if ranged != c:

@@ -1,6 +1,5 @@
 """The three SEA-level modes, per actuator and switchable online: motor position, pulley position
-and torque. Joint position and joint torque control are these modes behind the linear joint maps
-(:class:`JointSpace`).
+and torque (joint torque: the SEA's spring torque mapped through the tendon).
 
 Every mode produces a motor position command. A mode change is bumpless: the new mode's integrator
 is initialised so that its first command equals the last one sent, and every command is
@@ -14,10 +13,9 @@ import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
+from .antiwindup import clamp_with_antiwindup
 from .base import Proprioception
-from .checks import finite
+from .checks import finite, four
 from .errors import ConfigError
 from .sea import SeaModel
 from .vocabulary import JOINT_NAMES, SeaMode
@@ -41,8 +39,6 @@ class SeaModes:
 
     Setpoint units by mode: motor position and pulley position in rad (motor shaft / pulley),
     torque as *joint* torque in N*m (the SEA's spring torque mapped through the tendon).
-
-    The tick runs on plain floats (:meth:`step_floats`); :meth:`step` wraps it for numpy callers.
     """
 
     def __init__(self, model: SeaModel, gains: SeaGains | None = None):
@@ -61,7 +57,8 @@ class SeaModes:
         self._rebase = True  # integrators to initialise for continuity on the next step ...
         self._rebase_which = [True] * 4  # ... and which
         self._laws: tuple[tuple[SeaMode, float, float, float], ...] | None = None  # per mode
-        self._rad_per_torque = (1.0 / model.torque_per_deflection).tolist()  # [rad/(N*m)]
+        # [rad/(N*m)] per actuator
+        self._rad_per_torque = [1.0 / k for k in model.torque_per_deflection.tolist()]
 
     @property
     def modes(self) -> tuple[SeaMode, ...]:
@@ -73,8 +70,9 @@ class SeaModes:
         return self._mode_values
 
     @property
-    def setpoints(self) -> np.ndarray:
-        return np.array(self._setpoints)
+    def setpoints(self) -> list[float]:
+        """The setpoints [rad or N*m, see above], a new list."""
+        return list(self._setpoints)
 
     def set(self, index: int, mode: SeaMode | str, setpoint: float) -> None:
         """Put actuator ``index`` in ``mode`` with ``setpoint`` (units: see class docstring).
@@ -99,81 +97,52 @@ class SeaModes:
         for i in range(4):
             self.set(i, modes[i], setpoints[i])
 
-    def hold_current(self, sense: Proprioception, mode: SeaMode | str) -> None:
-        """Switch every actuator to ``mode`` with the setpoint it currently measures."""
-        mode = _sea_mode(mode, "mode")
-        if mode is SeaMode.MOTOR_POSITION:
-            current = self._last_cmd if self._last_cmd is not None else sense.motor
-        elif mode is SeaMode.PULLEY_POSITION:
-            current = sense.pulley
-        else:
-            current = sense.tau
-        self.set_all([mode] * 4, current)
-
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
+    def reset(self, motor_cmd: Sequence[float]) -> None:
         """Continue from ``motor_cmd`` (the command last sent to the servos) [rad]."""
-        self._last_cmd = _four_floats(motor_cmd, "motor_cmd")
+        self._last_cmd = four("motor_cmd", motor_cmd)
         self._rebase = True
         self._rebase_which = [True] * 4
 
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
-        """Motor position commands [rad] for one tick of ``dt`` [s]."""
-        return np.array(
-            self.step_floats(sense.motor.tolist(), sense.pulley.tolist(), sense.tau.tolist(), dt)
-        )
-
-    def step_floats(
-        self, motor: list[float], pulley: list[float], tau: list[float], dt: float
-    ) -> list[float]:
-        """:meth:`step` on lists of floats: measured ``motor`` and ``pulley`` angles [rad] and
-        joint torques ``tau`` [N*m] (e.g. :attr:`ProprioceptionFilter.lists`); returns the motor
-        commands [rad] as a new list."""
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        """Motor position commands [rad] for one tick of ``dt`` [s], as a new list: from the
+        measured ``motor`` and ``pulley`` angles and joint torques ``tau`` of ``sense``."""
+        pulley, tau = sense.pulley, sense.tau
         if self._last_cmd is None:
-            self._last_cmd = [float(x) for x in motor]
+            self._last_cmd = list(sense.motor)
         laws = self._laws or self._make_laws()
         last, integral, setpoints = self._last_cmd, self._integral, self._setpoints
         torque, pulley_position = _TORQUE, _PULLEY
         rebase = self._rebase_which if self._rebase else None
-        max_step = self.gains.max_command_rate * dt
-        motor_min, motor_max = self.motor_min, self.motor_max
-        cmd = [0.0] * 4
-        # plain comparisons, not min()/max(): the same values at a fraction of the cost
+        base = [0.0] * 4
+        increment = [0.0] * 4
         for i in range(4):
             mode, kp, ki, k = laws[i]
             sp = setpoints[i]
             if mode is torque:  # feed-forward: the deflection that makes sp [rad]
-                base = pulley[i] + sp * k
+                feed = pulley[i] + sp * k
                 error = (sp - tau[i]) * k
             elif mode is pulley_position:
-                base, error = sp, sp - pulley[i]
+                feed, error = sp, sp - pulley[i]
             else:  # motor position: the setpoint itself, no loop
-                base, error = sp, 0.0
-            proportional = base + kp * error
-            previous = last[i]
+                feed, error = sp, 0.0
+            base[i] = proportional = feed + kp * error
+            increment[i] = ki * error * dt
             if rebase is not None and rebase[i]:
                 # a mode with an integrator starts where the last command was; motor position
-                # mode has none and relies on the rate limit below for continuity
-                integral[i] = previous - proportional if ki > 0 else 0.0
-            low = previous - max_step
-            if motor_min > low:
-                low = motor_min
-            high = previous + max_step
-            if motor_max < high:
-                high = motor_max
-            held = integral[i]
-            integrated = held + ki * error * dt
-            wanted = proportional + integrated
-            # anti-windup: do not integrate further while the command is held at a limit
-            if not ((wanted > high and error > 0) or (wanted < low and error < 0)):
-                integral[i] = held = integrated
-            c = proportional + held
-            if low > c:
-                c = low
-            cmd[i] = high if high < c else c
+                # mode has none and relies on the rate limit for continuity
+                integral[i] = last[i] - proportional if ki > 0 else 0.0
         if rebase is not None:
             self._rebase = False
             self._rebase_which = [False] * 4
-        self._last_cmd = cmd
+        self._last_cmd = cmd = clamp_with_antiwindup(
+            base,
+            increment,
+            integral,
+            last,
+            self.gains.max_command_rate * dt,
+            self.motor_min,
+            self.motor_max,
+        )
         return list(cmd)
 
     def _make_laws(self) -> tuple[tuple[SeaMode, float, float, float], ...]:
@@ -212,36 +181,3 @@ def _actuator(index: int) -> int:
     if not 0 <= i < 4:
         raise ConfigError("index", f"expected an actuator index 0..3, got {i}")
     return i
-
-
-def _four_floats(values: Sequence[float] | np.ndarray, name: str) -> list[float]:
-    """Four numbers as a list of floats, or :class:`ConfigError` naming ``name``."""
-    try:
-        out = np.asarray(values, dtype=float).tolist()
-    except (TypeError, ValueError):
-        raise ConfigError(name, f"expected 4 numbers, got {values!r}") from None
-    if not isinstance(out, list) or len(out) != 4 or isinstance(out[0], list):
-        raise ConfigError(name, f"expected 4 numbers, got {values!r}")
-    return out
-
-
-class JointSpace:
-    """Joint position and joint torque control on top of :class:`SeaModes`."""
-
-    def __init__(self, modes: SeaModes):
-        self.modes = modes
-
-    def set_joint_position(self, index: int, q: float) -> None:
-        """Hold joint ``index`` at angle ``q`` [rad] (pulley position mode)."""
-        i = _actuator(index)
-        q = finite(f"q[{i}]", q)
-        pulley = float(self.modes.model.pulley_angle(np.full(4, q))[i])
-        self.modes.set(i, SeaMode.PULLEY_POSITION, pulley)
-
-    def set_joint_torque(self, index: int, tau: float) -> None:
-        """Apply joint torque ``tau`` [N*m] at joint ``index`` (torque mode)."""
-        self.modes.set(index, SeaMode.TORQUE, tau)
-
-    def set_torques(self, tau: Sequence[float]) -> None:
-        for i, value in enumerate(tau):
-            self.set_joint_torque(i, value)

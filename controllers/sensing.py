@@ -5,10 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from .base import Proprioception
-from .checks import four
 from .errors import ConfigError
 from .sea import SeaModel
 
@@ -18,11 +15,6 @@ class ProprioceptionFilter:
 
     Joint velocity is the finite difference of joint angle through a first-order low-pass
     filter with cut-off ``velocity_cutoff_hz`` [Hz].
-
-    The arithmetic runs on plain floats (four values: numpy's per-call overhead would dominate).
-    :meth:`update` returns the sample as a :class:`Proprioception` of numpy arrays; a caller that
-    computes on floats uses :meth:`update_lists` and :attr:`lists`, and the arrays are built only
-    if someone asks for them (:meth:`proprioception`).
     """
 
     def __init__(self, model: SeaModel, velocity_cutoff_hz: float = 40.0):
@@ -34,48 +26,24 @@ class ProprioceptionFilter:
         self._maps = (*model.joint_per_pulley.tolist(), *model.torque_per_deflection.tolist())
         self._alpha_dt: float | None = None  # [s] the tick length of the cached filter gain
         self._alpha = 0.0
-        self.lists: tuple[list[float], ...] | None = None
-        self._sample: tuple | None = None  # (t, motor, pulley, q, qd, tau) of the last update
-        self._proprioception: Proprioception | None = None  # ... as built from it
+        self.last: Proprioception | None = None  # the last sample
         self.reset()
 
     def reset(self) -> None:
+        """Forget the velocity history (a gap in the sensing: no velocity across it)."""
         self._last_t: float | None = None
         self._last_q: tuple[float, ...] = ()  # [rad]
         self._qd = (0.0, 0.0, 0.0, 0.0)  # [rad/s]
 
-    def update(
-        self, t: float, motor: np.ndarray | Sequence[float], pulley: np.ndarray | Sequence[float]
-    ) -> Proprioception:
-        """One sample: ``t`` [s] monotonic, ``motor`` and ``pulley`` [rad] (4,).
-
-        Also sets :attr:`lists`: ``(motor, pulley, q, qd, tau)`` of this sample as new lists of
-        floats, for callers that go on with plain-float arithmetic (the filter's own state does
-        not depend on them: a caller may keep or change them).
-        """
-        motor, m = four_angles(motor, "motor")
-        pulley, p = four_angles(pulley, "pulley")
-        self.update_lists(t, motor, pulley, m, p)
-        return self.proprioception()
-
-    def update_lists(
-        self,
-        t: float,
-        motor: np.ndarray | tuple[float, ...],
-        pulley: np.ndarray | tuple[float, ...],
-        m: list[float],
-        p: list[float],
-    ) -> tuple[list[float], ...]:
-        """:meth:`update` for a caller that holds the angles both as float arrays of shape (4,)
-        (or tuples of four floats) ``motor``, ``pulley`` and as lists of the same values ``m``,
-        ``p`` [rad] (no checks, no conversions): builds no arrays, returns (and sets)
-        :attr:`lists` (``m`` and ``p`` become part of it)."""
+    def update(self, t: float, motor: Sequence[float], pulley: Sequence[float]) -> Proprioception:
+        """One sample: ``t`` [s] monotonic, ``motor`` and ``pulley`` [rad], four floats each
+        (not checked: :func:`four_angles` checks a reading). Returns (and keeps as
+        :attr:`last`) the sample's :class:`Proprioception`."""
         # unrolled over the four actuators: a comprehension costs more than its arithmetic here
-        m0, m1, m2, m3 = m
-        p0, p1, p2, p3 = p
+        m0, m1, m2, m3 = motor
+        p0, p1, p2, p3 = pulley
         j0, j1, j2, j3, k0, k1, k2, k3 = self._maps
         q0, q1, q2, q3 = p0 * j0, p1 * j1, p2 * j2, p3 * j3
-        t0, t1, t2, t3 = k0 * (m0 - p0), k1 * (m1 - p1), k2 * (m2 - p2), k3 * (m3 - p3)
         last_t = self._last_t
         if last_t is not None and t > last_t:
             dt = t - last_t
@@ -91,34 +59,35 @@ class ProprioceptionFilter:
                 v2 + a * ((q2 - l2) / dt - v2),
                 v3 + a * ((q3 - l3) / dt - v3),
             )
-        q = self._last_q = (q0, q1, q2, q3)
+        self._last_q = (q0, q1, q2, q3)
         self._last_t = t
-        self._sample = (t, motor, pulley, q, self._qd, (t0, t1, t2, t3))
-        self._proprioception = None
-        self.lists = lists = (m, p, [q0, q1, q2, q3], list(self._qd), [t0, t1, t2, t3])
-        return lists
-
-    def proprioception(self) -> Proprioception:
-        """The last sample as :class:`Proprioception` (built once per sample, then the same
-        object). Raises :class:`ConfigError` before the first sample."""
-        if self._proprioception is None:
-            if self._sample is None:
-                raise ConfigError("proprioception", "no sample yet: update() first")
-            t, motor, pulley, q, qd, tau = self._sample
-            if type(motor) is not np.ndarray:  # a reading's tuples (arrays pass through)
-                motor, pulley = np.array(motor), np.array(pulley)
-            self._proprioception = Proprioception(
-                t, motor, pulley, np.array(q), np.array(qd), np.array(tau)
-            )
-        return self._proprioception
+        self.last = sense = _new_tuple(
+            Proprioception,
+            (
+                t,
+                [m0, m1, m2, m3],
+                [p0, p1, p2, p3],
+                [q0, q1, q2, q3],
+                list(self._qd),
+                [k0 * (m0 - p0), k1 * (m1 - p1), k2 * (m2 - p2), k3 * (m3 - p3)],
+            ),
+        )
+        return sense
 
 
-_FLOAT = np.dtype(float)
+_new_tuple = tuple.__new__  # Proprioception._make without its Python-level call (every tick)
 
 
-def four_angles(values: np.ndarray | Sequence[float], name: str) -> tuple[np.ndarray, list]:
-    """``values`` [rad] as a float array of shape (4,) (the same object if it already is one)
-    and as a list of floats; raises :class:`ConfigError` naming ``name`` otherwise."""
-    if type(values) is not np.ndarray or values.dtype is not _FLOAT or values.shape != (4,):
-        values = four(name, values)
-    return values, values.tolist()
+def four_angles(values: Sequence[float]) -> tuple[float, float, float, float] | None:
+    """``values`` [rad] as a tuple of four finite floats (the tuple itself when it is one), or
+    ``None`` if they are not four finite numbers (a bad reading)."""
+    try:
+        a, b, c, d = values
+        # x - x is 0.0 for a finite x, NaN for NaN and +-inf (a string raises TypeError)
+        if a - a == 0.0 and b - b == 0.0 and c - c == 0.0 and d - d == 0.0:
+            if type(values) is tuple and type(a) is type(b) is type(c) is type(d) is float:
+                return values
+            return (float(a), float(b), float(c), float(d))
+    except (TypeError, ValueError):
+        pass
+    return None

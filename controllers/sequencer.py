@@ -38,7 +38,6 @@ for the last three), announced by a ``grasp_done`` event.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -214,12 +213,9 @@ class GraspSequencer(HandController):
         self._events: list[Event] = []
         self._modes = SeaModes(self.model, self.config.sea)
         self._controller: JointTorqueController | MimoController | None = None
-        self._open_cmd = open_pose_motor(params, self.config.open_slack)
+        self._open_cmd = open_pose_motor(params, self.config.open_slack).tolist()  # [rad]
         self._last_cmd: list[float] | None = None  # [rad]
-        # the tick's sensing as Proprioception: given, or built only when asked for (a
-        # controller starting) by the callable that step_floats got
-        self._sense: Proprioception | None = None
-        self._sense_of: Callable[[], Proprioception] | None = None
+        self._sense: Proprioception | None = None  # the tick's sensing
         self._t = 0.0  # [s] time since reset
         self._phase_t = 0.0  # [s] time in the current phase
         self._stage = "grasp"
@@ -237,9 +233,9 @@ class GraspSequencer(HandController):
         self._handler = _HANDLERS[self.phase]  # the phase's tick (see _set_phase)
 
     @property
-    def open_command(self) -> np.ndarray:
-        """Motor commands [rad] of the open pose that release returns to."""
-        return self._open_cmd.copy()
+    def open_command(self) -> list[float]:
+        """Motor commands [rad] of the open pose that release returns to (a new list)."""
+        return list(self._open_cmd)
 
     @property
     def sea_modes(self) -> tuple[str, str, str, str]:
@@ -325,7 +321,7 @@ class GraspSequencer(HandController):
         """Start the grasp from ``sense`` and the last command sent (normally the open pose)."""
         if self.phase is not Phase.IDLE:
             raise InvalidPhase("reset", self.phase, (Phase.IDLE,))
-        self._last_cmd = np.asarray(motor_cmd, dtype=float).tolist()
+        self._last_cmd = [float(c) for c in motor_cmd]
         self._sense = sense
         self._t = 0.0
         self.outcome = None
@@ -335,51 +331,22 @@ class GraspSequencer(HandController):
         self._stage = "grasp"
         self._begin_approach(sense)
 
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        """One tick of ``dt`` [s] on ``sense``; the motor commands [rad] as a new list. The
+        first step without a :meth:`reset` starts from the measured motor angles."""
         if self._last_cmd is None:
             self.reset(sense, sense.motor)
         self._sense = sense
-        sensed = (
-            sense.motor.tolist(),
-            sense.pulley.tolist(),
-            sense.q.tolist(),
-            sense.qd.tolist(),
-            sense.tau.tolist(),
-        )
-        return np.array(self._step(sensed, dt))
-
-    def step_floats(
-        self,
-        sensed: Sequence[list[float]],
-        dt: float,
-        proprioception: Callable[[], Proprioception],
-    ) -> list[float]:
-        """:meth:`step` on lists of floats: ``sensed`` is ``(motor, pulley, q, qd, tau)`` as in
-        :attr:`ProprioceptionFilter.lists` (read, not kept); ``proprioception()`` returns the
-        same sample as a :class:`Proprioception`, called only when one is needed (a controller
-        starting: the tick itself builds no arrays). Returns the motor commands [rad]."""
-        self._sense, self._sense_of = None, proprioception
-        if self._last_cmd is None:
-            self.reset(proprioception(), sensed[0])
-        return list(self._step(sensed, dt))
-
-    def _step(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         self._t += dt
         self._phase_t += dt
         self._tick += 1
-        cmd = self._handler(self, sensed, dt)
+        cmd = self._handler(self, sense, dt)
         self._last_cmd = cmd
-        return cmd
-
-    def _current_sense(self) -> Proprioception:
-        """The last tick's sensing as :class:`Proprioception`."""
-        if self._sense is None:
-            self._sense = self._sense_of()
-        return self._sense
+        return list(cmd)
 
     # --- approach and touch -------------------------------------------------------------------
     def _begin_approach(self, sense: Proprioception) -> None:
-        self._modes.reset(sense, self._last_cmd)
+        self._modes.reset(self._last_cmd)
         distal_pulley = float(self.model.pulley_angle(np.full(4, self.request.distal_angle))[1])
         for i in DISTAL:
             if self.uses_joint_angles:
@@ -393,12 +360,12 @@ class GraspSequencer(HandController):
         self._still = _StillWindow(self.config.touch_dwell)
         self._set_phase(Phase.APPROACH)
 
-    def _position(self, sensed: Sequence[list[float]]) -> list[float]:
+    def _position(self, sense: Proprioception) -> list[float]:
         """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys
         [rad], as a new list."""
         if self.uses_joint_angles:
-            return list(sensed[2])
-        pulley = sensed[1]
+            return list(sense.q)
+        pulley = sense.pulley
         return [pulley[i] for i in PROXIMAL]
 
     def _empty_hand(self, q: list[float], tau: list[float]) -> bool:
@@ -421,10 +388,10 @@ class GraspSequencer(HandController):
         # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
         return fingers_closed(self.params, q, self.config.finger_gap_min)
 
-    def _approach(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _approach(self, sense: Proprioception, dt: float) -> list[float]:
         cfg = self.config
-        motor, pulley, q, _, tau = sensed
-        cmd = self._modes.step_floats(motor, pulley, tau, dt)
+        q, tau = sense.q, sense.tau
+        cmd = self._modes.step(sense, dt)
         if self._phase_t > cfg.approach_timeout:
             self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
@@ -433,7 +400,7 @@ class GraspSequencer(HandController):
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
             self._cap_wrap(q)
-        still = self._still.update(self._position(sensed), self._touch_bands, dt)
+        still = self._still.update(self._position(sense), self._touch_bands, dt)
         if self._phase_t < cfg.min_approach_time or not still:
             return cmd
         pulling = cfg.touch_torque_fraction * cfg.approach_torque
@@ -518,20 +485,20 @@ class GraspSequencer(HandController):
         )
 
     def _start_controller(self, ctrl: JointTorqueController | MimoController) -> None:
-        ctrl.reset(self._current_sense(), self._last_cmd)
+        ctrl.reset(self._sense, self._last_cmd)
         self._controller = ctrl
         self._still = _StillWindow(self.config.settle_dwell)
 
-    def _squeeze(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _squeeze(self, sense: Proprioception, dt: float) -> list[float]:
         cfg = self.config
-        cmd = self._controller.step_floats(sensed, dt)
+        cmd = self._controller.step(sense, dt)
         squeezing = self.phase is _SQUEEZE
-        if self._empty_hand(sensed[2], sensed[4]):
+        if self._empty_hand(sense.q, sense.tau):
             self._fail(Outcome.FAILED, "object lost: fingers closed on each other")
             return cmd
         if self._stages_left and (self._phase_t > self._stage_time):
             self._next_stage()
-        elif self._settled(sensed, dt) and not self._next_stage():
+        elif self._settled(sense, dt) and not self._next_stage():
             self._finish(Outcome.HOLDING, None)
             self._set_phase(Phase.HOLD)
             return cmd
@@ -564,9 +531,9 @@ class GraspSequencer(HandController):
         self._start_stage()
         return True
 
-    def _settled(self, sensed: Sequence[list[float]], dt: float) -> bool:
-        values = self._position(sensed)
-        tau = sensed[4]
+    def _settled(self, sense: Proprioception, dt: float) -> bool:
+        values = self._position(sense)
+        tau = sense.tau
         if self.uses_joint_angles:
             values += tau
         else:
@@ -577,9 +544,9 @@ class GraspSequencer(HandController):
             ramp = self.config.mimo.ramp_time
         return still and self._phase_t >= ramp
 
-    def _hold(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
-        cmd = self._controller.step_floats(sensed, dt)
-        if self._empty_hand(sensed[2], sensed[4]):
+    def _hold(self, sense: Proprioception, dt: float) -> list[float]:
+        cmd = self._controller.step(sense, dt)
+        if self._empty_hand(sense.q, sense.tau):
             self._stage = "hold"
             self._fail(Outcome.FAILED, "object lost during hold: fingers closed on each other")
         return cmd
@@ -590,13 +557,13 @@ class GraspSequencer(HandController):
         self._release_at_open = 0.0
         self._set_phase(Phase.RELEASE)
 
-    def _release(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _release(self, sense: Proprioception, dt: float) -> list[float]:
         """Motor position control to the open pose at the servo's speed limit."""
         max_step = self.config.sea.max_command_rate * dt
         low = -max_step
         cmd = []
         at_open = True  # every |cmd - open| < 1e-9 (False for NaN, as np.max's would be)
-        for last, target in zip(self._last_cmd, self._open_cmd.tolist(), strict=True):
+        for last, target in zip(self._last_cmd, self._open_cmd, strict=True):
             move = target - last  # clipped into [-max_step, max_step] (NaN stays NaN)
             move = low if move < low else (max_step if move > max_step else move)
             c = last + move
@@ -610,7 +577,7 @@ class GraspSequencer(HandController):
             self._set_phase(Phase.IDLE, reason="release timed out")
         return cmd
 
-    def _hold_last(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _hold_last(self, sense: Proprioception, dt: float) -> list[float]:
         """Idle and stopped: keep the last motor command."""
         return list(self._last_cmd)
 

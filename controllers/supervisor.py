@@ -26,7 +26,6 @@ Controllers (``state.controller``):
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple, Protocol
 
@@ -121,7 +120,7 @@ class TickOutput(NamedTuple):
     """What :meth:`Supervisor.step` returns: the motor command [rad] to write, the state and
     the events of the tick."""
 
-    command: np.ndarray
+    command: list[float]
     state: GripperState
     events: tuple[SupervisorEvent, ...]
 
@@ -141,15 +140,11 @@ class DriverPort(Protocol):
 
     def read(self) -> Reading: ...
 
-    def read_floats(self) -> Reading: ...
-
-    def write(self, motor_cmd: np.ndarray) -> None: ...
-
-    def write_floats(self, motor_cmd: list[float]) -> None: ...
+    def write(self, motor_cmd: Sequence[float]) -> None: ...
 
     def clear_faults(self) -> None: ...
 
-    def held_command(self) -> np.ndarray | None: ...
+    def held_command(self) -> list[float] | None: ...
 
     def reset_scene(self, request: ResetRequest, *, keep_hand: bool) -> None: ...
 
@@ -167,12 +162,12 @@ class Supervisor:
     def __init__(
         self,
         params: GripperParams = DEFAULT_PARAMS,
-        motor_min: np.ndarray | None = None,
-        motor_max: np.ndarray | None = None,
+        motor_min: Sequence[float] | None = None,
+        motor_max: Sequence[float] | None = None,
         period: float = 0.002,
         safety: SafetyConfig | None = None,
         grasp: GraspConfig | None = None,
-        open_pose: np.ndarray | None = None,
+        open_pose: Sequence[float] | None = None,
         underactuated_ratio: float | None = None,
     ):
         self.params = params
@@ -187,17 +182,15 @@ class Supervisor:
         self.limits = SafetyLimits(
             params,
             self.model,
-            np.full(4, servo.min_angle) if motor_min is None else motor_min,
-            np.full(4, servo.max_angle) if motor_max is None else motor_max,
+            [servo.min_angle] * 4 if motor_min is None else motor_min,
+            [servo.max_angle] * 4 if motor_max is None else motor_max,
             max_motor_speed=self.safety_config.max_motor_speed,
             torque_limit_fraction=self.safety_config.torque_limit_fraction,
             joint_margin=self.safety_config.joint_margin,
         )
         if open_pose is None:
-            open_pose = open_pose_motor(params, self.grasp_config.open_slack)
-        self.open_pose = np.clip(
-            np.asarray(open_pose, dtype=float), self.limits.motor_min, self.limits.motor_max
-        )
+            open_pose = open_pose_motor(params, self.grasp_config.open_slack).tolist()
+        self.open_pose = self.limits.clip(open_pose)  # [rad]
         self.seq = 0
         self.phase: Phase = Phase.IDLE
         self.controller: Controller = Controller.OPEN
@@ -205,13 +198,9 @@ class Supervisor:
         self.grasp_request: int | None = None
         self.fault: dict[str, str] | None = None
         self.lease_until: float | None = None
-        # self.sense as new lists every tick (motor, pulley, q, qd, tau): the tick's arithmetic
-        # reads them, then the snapshot hands them out
-        self._sensed: tuple[list[float], ...] = ()
-        self._last_cmd: np.ndarray | None = None  # [rad] the command last sent ...
-        self._last_cmd_l: list[float] = []  # ... and as a list (see last_cmd)
-        self._previous_cmd: np.ndarray | None = None
-        self.hold_cmd: np.ndarray | None = None
+        self._last_cmd: list[float] | None = None  # [rad] the command last sent
+        self._previous_cmd: list[float] | None = None
+        self.hold_cmd: list[float] | None = None  # [rad] in stopped, fault and adopted
         self._limited: Sequence[bool] = (False,) * 4
         self.bad_readings = 0  # in a row
         self.bad_reading_ticks = 0  # since start: ticks that ran on the last good reading
@@ -221,7 +210,7 @@ class Supervisor:
         self._limit_reasons: tuple[str, ...] = ()
         self._outcomes_sent = 0
         # the open controller's pose: the open pose, or a move's pre-shape
-        self._pose_target = self.open_pose.tolist()  # [rad] motor commands
+        self._pose_target = list(self.open_pose)  # [rad] motor commands
         self._pose_q: list[float] = list(params.joint_lower)  # [rad] the joints it should give
         self._pose_rates = [self.safety_config.open_speed] * 4  # [rad/s] per motor
         self._pose_request: int | None = None  # the request that asked for it
@@ -232,28 +221,22 @@ class Supervisor:
 
     @property
     def started(self) -> bool:
-        return bool(self._sensed)
+        return self._last_cmd is not None
 
     @property
-    def last_cmd(self) -> np.ndarray | None:
-        """The motor command [rad] last sent (``None`` before :meth:`start`)."""
-        return self._last_cmd
-
-    @last_cmd.setter
-    def last_cmd(self, value: np.ndarray | None) -> None:
-        self._last_cmd = value
-        self._last_cmd_l = [] if value is None else value.tolist()
+    def last_cmd(self) -> list[float] | None:
+        """The motor command [rad] last sent (``None`` before :meth:`start`), a new list."""
+        return None if self._last_cmd is None else list(self._last_cmd)
 
     @property
     def sense(self) -> Proprioception | None:
-        """What the last healthy reading measured (``None`` before :meth:`start`). Built when
-        asked for: the tick itself computes on :attr:`ProprioceptionFilter.lists`."""
-        return self.filter.proprioception() if self._sensed else None
+        """What the last healthy reading measured (``None`` before :meth:`start`)."""
+        return self.filter.last
 
     @property
-    def limited(self) -> np.ndarray:
-        """bool [4]: a safety limit changed this actuator's command on the last tick."""
-        return np.array(self._limited)
+    def limited(self) -> list[bool]:
+        """Per actuator: a safety limit changed its command on the last tick."""
+        return list(self._limited)
 
     # --- lifecycle ----------------------------------------------------------------------------
     def start(
@@ -261,7 +244,7 @@ class Supervisor:
         reading: Reading,
         now: float,
         details: Mapping[str, Any] | None = None,
-        held: np.ndarray | None = None,
+        held: Sequence[float] | None = None,
     ) -> None:
         """Start bumplessly from a healthy reading: the first command equals ``held`` [rad],
         the commands the servos already hold (the driver's :meth:`held_command`), or else the
@@ -278,18 +261,16 @@ class Supervisor:
         self._emit(now, EventKind.STARTED, None, {**dict(details or {}), "adopted": adopted})
         self._enter_start_state(now, None, adopted)
 
-    def _start_from(self, reading: Reading, when: str, held: np.ndarray | None = None) -> None:
+    def _start_from(self, reading: Reading, when: str, held: Sequence[float] | None = None) -> None:
         """Sense a healthy ``reading`` and take ``held`` (or its motor angles) as the last
         command."""
         if not self._healthy_sample(reading):
             why = ", ".join(reading.status.faults) or "non-finite or stale values"
             raise DriverError(f"no healthy reading from the driver {when} ({why})")
-        start = reading.motor
+        start = self.sense.motor
         if held is not None:
-            held = np.asarray(held, dtype=float)
-            if held.shape == _FOUR and np.isfinite(held).all():
-                start = held
-        self.last_cmd = np.clip(start, self.limits.motor_min, self.limits.motor_max)
+            start = four_angles(held) or start  # a held command that is not 4 finite angles
+        self._last_cmd = self.limits.clip(start)
 
     def holds_object(self) -> bool:
         """The sensed joint torques say the fingers hold something: a tendon pulls more than
@@ -297,14 +278,14 @@ class Supervisor:
         sense = self.sense
         if sense is None:
             return False
-        needed = holding_torques(self.params, sense.q.tolist())
+        needed = holding_torques(self.params, sense.q)
         limit = self.safety_config.adopt_torque
-        return any(t - n > limit for t, n in zip(sense.tau.tolist(), needed, strict=True))
+        return any(t - n > limit for t, n in zip(sense.tau, needed, strict=True))
 
     def _enter_start_state(self, now: float, request: int | None, adopt: bool) -> None:
         """After a start or a device recovery: ``adopt`` what the servos hold, or open."""
         if adopt:
-            self.hold_cmd = self.last_cmd.copy()
+            self.hold_cmd = self.last_cmd
             self.controller = Controller.ADOPTED
             self.lease_until = None
             self._set_phase(Phase.HOLD, now, request)
@@ -313,7 +294,7 @@ class Supervisor:
         self._set_phase(Phase.IDLE, now, request)
 
     def resume(
-        self, reading: Reading, now: float, request: Request, held: np.ndarray | None = None
+        self, reading: Reading, now: float, request: Request, held: Sequence[float] | None = None
     ) -> Reply:
         """``clear_fault`` after the driver reset its devices (reopened a bus, rebooted a servo):
         start again from ``reading`` and ``held`` (see :meth:`start`): adopt a held object or
@@ -337,37 +318,31 @@ class Supervisor:
     # --- the tick -----------------------------------------------------------------------------
     def step(self, reading: Reading | ReadFailure, now: float) -> TickOutput:
         """One tick: sense ``reading`` (or a failed read), run phases, leases and the active
-        controller, apply the safety limits; return the command, the state and the events.
-
-        The vectors are four scalars each, so the tick's arithmetic runs on lists of floats
-        (numpy's per-call overhead would dominate); arrays are made only for the outputs."""
-        if not self._sensed or self._last_cmd is None:
+        controller, apply the safety limits; return the command, the state and the events."""
+        last = self._last_cmd
+        if last is None:
             raise SeagripError("Supervisor.step before start()")
         self.seq += 1
-        if not self._healthy_sample(reading):
+        fresh = self._healthy_sample(reading)
+        if not fresh:
             self._bad_reading(reading, now)
-            # no new sample: the last one again, as new lists
-            self._sensed = tuple(x.tolist() for x in self.sense[1:])
+        sense = self.filter.last
         if self.lease_until is not None and now >= self.lease_until:
             self.lease_until = None
             self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": self.controller.value})
-            self._enter_open(self.sense)
-        last = self._last_cmd_l
+            self._enter_open(sense)
         slew = True
         if self.phase in HOLD_PHASES:
-            wanted, slew = self.hold_cmd.tolist(), False
+            wanted, slew = self.hold_cmd, False
         elif not self.reading_ok:
             wanted = last  # a bad reading: hold until it recovers or faults
         else:
             try:
-                wanted = self._controller_step(now)
+                wanted = self._controller_step(sense, now)
             except Exception as exc:  # noqa: BLE001 - any controller failure: hold, fault
                 self._raise_fault(now, "controller_error", f"{type(exc).__name__}: {exc}")
-                wanted, slew = self.hold_cmd.tolist(), False
-        motor, pulley, q, qd, tau = self._sensed
-        cmd, self._limited, reasons = self.limits.limit_floats(
-            wanted, q, motor, pulley, last, self.period, slew
-        )
+                wanted, slew = self.hold_cmd, False
+        cmd, self._limited, reasons = self.limits.limit(wanted, sense, last, self.period, slew)
         if (
             reasons
             and reasons != self._limit_reasons
@@ -375,43 +350,29 @@ class Supervisor:
         ):
             self._emit(now, EventKind.LIMIT, self.grasp_request, {"limits": list(reasons)})
         self._limit_reasons = reasons
-        command = np.array(cmd)
-        self._previous_cmd = self._last_cmd
-        self._last_cmd, self._last_cmd_l = command, cmd
-        state = self._state(now, motor, pulley, q, qd, tau)
-        return _new_tuple(TickOutput, (command, state, self.drain_events() if self._events else ()))
+        self._previous_cmd = last
+        self._last_cmd = cmd
+        state = self._state(now, sense if fresh else _copied(sense))  # the state owns its lists
+        events = self.drain_events() if self._events else ()
+        return _new_tuple(TickOutput, (list(cmd), state, events))
 
     def command_failed(self, message: str, now: float) -> TickOutput:
         """The driver could not write this tick's command: fault, and keep the previous command
         as the last one sent. Returns the tick's state and events again, updated."""
-        self.last_cmd = self._previous_cmd
+        self._last_cmd = self._previous_cmd
         self._raise_fault(now, "driver_error", message)
         return TickOutput(self.last_cmd, self.snapshot(now), self.drain_events())
 
     def _healthy_sample(self, reading: Reading | ReadFailure) -> bool:
         """A reading that is not flagged and all finite updates the sensing: True."""
-        if isinstance(reading, ReadFailure) or not reading.status.ok:
+        if type(reading) is ReadFailure or not reading.status.ok:
             return False
-        motor, pulley = reading.motor, reading.pulley
-        if type(motor) is tuple and type(pulley) is tuple and len(motor) == len(pulley) == 4:
-            m, p = list(motor), list(pulley)  # a driver's tuples of floats (the sim's read_floats)
-        elif (  # the drivers' float arrays of shape (4,): no conversion needed
-            type(motor) is np.ndarray
-            and type(pulley) is np.ndarray
-            and motor.dtype is _FLOAT
-            and pulley.dtype is _FLOAT
-            and motor.shape == _FOUR
-            and pulley.shape == _FOUR
-        ):
-            m, p = motor.tolist(), pulley.tolist()
-        else:
-            motor, m = four_angles(motor, "motor")
-            pulley, p = four_angles(pulley, "pulley")
-        if not (all(map(math.isfinite, m)) and all(map(math.isfinite, p))):
+        motor, pulley = four_angles(reading.motor), four_angles(reading.pulley)
+        if motor is None or pulley is None:
             return False
         self.reading_ok = True
         self.bad_readings = 0
-        self._sensed = self.filter.update_lists(reading.t, motor, pulley, m, p)
+        self.filter.update(reading.t, motor, pulley)
         return True
 
     def _bad_reading(self, reading: Reading | ReadFailure, now: float) -> None:
@@ -438,27 +399,24 @@ class Supervisor:
                 now, "stale_reading", f"{self.bad_readings} bad readings in a row ({why})"
             )
 
-    def _controller_step(self, now: float) -> list[float]:
+    def _controller_step(self, sense: Proprioception, now: float) -> list[float]:
         """The active controller's motor commands [rad] (a list)."""
         if self.sequencer is not None:
-            # the sequencer computes on the lists; it asks for the Proprioception (arrays) only
-            # when a controller starts
-            cmd = self.sequencer.step_floats(self._sensed, self.period, self.filter.proprioception)
+            cmd = self.sequencer.step(sense, self.period)
             self._after_sequencer_step(now)
             return cmd
         if self.controller is _OPEN:
-            self._ramp_open(now)
+            self._ramp_open(sense, now)
         elif self.controller is _ADOPTED:
-            return self.hold_cmd.tolist()
-        motor, pulley, _, _, tau = self._sensed
-        return self.modes.step_floats(motor, pulley, tau, self.period)
+            return self.hold_cmd
+        return self.modes.step(sense, self.period)
 
-    def _ramp_open(self, now: float) -> None:
+    def _ramp_open(self, sense: Proprioception, now: float) -> None:
         """Move the motor setpoints toward the pose at its rates; once they are there, watch
         the joints arrive: ``pose_reached``, or ``stalled`` when something stops them."""
         if self._open_reached:
             return
-        current = self.modes.setpoints.tolist()
+        current = self.modes.setpoints
         pose = self._pose_target
         if current != pose:
             dt = self.period
@@ -469,7 +427,7 @@ class Supervisor:
             self.modes.set_all([SeaMode.MOTOR_POSITION] * 4, target)
             return
         self._pose_settling = 0.0 if self._pose_settling < 0 else self._pose_settling + self.period
-        q, qd = self._sensed[2], self._sensed[3]
+        q, qd = sense.q, sense.qd
         off = [
             n
             for n, qi, want in zip(JOINT_NAMES, q, self._pose_q, strict=True)
@@ -525,11 +483,11 @@ class Supervisor:
         """The open controller from the last command: to the open pose, or to ``pose``
         (motor targets [rad], the joint angles they give [rad], motor rates [rad/s]);
         ``request``: the id its ``pose_reached`` or ``stalled`` event carries."""
-        self.modes.reset(sense, self.last_cmd)
+        self.modes.reset(self._last_cmd)
         self._switch_modes(sense, [SeaMode.MOTOR_POSITION] * 4, force=True)
         if pose is None:
             pose = (
-                self.open_pose.tolist(),
+                list(self.open_pose),
                 list(self.params.joint_lower),
                 [self.safety_config.open_speed] * 4,
             )
@@ -545,10 +503,10 @@ class Supervisor:
     def _hold_value(self, sense: Proprioception, i: int, mode: SeaMode) -> float:
         """What actuator ``i`` measures now in ``mode``'s setpoint units."""
         if mode is SeaMode.MOTOR_POSITION:
-            return float(self.last_cmd[i])
+            return self._last_cmd[i]
         if mode is SeaMode.PULLEY_POSITION:
-            return float(sense.pulley[i])
-        return float(sense.tau[i])
+            return sense.pulley[i]
+        return sense.tau[i]
 
     def _switch_modes(self, sense: Proprioception, modes: list[SeaMode], force: bool = False):
         """Change SEA modes bumplessly, each holding what it measures, before new setpoints.
@@ -578,8 +536,8 @@ class Supervisor:
 
     def _enter_hold(self, phase: Phase, now: float, request: int | None) -> None:
         sense = self.sense
-        measured = sense.motor if sense is not None else self.last_cmd
-        self.hold_cmd = np.clip(measured, self.limits.motor_min, self.limits.motor_max)
+        measured = sense.motor if sense is not None else self._last_cmd
+        self.hold_cmd = self.limits.clip(measured)
         if self.sequencer is not None:
             reason = "e-stop" if phase is Phase.STOPPED else "fault"
             with contextlib.suppress(SeagripError):
@@ -703,7 +661,7 @@ class Supervisor:
             sequencer = UnderactuatedGraspSequencer(
                 self.params, request, self.underactuated_ratio, self.grasp_config
             )
-        sequencer.reset(self.sense, self.last_cmd)
+        sequencer.reset(self.sense, self._last_cmd)
         rid = self._new_request(request.verb, now, request.to_fields())
         self.sequencer = sequencer
         self.grasp_request = rid
@@ -730,7 +688,7 @@ class Supervisor:
             self._release_requested = True
             self._set_phase(self.sequencer.phase, now)  # the reply says release, as it is
             return {"request": self.grasp_request}
-        at_open = self._pose_target == self.open_pose.tolist()
+        at_open = self._pose_target == self.open_pose
         if self.controller is Controller.OPEN and at_open:
             return {"request": None, "already_open": True}
         rid = self._new_request(request.verb, now, {})
@@ -750,13 +708,13 @@ class Supervisor:
         motor = self.model.motor_for_joint(np.array(q), np.array(hold))
         # a joint at its open limit keeps the open pose's slack tendon
         motor = np.where(np.array(q) <= np.array(self.params.joint_lower), self.open_pose, motor)
-        motor = np.clip(motor, self.limits.motor_min, self.limits.motor_max).tolist()
-        now_ap = aperture(self.params, fingertips(self.params, self._sensed[2]))
+        motor = self.limits.clip(motor.tolist())
+        now_ap = aperture(self.params, fingertips(self.params, self.sense.q))
         duration = max(abs(now_ap - reached) / request.speed, self.period)  # [s]
         top = self.safety_config.max_motor_speed
         rates = [
             min(max(abs(m - c) / duration, 1e-6), top)
-            for m, c in zip(motor, self.modes.setpoints.tolist(), strict=True)
+            for m, c in zip(motor, self.modes.setpoints, strict=True)
         ]
         rid = self._new_request(request.verb, now, request.to_fields())
         self._enter_open(self.sense, request=rid, pose=(motor, q, rates))
@@ -790,7 +748,7 @@ class Supervisor:
         sense = self.sense
         streaming = self.controller is Controller.SEA
         if not streaming:
-            self.modes.reset(sense, self.last_cmd)
+            self.modes.reset(self._last_cmd)
         modes = [m or current for m, current in zip(request.modes, self.modes.modes, strict=True)]
         self._switch_modes(sense, modes, force=not streaming)
         self.controller = Controller.SEA
@@ -814,20 +772,11 @@ class Supervisor:
 
     def snapshot(self, now: float) -> GripperState:
         """The state now (new lists: the caller may keep or change them)."""
-        s = self.sense
-        vectors = s.motor.tolist(), s.pulley.tolist(), s.q.tolist(), s.qd.tolist(), s.tau.tolist()
-        return self._state(now, *vectors)
+        return self._state(now, _copied(self.sense))
 
-    def _state(
-        self,
-        now: float,
-        motor: list[float],
-        pulley: list[float],
-        q: list[float],
-        qd: list[float],
-        tau: list[float],
-    ) -> GripperState:
-        """The state with these sensed vectors (lists the state may own)."""
+    def _state(self, now: float, sense: Proprioception) -> GripperState:
+        """The state with the sensed vectors of ``sense`` (lists the state may own: a tick's
+        sensing is new lists, which nothing else changes)."""
         lease = self.lease_until
         if lease is not None:
             lease = lease - now if lease > now else 0.0  # [s] left
@@ -842,12 +791,12 @@ class Supervisor:
                 str(phase),  # the value: Phase and Controller are StrEnums
                 str(self.controller),
                 self.sea_modes(),
-                q,
-                qd,
-                tau,
-                motor,
-                pulley,
-                list(self._last_cmd_l),
+                sense.q,
+                sense.qd,
+                sense.tau,
+                sense.motor,
+                sense.pulley,
+                list(self._last_cmd),
                 list(self._limited),
                 lease,
                 self.grasp_request,
@@ -857,9 +806,17 @@ class Supervisor:
         )
 
 
-_FLOAT = np.dtype(float)
-_FOUR = (4,)
 _new_tuple = tuple.__new__
+
+
+def _copied(sense: Proprioception) -> Proprioception:
+    """``sense`` with new lists (for a state that must not share them)."""
+    return Proprioception(
+        sense.t, list(sense.motor), list(sense.pulley), list(sense.q), list(sense.qd),
+        list(sense.tau),
+    )  # fmt: skip
+
+
 # what the tick compares with, as module constants (an Enum member's lookup on its class costs
 # several times the comparison)
 _OPEN, _HOLD, _IDLE = Controller.OPEN, Controller.HOLD, Phase.IDLE
@@ -869,14 +826,13 @@ _MOTOR_POSITION = SeaMode.MOTOR_POSITION.value
 
 # --- the shells' shared half-tick ---------------------------------------------------------------
 def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutput:
-    """``driver.read_floats()`` -> :meth:`Supervisor.step` -> ``driver.write_floats()`` (the
-    float forms of ``read`` and ``write``, see :class:`~seagrip.drivers.base.Driver`), with
-    driver errors handed to the supervisor as faults (the daemon loop and the experiment runner
-    both tick through this). A timeout (the bus's retries spent within the tick) is a bad
-    reading: the tick runs on the last good one. Nothing a driver raises leaves the tick: an
-    error outside the driver error tree is a driver fault too, named by its type."""
+    """``driver.read()`` -> :meth:`Supervisor.step` -> ``driver.write()``, with driver errors
+    handed to the supervisor as faults (the daemon loop and the experiment runner both tick
+    through this). A timeout (the bus's retries spent within the tick) is a bad reading: the
+    tick runs on the last good one. Nothing a driver raises leaves the tick: an error outside
+    the driver error tree is a driver fault too, named by its type."""
     try:
-        reading: Reading | ReadFailure = driver.read_floats()
+        reading: Reading | ReadFailure = driver.read()
     except DriverTimeout as exc:
         reading = ReadFailure(f"read timed out: {exc}", transient=True)
     except DriverError as exc:
@@ -885,7 +841,7 @@ def run_tick(supervisor: Supervisor, driver: DriverPort, now: float) -> TickOutp
         reading = ReadFailure(f"read: {type(exc).__name__}: {exc}", transient=False)
     out = supervisor.step(reading, now)
     try:
-        driver.write_floats(supervisor._last_cmd_l)  # out.command as the list it was made from
+        driver.write(out.command)
     except Exception as exc:  # noqa: BLE001 - DriverError, or a driver bug: a fault either way
         what = str(exc) if isinstance(exc, DriverError) else f"{type(exc).__name__}: {exc}"
         failed = supervisor.command_failed(f"write: {what}", now)

@@ -16,8 +16,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from .base import HandController, Proprioception
 from .checks import finite
 from .errors import ConfigError
@@ -55,15 +53,15 @@ class JointTorqueController(HandController):
         self._started = False
 
     @property
-    def targets(self) -> np.ndarray:
+    def targets(self) -> list[float]:
         """Target joint torques [N*m] (NaN where the actuator only holds its command)."""
         pairs = zip(self._target, self._active, strict=True)
-        return np.array([target if active else math.nan for target, active in pairs])
+        return [target if active else math.nan for target, active in pairs]
 
     @property
-    def setpoints(self) -> np.ndarray:
+    def setpoints(self) -> list[float]:
         """Current (ramped) torque setpoints [N*m]."""
-        return np.array(self._setpoints())
+        return self._setpoints()
 
     def _setpoints(self) -> list[float]:
         ramp = self.ramp_time
@@ -83,9 +81,9 @@ class JointTorqueController(HandController):
         self._start = now
         self._elapsed = 0.0
 
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
-        self.modes.reset(sense, motor_cmd)
-        tau = sense.tau.tolist()
+    def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
+        self.modes.reset(motor_cmd)
+        tau = sense.tau
         self._start = [
             tau[i] if active else target
             for i, (active, target) in enumerate(zip(self._active, self._target, strict=True))
@@ -98,20 +96,11 @@ class JointTorqueController(HandController):
                 self.modes.set(i, SeaMode.MOTOR_POSITION, float(motor_cmd[i]))
         self._started = True
 
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
         if not self._started:
-            self.reset(sense, sense.motor)
+            raise ConfigError("sense", f"{type(self).__name__}.step before reset()")
         self._ramp(dt)
         return self.modes.step(sense, dt)
-
-    def step_floats(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
-        """:meth:`step` on lists of floats, ``sensed`` as in :attr:`ProprioceptionFilter.lists`
-        ``(motor, pulley, q, qd, tau)``; returns the motor commands [rad] as a new list.
-        :meth:`reset` first."""
-        if not self._started:
-            raise ConfigError("sense", f"{type(self).__name__}.step_floats before reset()")
-        self._ramp(dt)
-        return self.modes.step_floats(sensed[0], sensed[1], sensed[4], dt)
 
     def _ramp(self, dt: float) -> None:
         ramping = self._elapsed < self.ramp_time
@@ -145,7 +134,7 @@ class TorqueRatioController(JointTorqueController):
         self.start_at_ratio = bool(start_at_ratio)
         super().__init__(model, ratio_targets(proximal_torque, ratio), ramp_time, sea_gains)
 
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
+    def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
         super().reset(sense, motor_cmd)
         if not self.start_at_ratio:
             return

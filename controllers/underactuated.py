@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from .params import GripperParams
 from .sequencer import GraspConfig, GraspSequencer
 from .vocabulary import RATIO, GraspRequest
@@ -32,6 +30,5 @@ class UnderactuatedGraspSequencer(GraspSequencer):
         # one tendon over both joint pulleys: it is just slack with both joints open
         r_sea, r_p = params.sea.pulley_radius, params.proximal.pulley_radius
         taut = (r_p * params.proximal.lower + r_p * self.ua_ratio * params.distal.lower) / r_sea
-        self._open_cmd = np.array([taut, 0.0, taut, 0.0]) - np.array([1, 0, 1, 0]) * (
-            self.config.open_slack
-        )
+        slack = self.config.open_slack
+        self._open_cmd = [taut - slack, 0.0, taut - slack, 0.0]  # [rad]

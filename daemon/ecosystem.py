@@ -62,7 +62,7 @@ class Ecosystem:
                         "ros2.enabled", f"needs the ros2 extra (pip install 'seagrip[ros2]'): {exc}"
                     ) from None
                 out.ros2 = Ros2Node(
-                    service, cfg.ros2, cfg.id, supervisor.params, supervisor.open_pose.tolist()
+                    service, cfg.ros2, cfg.id, supervisor.params, list(supervisor.open_pose)
                 )
                 out.ros2.start()
         except BaseException:

@@ -11,8 +11,6 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, NamedTuple
 
-import numpy as np
-
 from seagrip.controllers.base import HEALTHY, DriverStatus, Reading
 from seagrip.controllers.errors import DeviceNotConnected, DriverError, Unsupported
 from seagrip.controllers.params import GripperParams
@@ -55,7 +53,7 @@ class Driver(ABC):
 
     def __init__(self) -> None:
         self._is_open = False
-        self._limits: tuple[np.ndarray, np.ndarray] | None = None
+        self._limits: tuple[list[float], list[float]] | None = None
         self._closing_holds = False  # what the close in progress leaves (see close())
 
     # --- lifecycle ----------------------------------------------------------------------------
@@ -92,43 +90,37 @@ class Driver(ABC):
 
     # --- I/O ----------------------------------------------------------------------------------
     def read(self) -> Reading:
-        """Sample motor and pulley angles of the four SEAs."""
+        """Sample motor and pulley angles of the four SEAs (tuples of four floats [rad])."""
         self._require_open()
         return self._read()
 
-    def write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
+    def write(self, motor_cmd: Sequence[float]) -> None:
         """Send four motor position commands [rad], ordered ``[p1, d1, p2, d2]``.
 
         Commands outside the actuator limits are rejected, not clipped: limits are the
         caller's (the safety supervisor's) job, and a driver never moves somewhere unasked.
         """
         self._require_open()
-        cmd = np.asarray(motor_cmd, dtype=float)
-        if cmd.shape != (N_ACTUATORS,):
-            raise DriverError(f"motor_cmd: expected 4 values, got shape {cmd.shape}")
+        self._write(self._checked(motor_cmd))
+
+    def _checked(self, motor_cmd: Sequence[float]) -> list[float]:
+        """``motor_cmd`` as four floats within the actuator limits, or :class:`DriverError`
+        naming the actuator (NaN is never within them)."""
+        try:
+            cmd = [float(c) for c in motor_cmd]
+        except (TypeError, ValueError):
+            raise DriverError(f"motor_cmd: expected 4 numbers, got {motor_cmd!r}") from None
+        if len(cmd) != N_ACTUATORS:
+            raise DriverError(f"motor_cmd: expected 4 values, got {len(cmd)}")
         low, high = self.motor_limits
-        inside = (cmd >= low) & (cmd <= high)  # False for NaN as well
-        if not inside.all():
-            i = int(np.argmin(inside))
-            spec = self.description.actuators[i]
-            raise DriverError(
-                f"motor_cmd[{spec.name}]: {cmd[i]!r} rad is not within "
-                f"[{spec.motor_min:.4f}, {spec.motor_max:.4f}]"
-            )
-        self._write(cmd)
-
-    # the tick's I/O (:func:`~seagrip.controllers.supervisor.run_tick`): four floats each way, so
-    # a backend that has them as floats (the sim) need not build arrays only to have them undone
-    def read_floats(self) -> Reading:
-        """:meth:`read` for a caller that computes on floats: the reading's ``motor`` and
-        ``pulley`` may be tuples of four floats instead of arrays (see :class:`Reading`). The
-        default is :meth:`read`."""
-        return self.read()
-
-    def write_floats(self, motor_cmd: list[float]) -> None:
-        """:meth:`write` of four motor commands [rad] given as a list of floats (the same
-        checks). The default is :meth:`write`."""
-        self.write(motor_cmd)
+        for i, c in enumerate(cmd):
+            if not low[i] <= c <= high[i]:
+                spec = self.description.actuators[i]
+                raise DriverError(
+                    f"motor_cmd[{spec.name}]: {c!r} rad is not within "
+                    f"[{spec.motor_min:.4f}, {spec.motor_max:.4f}]"
+                )
+        return cmd
 
     def clear_faults(self) -> None:
         """Clear what the devices latched or lost: reopen a bus that went away, reboot a servo
@@ -136,7 +128,7 @@ class Driver(ABC):
         self._require_open()
         self._clear_faults()
 
-    def held_command(self) -> np.ndarray | None:
+    def held_command(self) -> list[float] | None:
         """[rad] the motor commands the devices hold now, as last read back (adopted on open,
         or after :meth:`clear_faults`), or ``None``: not known. A (re)started supervisor
         starts from them, so its first command equals what the servos already hold."""
@@ -148,7 +140,7 @@ class Driver(ABC):
         return {}
 
     # --- capabilities (defaults for backends that have nothing to say) -------------------------
-    def open_pose_motor(self) -> np.ndarray | None:
+    def open_pose_motor(self) -> list[float] | None:
         """[rad] motor commands of this hardware's open pose (fingers open, tendons just slack),
         or ``None``: the supervisor derives it from the parameter set."""
         return None
@@ -171,13 +163,13 @@ class Driver(ABC):
         return params
 
     @property
-    def motor_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """([4], [4]) lowest and highest accepted motor command [rad] per actuator."""
+    def motor_limits(self) -> tuple[list[float], list[float]]:
+        """Lowest and highest accepted motor command [rad] per actuator (four floats each)."""
         if self._limits is None:
             actuators = self.description.actuators
             self._limits = (
-                np.array([a.motor_min for a in actuators]),
-                np.array([a.motor_max for a in actuators]),
+                [float(a.motor_min) for a in actuators],
+                [float(a.motor_max) for a in actuators],
             )
         return self._limits
 
@@ -197,7 +189,7 @@ class Driver(ABC):
     def _read(self) -> Reading: ...
 
     @abstractmethod
-    def _write(self, motor_cmd: np.ndarray) -> None: ...
+    def _write(self, motor_cmd: list[float]) -> None: ...
 
     def _clear_faults(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Backend hook of :meth:`clear_faults`; backends without latched faults keep this."""

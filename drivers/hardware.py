@@ -38,11 +38,9 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
 from seagrip.controllers.vocabulary import JOINT_NAMES
@@ -548,7 +546,7 @@ class HardwareDriver(Driver):
             raise self._lose("servo bus", exc) from None
         faults: list[str] = []
         stale = [False] * 4
-        motor = np.empty(4)
+        motor = [0.0] * 4
         goals = [0] * 4
         lost = False
         for i, sid in enumerate(self._ids):
@@ -578,11 +576,12 @@ class HardwareDriver(Driver):
         except DeviceNotConnected as exc:
             raise self._lose("encoder bus", exc) from None
         enc = self.encoders.reading()
-        pulley = np.array(enc.angles, dtype=float)
+        pulley = tuple(float(a) for a in enc.angles)
         stale = [a or b for a, b in zip(stale, enc.stale, strict=True)]
         faults += enc.faults
         ok = not any(stale)
-        return Reading(t, motor, pulley, DriverStatus(ok, tuple(faults), tuple(stale)))  # type: ignore[arg-type]
+        status = DriverStatus(ok, tuple(faults), tuple(stale))  # type: ignore[arg-type]
+        return Reading(t, tuple(motor), pulley, status)  # type: ignore[arg-type]
 
     def _check_alerts(self, faults: list[str], stale: list[bool], deadline: float | None) -> None:
         item = self.model.table["hardware_error_status"]
@@ -608,9 +607,9 @@ class HardwareDriver(Driver):
                 faults.append(f"{JOINT_NAMES[i]}: servo hardware error: {text} (torque off)")
                 stale[i] = True
 
-    def _write(self, motor_cmd: np.ndarray) -> None:
+    def _write(self, motor_cmd: Sequence[float]) -> None:
         self._require_bus("servo bus")
-        cmd = motor_cmd.tolist()
+        cmd = motor_cmd
         counts = {sid: self._to_counts(i, cmd[i]) for i, sid in enumerate(self._ids)}
         data = {sid: c.to_bytes(4, "little", signed=True) for sid, c in counts.items()}
         try:
@@ -620,12 +619,12 @@ class HardwareDriver(Driver):
         self._last_sent = counts
 
     # --- what the loop asks of a driver beyond read and write ---------------------------------
-    def held_command(self) -> np.ndarray | None:
+    def held_command(self) -> list[float] | None:
         """[rad] the goals the servos held at the last read (or at open): what the first
         command after a (re)start must equal."""
         if self._goal is None:
             return None
-        return np.array([self._to_angle(i, g) for i, g in enumerate(self._goal)])
+        return [self._to_angle(i, g) for i, g in enumerate(self._goal)]
 
     def counters(self) -> dict[str, int]:
         """Bus counters since the driver was built (for the daemon's stats)."""

@@ -22,8 +22,6 @@ from __future__ import annotations
 import json
 from typing import Any
 
-import numpy as np
-
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
 
@@ -216,11 +214,11 @@ class HilDriver(HardwareDriver):
             )
         return self.emulators.sim.evaluator
 
-    def open_pose_motor(self) -> np.ndarray:
+    def open_pose_motor(self) -> list[float]:
         """[rad] motor commands of the emulated scene's open pose."""
         from seagrip.drivers.mujoco.scene import open_pose_motor
 
-        return open_pose_motor(DEFAULT_PARAMS, self._sim_kwargs["scene"])
+        return open_pose_motor(DEFAULT_PARAMS, self._sim_kwargs["scene"]).tolist()
 
 
 def _scene(obj: str | None, location: float | None, friction: float | None):

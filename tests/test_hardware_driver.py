@@ -123,7 +123,7 @@ def test_a_lost_sync_write_is_reported_and_never_left_in_effect(rig):
     emu, drv = rig
     drv.open()
     wait_encoders(drv)
-    base = emu.sim.open_pose_motor()
+    base = np.array(emu.sim.open_pose_motor())
     drv.write(base + 0.05)
     drv.read()
     emu.servo_bus.faults.drop_next(1)  # the next packet is the sync write
@@ -166,7 +166,7 @@ def test_a_silent_bus_raises_timeout_and_the_next_write_wins(rig):
     emu, drv = rig
     drv.open()
     wait_encoders(drv)
-    base = emu.sim.open_pose_motor()
+    base = np.array(emu.sim.open_pose_motor())
     emu.servo_bus.faults.latency = 0.5  # far beyond the 250 ms budget
     with pytest.raises(DriverTimeout, match="sync read"):
         drv.read()

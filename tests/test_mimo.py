@@ -162,7 +162,7 @@ def test_anti_windup_at_the_command_limit():
     ctrl.reset(sense, motor)
     for _ in range(2000):
         motor = ctrl.step(sense, DT)
-    assert np.all(motor <= 0.3 + 1e-12)
+    assert np.all(np.array(motor) <= 0.3 + 1e-12)
     wound = ctrl.integral.copy()
     for _ in range(2000):
         ctrl.step(sense, DT)
@@ -170,7 +170,7 @@ def test_anti_windup_at_the_command_limit():
     # the reference comes back below: the command leaves the limit at once (no unwinding)
     ctrl.set_reference(q_des=q - 0.1, tau_des=sense.tau)
     leaving = [ctrl.step(sense, DT) for _ in range(20)]
-    assert np.all(leaving[-1] < 0.3 - 0.05)
+    assert np.all(np.array(leaving[-1]) < 0.3 - 0.05)
 
 
 class StretchyPlant(JointPlant):

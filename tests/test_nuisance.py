@@ -240,7 +240,7 @@ def test_zero_offsets_shift_the_readings_and_the_commands():
         driver_for(config, SceneSpec(obj=None), seed=8) as drv,
         SimDriver(SceneSpec(obj=None)) as ideal,
     ):
-        slack = drv.open_pose_motor() - 0.05  # [rad] further open: every tendon slack
+        slack = np.array(drv.open_pose_motor()) - 0.05  # [rad] further open: every tendon slack
         hold(drv, slack, 150)
         hold(ideal, slack, 150)
         seen, true_motor = drv.read(), drv.mj_data.qpos[drv._motor_qpos]
@@ -248,7 +248,7 @@ def test_zero_offsets_shift_the_readings_and_the_commands():
         np.testing.assert_allclose(true_motor, slack - drawn.motor_zero, atol=1e-4)
         np.testing.assert_allclose(seen.motor, ideal.read().motor, atol=MOTOR_COUNT)
         # slack tendons: pulley and motor truly equal, read apart by the two zero errors
-        deflection = seen.motor - seen.pulley
+        deflection = np.subtract(seen.motor, seen.pulley)
         expected = np.array(drawn.motor_zero) - np.array(drawn.pulley_zero)
         np.testing.assert_allclose(deflection, expected, atol=MOTOR_COUNT)
     assert np.max(np.abs(expected)) > 5 * PULLEY_COUNT
@@ -257,7 +257,7 @@ def test_zero_offsets_shift_the_readings_and_the_commands():
 def test_deadband_ignores_a_goal_change_within_it_only():
     band = math.radians(0.5)
     with driver_for(only(deadband_deg=0.5)) as drv:
-        start = drv.open_pose_motor()
+        start = np.array(drv.open_pose_motor())
         drv.write(start + 0.9 * band)
         np.testing.assert_array_equal(drv.mj_data.ctrl, start)
         drv.write(start + 1.1 * band)
@@ -267,7 +267,7 @@ def test_deadband_ignores_a_goal_change_within_it_only():
 def test_backlash_is_a_dead_zone_on_every_reversal():
     play = math.radians(1.0)
     with driver_for(only(backlash_deg=1.0)) as drv:
-        start = drv.open_pose_motor()
+        start = np.array(drv.open_pose_motor())
         up = start + 0.02
         hold(drv, up, 3)
         np.testing.assert_allclose(drv.mj_data.ctrl, up - play / 2)  # dragged on one flank
@@ -279,7 +279,7 @@ def test_backlash_is_a_dead_zone_on_every_reversal():
 
 def test_latency_applies_each_command_ticks_late():
     with driver_for(only(latency_ticks=2)) as drv:
-        start = drv.open_pose_motor()
+        start = np.array(drv.open_pose_motor())
         commands = [start + 0.01 * k for k in range(1, 5)]
         applied = []
         for cmd in commands:

@@ -102,19 +102,19 @@ def test_a_fresh_supervisor_adopts_a_held_grasp_then_releases_without_a_jump(sim
     loop = Loop(sim, held=held)
     assert loop.supervisor.phase == "hold" and loop.supervisor.controller == "adopted"
     first = loop.tick()[0]
-    assert first.cmd == held.tolist()  # the first command is what the servos hold
+    assert first.cmd == list(held)  # the first command is what the servos hold
     assert first.grasped and first.sea_modes == ["motor_position"] * 4
     states = loop.tick(250)  # half a second: the grasp stays as it was
     np.testing.assert_allclose(states[-1].q, first.q, atol=math.radians(0.5))
     assert np.linalg.norm(states[-1].tau) >= 0.9 * np.linalg.norm(
         loop.supervisor.model.joint_torque(before.motor, before.pulley)
     )
-    assert all(s.cmd == held.tolist() for s in states)
+    assert all(s.cmd == list(held) for s in states)
     reply = loop.apply(ReleaseRequest())
     assert reply.ok and reply.fields["request"] is not None
     states = loop.tick(2000)
     assert states[0].phase == "idle" and states[0].controller == "open"
-    steps = np.abs(np.diff([held.tolist()] + [s.cmd for s in states], axis=0))
+    steps = np.abs(np.diff([list(held)] + [s.cmd for s in states], axis=0))
     assert steps.max() <= SafetyConfig().open_speed * DT + 1e-9  # no jump, the open speed
     assert "pose_reached" in loop.events
     np.testing.assert_allclose(states[-1].cmd, loop.supervisor.open_pose, atol=1e-6)

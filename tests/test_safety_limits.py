@@ -192,7 +192,7 @@ def test_torque_limit_caps_the_command(core):
     tight = Bench(core.driver, SafetyConfig(stale_ticks=3, torque_limit_fraction=0.6))
     tick(tight, 400, [sea(["torque"] * 4, [1.0] * 4, 5.0)])  # above the 0.6 N*m cap
     s = tick(tight, 1)[0]
-    assert max(s["tau"]) <= tight.limits.tau_max.max() + 0.05
+    assert max(s["tau"]) <= max(tight.limits.tau_max) + 0.05
     assert any(s["limited"])
     assert any(
         e.kind == "limit" and any("torque" in r for r in e.details["limits"]) for e in tight.events
@@ -217,21 +217,21 @@ def test_limits_unit():
     )
     last = np.zeros(4)
     sense = _sense([0.0] * 4, [0.0] * 4, [0.0] * 4)
-    out = limits.apply(np.array([1.0, -1.0, 0.001, np.nan]), sense, last, 0.002)
-    assert out.cmd.tolist() == pytest.approx([0.01, -0.01, 0.001, 0.0])
-    assert out.limited.tolist() == [True, True, False, True]
+    out = limits.limit(np.array([1.0, -1.0, 0.001, np.nan]), sense, last, 0.002)
+    assert out.cmd == pytest.approx([0.01, -0.01, 0.001, 0.0])
+    assert list(out.limited) == [True, True, False, True]
     assert "non_finite:d2" in out.reasons and "slew:p1" in out.reasons
     # torque: deflection capped at tau_max / torque_per_deflection above the pulley
     cap = limits.max_deflection
-    out = limits.apply(np.full(4, 2.0), sense, np.full(4, 2.0), 0.002)
+    out = limits.limit(np.full(4, 2.0), sense, np.full(4, 2.0), 0.002)
     assert out.cmd == pytest.approx(cap)
     # joint beyond its upper limit: no more flexion than last tick
     upper = np.array(DEFAULT_PARAMS.joint_upper)
     sense = _sense(upper + 0.1, [1.0] * 4, [1.0] * 4)
-    out = limits.apply(np.full(4, 1.005), sense, np.full(4, 1.0), 0.002)
-    assert out.cmd == pytest.approx(1.0) and "joint:d2" in out.reasons
+    out = limits.limit(np.full(4, 1.005), sense, np.full(4, 1.0), 0.002)
+    assert out.cmd == pytest.approx([1.0] * 4) and "joint:d2" in out.reasons
     # range: never outside what the actuator accepts
-    out = limits.apply(
+    out = limits.limit(
         np.full(4, -0.6), _sense([0] * 4, [0] * 4, [0] * 4), np.full(4, -0.6), 0.002, slew=False
     )
-    assert out.cmd == pytest.approx(-0.5)
+    assert out.cmd == pytest.approx([-0.5] * 4)

@@ -30,14 +30,14 @@ def test_torque_mode_holds_target_against_blocked_joint(sim_loop):
     np.testing.assert_allclose(loop.driver.evaluator.joint_angles(), q_blocked, atol=1e-3)
     assert loop.driver.evaluator.contacts(), "the joints must be blocked by contact"
     distal = [1, 3]
-    assert np.all(np.abs(sense.tau[distal] - 0.2) <= 0.05 * 0.2), sense.tau
+    assert np.all(np.abs(np.array(sense.tau)[distal] - 0.2) <= 0.05 * 0.2), sense.tau
     true_tau = loop.driver.evaluator.tendon_forces() * loop.model.joint_pulley_radius
     assert np.all(np.abs(true_tau[distal] - 0.2) <= 0.05 * 0.2), true_tau
 
 
 def test_motor_position_mode_tracks_step(sim_loop):
     loop = sim_loop(obj=None)
-    target = loop.driver.open_pose_motor() + 0.3
+    target = np.array(loop.driver.open_pose_motor()) + 0.3
     loop.sea([SeaMode.MOTOR_POSITION] * 4, target)
     sense = loop.run(1.0)
     np.testing.assert_allclose(sense.motor, target, atol=0.01)
@@ -57,15 +57,15 @@ def test_mode_switch_mid_motion_has_no_command_jump(sim_loop, first, second):
     setpoint = {
         SeaMode.TORQUE: lambda: np.full(4, 0.2),
         SeaMode.PULLEY_POSITION: lambda: loop.model.pulley_angle(np.full(4, 0.2)),
-        SeaMode.MOTOR_POSITION: lambda: loop.driver.open_pose_motor() + 1.0,
+        SeaMode.MOTOR_POSITION: lambda: np.array(loop.driver.open_pose_motor()) + 1.0,
     }
     loop.sea([first] * 4, setpoint[first]())
     loop.run(0.15)
     assert np.max(np.abs(loop.sense.qd)) > 0.2, "the switch must happen mid-motion"
-    before = loop.commands[-1].copy()
+    before = np.array(loop.commands[-1])
     loop.sea([second] * 4, setpoint[second]())
     loop.run(0.002)
-    first_after = loop.commands[-1]
+    first_after = np.array(loop.commands[-1])
     # bumpless: the first command after the switch continues from the last one
     max_step = loop.supervisor.modes.gains.max_command_rate * loop.driver.control_period
     assert np.all(np.abs(first_after - before) <= max_step + 1e-12)
@@ -86,7 +86,7 @@ def test_hold_current_switches_without_moving(sim_loop):
 
 def test_slack_tendon_measures_zero_torque(sim_loop):
     loop = sim_loop(obj=None)
-    slack = loop.driver.open_pose_motor() - 0.2  # motor well behind the taut point
+    slack = np.array(loop.driver.open_pose_motor()) - 0.2  # motor well behind the taut point
     loop.sea([SeaMode.MOTOR_POSITION] * 4, slack)
     sense = loop.run(0.5)
     assert np.all(loop.driver.evaluator.tendon_forces() == 0.0)

@@ -41,15 +41,16 @@ def test_read_before_open_raises_not_connected():
 def test_read_exposes_only_sensor_data_quantised_like_the_hardware():
     with SimDriver(SceneSpec(obj=PAPER_OBJECTS["big_box"], location=0.10)) as drv:
         for _ in range(200):
-            drv.write(drv.open_pose_motor() + 0.4)  # close onto the box: contacts exist
+            drv.write(np.array(drv.open_pose_motor()) + 0.4)  # close onto the box: contacts exist
         assert drv.evaluator.contacts(), "the scene must be in contact for this test"
         reading = drv.read()
     assert isinstance(reading, Reading)
     assert set(reading._fields) == {"t", "motor", "pulley", "status"}
     assert set(reading.status._fields) == {"ok", "faults", "stale"}
-    assert reading.motor.shape == reading.pulley.shape == (4,)
     for values, counts in ((reading.motor, 4096), (reading.pulley, 16384)):
-        ticks = values / (2 * math.pi / counts)
+        assert type(values) is tuple and len(values) == 4
+        assert all(type(v) is float for v in values)  # the tick's one representation
+        ticks = np.array(values) / (2 * math.pi / counts)
         np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-6)
 
 

@@ -24,7 +24,7 @@ def run(ctrl, plant: JointPlant, seconds: float) -> np.ndarray:
     for _ in range(int(seconds / DT)):
         plant.step(ctrl.step(sense, DT))
         sense = plant.sense()
-    return sense.tau
+    return np.array(sense.tau)
 
 
 def test_ratio_targets():
@@ -46,13 +46,13 @@ def test_ratio_change_is_ramped_and_bumpless():
     before = plant.cmd.copy()
     ctrl.set_ratio(0.8)
     np.testing.assert_allclose(ctrl.setpoints, ratio_targets(0.4, 0.3), atol=1e-9)
-    first = ctrl.step(plant.sense(), DT)
+    first = np.array(ctrl.step(plant.sense(), DT))
     assert np.max(np.abs(first - before)) < DEFAULT_PARAMS.servo.max_speed * DT + 1e-9
     sense = plant.sense()
     for _ in range(int(1.5 / DT)):
         plant.step(ctrl.step(sense, DT))
         sense = plant.sense()
-    np.testing.assert_allclose(sense.tau[[1, 3]], 0.32, atol=0.01)
+    np.testing.assert_allclose(np.array(sense.tau)[[1, 3]], 0.32, atol=0.01)
 
 
 @pytest.mark.parametrize(
@@ -87,8 +87,9 @@ def test_joint_torque_control_holds_untargeted_actuators():
     start = plant.cmd.copy()
     run(ctrl, plant, 1.0)
     np.testing.assert_allclose(plant.cmd[[1, 3]], start[[1, 3]])
-    np.testing.assert_allclose(ctrl.targets[[0, 2]], 0.3)
-    assert np.all(np.isnan(ctrl.targets[[1, 3]]))
+    targets = np.array(ctrl.targets)
+    np.testing.assert_allclose(targets[[0, 2]], 0.3)
+    assert np.all(np.isnan(targets[[1, 3]]))
 
 
 def test_on_the_mujoco_sim_torque_ratio_reaches_its_torques():
@@ -141,8 +142,9 @@ def test_proximal_torque_controller_on_the_underactuated_sim():
             driver.write(cmd)
             reading = driver.read()
             sense = sensing.update(reading.t, reading.motor, reading.pulley)
+        cmd, open_cmd, tau = np.array(cmd), np.array(open_cmd), np.array(sense.tau)
         np.testing.assert_allclose(cmd[[1, 3]], open_cmd[[1, 3]])
-        np.testing.assert_allclose(sense.tau[[0, 2]], 0.4, atol=0.02)
+        np.testing.assert_allclose(tau[[0, 2]], 0.4, atol=0.02)
         # the single tendon gives the distal joint ua_ratio x the proximal tension torque
         force = driver.evaluator.tendon_forces()
         assert force[1] == 0 and force[3] == 0

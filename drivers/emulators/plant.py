@@ -123,7 +123,7 @@ class SimPlant:
                     self._cmd[i] = m.motor_angle(i, servo.goal_counts())
         cmd = np.clip(self._cmd, lo, hi)
         with self.lock:
-            self.sim.write(cmd)
+            self.sim.write(cmd.tolist())
             reading = self.sim.read()
         self._publish(reading)
         self.ticks += 1

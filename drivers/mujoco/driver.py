@@ -196,34 +196,20 @@ class SimDriver(Driver):
         self._require_open()
         return self._data  # type: ignore[return-value]
 
-    def open_pose_motor(self) -> np.ndarray:
+    def open_pose_motor(self) -> list[float]:
         """[rad] motor commands of the open pose: each tendon just slack at the open limit."""
-        return open_pose_motor(self.params, self.scene)
+        return open_pose_motor(self.params, self.scene).tolist()
 
     # --- I/O ----------------------------------------------------------------------------------
     def read(self) -> Reading:
-        """:meth:`Driver.read`: the angles as float arrays (from :meth:`read_floats`)."""
-        t, motor, pulley, status = self.read_floats()
-        return Reading._make((t, np.array(motor), np.array(pulley), status))
-
-    def read_floats(self) -> Reading:
-        """:meth:`Driver.read_floats`: the angles as tuples of four floats, as measured (the
-        open check inlined: this runs every tick)."""
+        """:meth:`Driver.read` (the open check inlined: this runs every tick)."""
         return self._read() if self._is_open else super().read()
 
-    def write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
-        """:meth:`Driver.write`: four motor position commands [rad], rejected (not clipped)
-        outside the actuator limits. A float array of shape (4,) takes :meth:`write_floats`;
-        anything else the base class's path, which raises its :class:`DriverError`."""
-        if type(motor_cmd) is np.ndarray and motor_cmd.dtype is _FLOAT and motor_cmd.shape == (4,):
-            self.write_floats(motor_cmd.tolist())
-        else:
-            super().write(motor_cmd)
-
-    def write_floats(self, motor_cmd: list[float]) -> None:
-        """:meth:`Driver.write_floats`: the checks on plain floats; anything but four in-range
-        floats takes the base class's path, which raises its :class:`DriverError`."""
-        if self._is_open and len(motor_cmd) == 4:
+    def write(self, motor_cmd: Sequence[float]) -> None:
+        """:meth:`Driver.write`: four in-range floats go straight to the servo model (this runs
+        every tick); anything else takes the base class's checks, which raise its
+        :class:`DriverError`."""
+        if self._is_open and type(motor_cmd) is list and len(motor_cmd) == 4:
             c0, c1, c2, c3 = motor_cmd
             lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3 = self._range
             if lo0 <= c0 <= hi0 and lo1 <= c1 <= hi1 and lo2 <= c2 <= hi2 and lo3 <= c3 <= hi3:
@@ -293,11 +279,11 @@ class SimDriver(Driver):
         self._qpos, self._ten_length, self._ctrl = d.qpos, d.ten_length, d.ctrl
         self._ids = (*self._motor_qpos, *self._tendon_slot)  # the per-tick read's indices
         low, high = self.motor_limits
-        self._range = (*low.tolist(), *high.tolist())  # [rad] accepted commands: 4 low, 4 high
+        self._range = (*low, *high)  # [rad] accepted commands: 4 low, 4 high
         d.qpos[self._joint_qpos] = self.params.joint_lower
         imp = self.imperfections
         # the open pose as commanded, where the servo's wrong zero puts it
-        open_motor = self.open_pose_motor() - np.array(imp.motor_zero)
+        open_motor = open_pose_motor(self.params, self.scene) - np.array(imp.motor_zero)
         d.qpos[self._motor_qpos] = open_motor
         d.ctrl[:] = open_motor
         mujoco.mj_forward(m, d)
@@ -316,15 +302,13 @@ class SimDriver(Driver):
         self._setpoint = open_motor.tolist()
         self._shaft = open_motor.tolist()
         # commands on their way to the servo (it holds the open pose until the first arrives)
-        self._in_flight: deque[list[float]] = deque(
-            [self.open_pose_motor().tolist()] * imp.latency_ticks
-        )
+        self._in_flight: deque[list[float]] = deque([self.open_pose_motor()] * imp.latency_ticks)
 
     def _close(self) -> None:
         self._model = self._data = self._evaluator = None
 
     def _read(self) -> Reading:
-        """Quantised (and optionally noisy) motor and pulley angles, as tuples of floats.
+        """Quantised (and optionally noisy) motor and pulley angles.
 
         Unrolled over the four SEAs on plain floats (a comprehension or a numpy call costs more
         than its arithmetic here)."""
@@ -370,12 +354,12 @@ class SimDriver(Driver):
         # tuple.__new__: Reading._make without its Python-level call and length check
         return _new_tuple(Reading, (self._data.time, motor, pulley, HEALTHY))
 
-    def _write(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
+    def _write(self, motor_cmd: list[float]) -> None:
         """Rate-limit the servo command to its speed, then advance one control period."""
         if self._imperfect_write:
             self._write_imperfect(motor_cmd)
             return
-        c0, c1, c2, c3 = motor_cmd  # four floats (or numpy scalars: the same arithmetic)
+        c0, c1, c2, c3 = motor_cmd
         p0, p1, p2, p3 = self._ctrl.tolist()
         s = self._servo_step  # [rad] per control period
         # min(max(cmd, previous - s), previous + s), unrolled on floats
@@ -397,12 +381,12 @@ class SimDriver(Driver):
         else:
             mujoco.mj_step(self._model, self._data, self._nstep)
 
-    def _write_imperfect(self, motor_cmd: Sequence[float] | np.ndarray) -> None:
+    def _write_imperfect(self, motor_cmd: list[float]) -> None:
         """:meth:`_write` through the imperfect path: the command arrives ``latency_ticks``
         late, is converted with the servo's wrong zero, passes the deadband, the speed limit and
         the gears' play, then the physics advances one control period."""
         imp = self.imperfections
-        cmd = [float(c) for c in motor_cmd]
+        cmd = list(motor_cmd)
         if imp.latency_ticks:
             self._in_flight.append(cmd)
             cmd = self._in_flight.popleft()
@@ -425,7 +409,6 @@ class SimDriver(Driver):
             mujoco.mj_step(self._model, self._data, self._nstep)
 
 
-_FLOAT = np.dtype(float)
 _new_tuple = tuple.__new__
 
 
