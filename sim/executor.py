@@ -40,6 +40,8 @@ from .trial import RunnerConfig, TrialResult, TrialSpec
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 Progress = Callable[[int, int], None]
 
+PROCESS_CHUNK_MAX = 8  # trials per submission to a local worker ...
+PROCESS_CHUNKS_PER_JOB = 16  # ... and at least this many submissions per worker
 RAY_CONNECT_TIMEOUT_S = 5.0  # [s] a head that does not answer within this is unreachable
 RAY_CHUNKS_PER_CPU = 16  # tasks per cluster CPU: load balance against per-task overhead
 RAY_OBJECT_STORE_BYTES = 128 * 1024**2  # a local instance's object store (results are small)
@@ -176,16 +178,22 @@ class ProcessExecutor(TrialExecutor):
             method = "fork" if sys.platform != "win32" else "spawn"
             context = multiprocessing.get_context(method)
             self._pool = ProcessPoolExecutor(self.jobs, mp_context=context)
+        # chunks of a few trials: one submission (and one pickled config) per chunk, enough
+        # chunks per worker that the last ones balance the load
+        size = max(1, min(PROCESS_CHUNK_MAX, total // (self.jobs * PROCESS_CHUNKS_PER_JOB)))
         try:
             pending = {
-                self._pool.submit(_run_guarded, spec, config): k for k, spec in enumerate(specs)
+                self._pool.submit(_run_chunk, specs[k : k + size], config): k
+                for k in range(0, total, size)
             }
             done_count = 0
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
-                    results[pending.pop(future)] = _checked(future.result())
-                    done_count += 1
+                    start = pending.pop(future)
+                    chunk = future.result()
+                    results[start : start + len(chunk)] = [_checked(r) for r in chunk]
+                    done_count += len(chunk)
                 if progress:
                     progress(done_count, total)
         except BrokenProcessPool:

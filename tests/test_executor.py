@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -93,6 +94,8 @@ def cluster(tmp_path_factory):
     ray_cli = Path(sys.executable).with_name("ray")
     log_path = tmp_path_factory.mktemp("ray") / "ray-start.log"
     temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths: < 108 bytes
+    # Ray >= 2.5x starts a head only with an authentication token; this process joins with it
+    token = os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
     with open(log_path, "w") as log:
         head = subprocess.Popen(
             [
@@ -100,7 +103,7 @@ def cluster(tmp_path_factory):
                 "--include-dashboard=false", "--disable-usage-stats",
                 "--object-store-memory=100000000", f"--temp-dir={temp_dir}",
             ],
-            stdout=log, stderr=subprocess.STDOUT,
+            stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "RAY_AUTH_TOKEN": token},
         )  # fmt: skip
     try:
         deadline = time.monotonic() + 60

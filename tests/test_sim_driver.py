@@ -152,3 +152,36 @@ def test_driver_options_of_the_wrong_type_name_the_field(options, field):
     with pytest.raises(DriverConfigError) as err:
         make_driver("sim", options)
     assert err.value.field in (field, field.split(".", 1)[1])
+
+
+@pytest.mark.parametrize("scenario", ["paper-fingertip", "paper-envelop", "dev-fingertip"])
+def test_a_scene_from_the_model_cache_is_the_scene_compiled_from_its_mjcf(scenario):
+    """Every array of the cached-and-patched model equals the one compiled from the scene's own
+    MJCF (to rounding), for scenes of the bench: drawn nuisances, both variants."""
+    import mujoco
+
+    from seagrip.controllers.params import DEFAULT_PARAMS
+    from seagrip.drivers.mujoco.model_cache import scene_model
+    from seagrip.sim.scenario import resolve_scenario
+
+    specs = resolve_scenario(scenario).trials(replicates=1)
+    for spec in specs[:: max(1, len(specs) // 12)]:
+        ua = spec.controller.kind == "ua"
+        scene = SceneSpec(
+            obj=spec.obj, location=spec.location, friction=spec.friction,
+            variant="underactuated" if ua else "sea",
+            ua_ratio=spec.controller.ratio if ua else None,
+        )  # fmt: skip
+        if spec.nuisance is not None:
+            scene = spec.nuisance.scene(scene)
+        cached, compiled = scene_model(DEFAULT_PARAMS, scene), build_model(DEFAULT_PARAMS, scene)
+        for name in dir(compiled):
+            want = getattr(compiled, name)
+            if name.startswith("_") or not isinstance(want, np.ndarray):
+                continue
+            got = getattr(cached, name)
+            if want.dtype.kind == "f":
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15, err_msg=name)
+            else:
+                np.testing.assert_array_equal(got, want, err_msg=name)
+        assert isinstance(cached, mujoco.MjModel) and cached is not compiled

@@ -39,12 +39,12 @@ from seagrip.controllers.vocabulary import JOINT_NAMES, ResetRequest
 from ..base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
 from ..errors import DriverConfigError
 from .evaluator import SimEvaluator
+from .model_cache import scene_model
 from .objects import parse_object
 from .scene import (
     MAX_TIMESTEP,
     OBJECT_BODY,
     SceneSpec,
-    build_model,
     build_xml,
     open_pose_motor,
     scene_from_options,
@@ -263,7 +263,7 @@ class SimDriver(Driver):
 
     # --- backend hooks ------------------------------------------------------------------------
     def _open(self) -> None:
-        self._model = build_model(self.params, self.scene)
+        self._model = scene_model(self.params, self.scene)
         self._model.opt.timestep = self.physics_timestep
         self._data = mujoco.MjData(self._model)
         m, d = self._model, self._data
