@@ -48,6 +48,8 @@ from .base import Event, HandController, Proprioception
 from .errors import ConfigError, InvalidPhase, RequestRejected
 from .mimo import MimoController, MimoGains, tendon_stretch
 from .params import GripperParams
+from .plugin_squeeze import PluginSqueeze, plugin_squeeze
+from .registry import default_registry
 from .sea import SeaModel, open_pose_motor
 from .sea_modes import SeaGains, SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
@@ -111,11 +113,13 @@ class GraspConfig:
     finger_gap_min: float = 0.002  # [m] link surfaces closer: nothing between them (0: off)
     open_slack: float = 0.005  # [rad] motor below the taut point in the open pose
     sea: SeaGains = field(default_factory=SeaGains)
+    plugins: dict[str, dict[str, Any]] = field(default_factory=dict)  # [grasp.<name>] tables
+    # of plugin controllers (controllers.registry), by name
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("mimo", "sea") or value is None:
+            if f.name in ("mimo", "sea", "plugins") or value is None:
                 continue
             _number(f.name, value, 0.0, 100.0, low_open=f.name not in _MAY_BE_ZERO)
         if self.tendon_compliance is not None:
@@ -125,8 +129,9 @@ class GraspConfig:
     @classmethod
     def from_mapping(cls, section: dict[str, Any]) -> GraspConfig:
         """From a config section; ``mimo`` is a sub-section (see :meth:`MimoGains.from_mapping`)."""
-        known = {f.name for f in fields(cls)} - {"sea"}
-        kwargs: dict[str, Any] = {}
+        known = {f.name for f in fields(cls)} - {"sea", "plugins"}
+        section, plugins = default_registry().split_tables(section, known)
+        kwargs: dict[str, Any] = {"plugins": plugins} if plugins else {}
         for key, value in section.items():
             if key not in known:
                 raise ConfigError(f"grasp.{key}", f"unknown key; valid: {sorted(known)}")
@@ -213,7 +218,11 @@ class GraspSequencer(HandController):
         self.touch_tau: np.ndarray | None = None  # [N*m] joint torques at touch
         self._events: list[Event] = []
         self._modes = SeaModes(self.model, self.config.sea)
-        self._controller: JointTorqueController | MimoController | None = None
+        self._controller: JointTorqueController | MimoController | PluginSqueeze | None = None
+        # a plugin's squeeze, built with the request (a refusal comes back as the reply)
+        self._plugin = plugin_squeeze(
+            params, request, self.config.plugins, self._current_sense, self.uses_joint_angles
+        )
         self._open_cmd = open_pose_motor(params, self.config.open_slack)
         self._last_cmd: list[float] | None = None  # [rad]
         # the tick's sensing as Proprioception: given, or built only when asked for (a
@@ -256,6 +265,8 @@ class GraspSequencer(HandController):
             return ctrl.modes.mode_values  # type: ignore[return-value]
         if isinstance(ctrl, MimoController):
             return _MIMO_MODES
+        if isinstance(ctrl, PluginSqueeze):
+            return ctrl.sea_modes
         return _MOTOR_MODES  # idle, release, stopped, fault: motor commands held or moving open
 
     # --- validation ---------------------------------------------------------------------------
@@ -495,6 +506,8 @@ class GraspSequencer(HandController):
 
     def _make_squeeze_controller(self) -> HandController:
         cfg, req = self.config, self.request
+        if self._plugin is not None:
+            return self._plugin
         if not self.uses_joint_angles:
             return ProximalTorqueController(
                 self.model, self._squeeze_torque(), cfg.torque_ramp_time, cfg.sea
@@ -517,7 +530,9 @@ class GraspSequencer(HandController):
             self.model, self._squeeze_torque(), req.ratio, cfg.torque_ramp_time, cfg.sea
         )
 
-    def _start_controller(self, ctrl: JointTorqueController | MimoController) -> None:
+    def _start_controller(
+        self, ctrl: JointTorqueController | MimoController | PluginSqueeze
+    ) -> None:
         ctrl.reset(self._current_sense(), self._last_cmd)
         self._controller = ctrl
         self._still = _StillWindow(self.config.settle_dwell)

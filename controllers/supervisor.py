@@ -200,7 +200,7 @@ class Supervisor:
         )
         self.seq = 0
         self.phase: Phase = Phase.IDLE
-        self.controller: Controller = Controller.OPEN
+        self.controller: Controller | str = Controller.OPEN  # str: a plugin controller
         self.sequencer: GraspSequencer | None = None
         self.grasp_request: int | None = None
         self.fault: dict[str, str] | None = None
@@ -350,7 +350,7 @@ class Supervisor:
             self._sensed = tuple(x.tolist() for x in self.sense[1:])
         if self.lease_until is not None and now >= self.lease_until:
             self.lease_until = None
-            self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": self.controller.value})
+            self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": str(self.controller)})
             self._enter_open(self.sense)
         last = self._last_cmd_l
         slew = True
@@ -710,7 +710,7 @@ class Supervisor:
         self._outcomes_sent = 0
         self._grasped = self._release_requested = False
         self.lease_until = None
-        self.controller = Controller(request.controller)
+        self.controller = request.controller  # a Controller, or a plugin controller's name
         self._set_phase(sequencer.phase, now, rid)
         return {"request": rid}
 

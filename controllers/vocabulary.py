@@ -9,6 +9,7 @@ controllers, with the same message when it is not. Units are SI (rad, N*m, s).
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -76,6 +77,23 @@ class Controller(StrEnum):
 
 
 GRASP_CONTROLLERS = (Controller.MIMO, Controller.TORQUE_RATIO)
+"""The built-in squeeze controllers; a grasp may also name a plugin controller
+(:data:`CONTROLLER_NAME`, registered by another package: ``seagrip.controllers.registry``)."""
+RESERVED_CONTROLLER_NAMES = frozenset(
+    {c.value for c in Controller} | {"ftr", "ua", "transition", "torque"}
+)
+"""Names no plugin may take: every ``state.controller`` value and the scenario label kinds."""
+CONTROLLER_NAME = re.compile(r"[a-z][a-z0-9_]{0,63}")
+"""A plugin controller's name: lowercase letters, digits and ``_``, a letter first, <= 64."""
+
+
+def plugin_name_problem(name: object) -> str | None:
+    """Why ``name`` cannot be a plugin controller's name, or ``None`` when it can."""
+    if not isinstance(name, str) or CONTROLLER_NAME.fullmatch(name) is None:
+        return f"{shown(name)} is not a controller name ([a-z][a-z0-9_]*, at most 64 characters)"
+    if name in RESERVED_CONTROLLER_NAMES:
+        return f"{name!r} is a built-in name"
+    return None
 
 
 class Verb(StrEnum):
@@ -137,6 +155,7 @@ class Code(StrEnum):
     USAGE = "usage"  # the command line is wrong
     NOT_HOLDING = "not_holding"  # a grasp or transition ended without holding
     ERROR = "error"  # any other failure of a command
+    CONTROLLER_ERROR = "controller_error"  # a plugin controller failed (to load, or to start)
 
 
 # --- request fields -----------------------------------------------------------------------------
@@ -277,10 +296,11 @@ def _plain(value: Any) -> Any:
 class GraspRequest(Request):
     """Grasp what is between the fingers.
 
-    type: ``fingertip`` | ``envelop``. controller: ``mimo`` | ``torque_ratio`` (the squeeze).
-    ratio: distal / proximal torque ratio [-] (:data:`RATIO`). torque: grasp torque [N*m]
-    (:data:`TORQUE`), ``None`` for the configured default. distal_angle: distal joint angle at
-    touch [rad] (:data:`DISTAL_ANGLE`).
+    type: ``fingertip`` | ``envelop``. controller: ``mimo`` | ``torque_ratio`` (the squeeze),
+    or a plugin controller's name (:data:`CONTROLLER_NAME`; the supervisor checks that it is
+    installed). ratio: distal / proximal torque ratio [-] (:data:`RATIO`). torque: grasp
+    torque [N*m] (:data:`TORQUE`), ``None`` for the configured default. distal_angle: distal
+    joint angle at touch [rad] (:data:`DISTAL_ANGLE`).
     """
 
     verb: ClassVar[Verb] = Verb.GRASP
@@ -295,12 +315,33 @@ class GraspRequest(Request):
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "type", GraspType(_choice("type", self.type, GraspType)))
-        controller = _choice("controller", self.controller, GRASP_CONTROLLERS)
-        set_(self, "controller", Controller(controller))
+        set_(self, "controller", _grasp_controller(self.controller))
         set_(self, "ratio", RATIO.check(self.ratio))
         if self.torque is not None:
             set_(self, "torque", TORQUE.check(self.torque))
         set_(self, "distal_angle", DISTAL_ANGLE.check(self.distal_angle))
+
+
+def _grasp_controller(value: Any) -> Controller | str:
+    """A built-in grasp controller as its :class:`Controller`, a plugin's name as the string."""
+    if not isinstance(value, str):
+        raise RequestRejected(
+            Code.BAD_TYPE, f"controller: expected a string, got {_type(value)}", "controller"
+        )
+    if value in _GRASP_CONTROLLER_VALUES:
+        return Controller(value)
+    if plugin_name_problem(value) is not None:
+        builtins = ", ".join(_GRASP_CONTROLLER_VALUES)
+        raise RequestRejected(
+            Code.OUT_OF_RANGE,
+            f"controller: {shown(value)} is not one of {builtins} or a plugin controller's "
+            "name ([a-z][a-z0-9_]*)",
+            "controller",
+        )
+    return value
+
+
+_GRASP_CONTROLLER_VALUES = tuple(c.value for c in GRASP_CONTROLLERS)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.supervisor import Supervisor, run_tick
 from seagrip.controllers.vocabulary import (
+    Code,
     Controller,
     EventKind,
     GraspRequest,
@@ -47,10 +48,11 @@ from .scoring import LimitWatch, ScoringConfig, score_grasp, smallest_width, tor
 @dataclass(frozen=True)
 class ControllerLabel:
     """A controller of the sweep, by its summary label (``mimo``, ``ftr-0.4``, ``ua-0.3``,
-    ``mimo-then-0.5``, ``torque-0.8`` for joint torque control with a ratio)."""
+    ``mimo-then-0.5``, ``torque-0.8`` for joint torque control with a ratio, or a plugin
+    controller's name)."""
 
     label: str
-    kind: str  # "mimo" | "ftr" | "ua" | "transition" | "torque"
+    kind: str  # "mimo" | "ftr" | "ua" | "transition" | "torque" | "plugin"
     ratio: float | None = None
 
     @property
@@ -118,6 +120,7 @@ class TrialResult:
     sim_s: float
     wall_s: float
     nuisance: dict[str, float | int] | None = None
+    error: str = ""  # "<fault code>: <message>" when the trial ended in a fault (never a success)
 
     def row(self) -> dict[str, Any]:
         """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns."""
@@ -178,13 +181,18 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         now = 0.0
         supervisor.start(driver.read(), now)
         reply = supervisor.apply(_request(spec, cfg), now)
-        if not reply.ok:
-            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
         trial = _TrialLog(ctrl)
+        if reply.ok:
+            ticks = int(round(cfg.max_time / dt))
+        elif reply.code == Code.CONTROLLER_ERROR:  # a plugin that fails to build: an error row
+            trial.fault, ticks = {"code": reply.code, "message": reply.message}, 0
+        else:
+            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
         limits = LimitWatch(params, cfg.scoring)
         holding_since: float | None = None
         transition_done = ctrl.kind != "transition"
-        for _ in range(int(round(cfg.max_time / dt))):
+        state = supervisor.snapshot(now)
+        for _ in range(ticks):
             now += dt
             out = run_tick(supervisor, driver, now)
             state = out.state
@@ -232,7 +240,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         seed=spec.seed,
         outcome=trial.outcome or "none",
         reason=trial.reason or "",
-        success=score.success,
+        success=score.success and trial.fault is None,
         held=score.held,
         kind=score.kind,
         score_reason=score.reason,
@@ -243,6 +251,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
+        error="" if trial.fault is None else f"{trial.fault['code']}: {trial.fault['message']}",
     )
 
 
@@ -264,6 +273,7 @@ class _TrialLog:
         self.touch_t: float | None = None  # [s]
         self.outcome: str | None = None
         self.reason: str | None = None
+        self.fault: dict[str, str] | None = None  # the supervisor's fault: code, message
 
     def record(self, events, state) -> bool:
         """Take this tick's events; True on the tick of the touch."""
@@ -276,6 +286,8 @@ class _TrialLog:
             elif event.kind == EventKind.GRASP_DONE:
                 self.outcome = event.details.get("outcome")
                 self.reason = event.details.get("reason")
+            elif event.kind == EventKind.FAULT and self.fault is None:
+                self.fault = {k: str(event.details.get(k, "")) for k in ("code", "message")}
         return touched
 
     def measured_torques(self, tau) -> np.ndarray:
@@ -291,6 +303,8 @@ def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     ctrl = spec.controller
     grasp_type = GraspType.ENVELOP if spec.experiment == "envelop" else GraspType.FINGERTIP
     distal = spec.distal_angle or 0.0
+    if ctrl.kind == "plugin":
+        return GraspRequest(grasp_type, ctrl.label, 0.5, None, distal)
     if ctrl.kind in ("mimo", "transition"):
         ratio = cfg.envelop_mimo_ratio if grasp_type is GraspType.ENVELOP else 0.5
         return GraspRequest(grasp_type, Controller.MIMO, ratio, None, distal)

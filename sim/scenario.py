@@ -31,7 +31,9 @@
 
 Controller labels: ``mimo``; ``ftr-R`` fixed torque ratio R; ``ua-R`` the physically
 underactuated variant with pulley ratio R; ``mimo-then-R`` (transition experiments) a MIMO
-fingertip grasp, then joint torque control with ratio R. Every problem is reported as one
+fingertip grasp, then joint torque control with ratio R; or the name of an installed plugin
+controller (``seagrip.controllers.registry``; fingertip and envelop experiments), configured by
+its ``[grasp.<name>]`` table. Every problem is reported as one
 :class:`ConfigError` naming the field, before any trial runs.
 
 Every scenario runs on the randomised bench by default: each trial draws the nuisances of the
@@ -55,7 +57,11 @@ from pathlib import Path
 from typing import Any
 
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.plugin_squeeze import check_plugin_tables
+from seagrip.controllers.registry import ControllerError, default_registry
 from seagrip.controllers.sequencer import GraspConfig
+from seagrip.controllers.vocabulary import plugin_name_problem
 
 from .experiment import ControllerLabel, TrialSpec
 from .nuisance import Nuisance, NuisanceConfig, condition_seed
@@ -181,7 +187,19 @@ def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel
             if kind == "ua" and experiment != "fingertip":
                 raise ConfigError(where, "ua-R controllers run fingertip experiments only")
             return ControllerLabel(label, kind, ratio)
-    raise ConfigError(where, f"unknown controller {label!r}; valid: mimo, ftr-R, ua-R, mimo-then-R")
+    if plugin_name_problem(label) is None and default_registry().is_plugin(label):
+        if experiment == "transition":
+            raise ConfigError(where, f"{label!r}: a transition experiment needs 'mimo-then-R'")
+        try:
+            default_registry().load(label)  # imported now: a broken plugin fails here
+        except ControllerError as exc:
+            raise ConfigError(where, str(exc)) from None
+        return ControllerLabel(label, "plugin")
+    plugins = ", ".join(n for n in default_registry().names() if default_registry().is_plugin(n))
+    raise ConfigError(
+        where, f"unknown controller {label!r}; valid: mimo, ftr-R, ua-R, mimo-then-R, or an "
+        f"installed plugin controller ({plugins or 'none installed'})",
+    )  # fmt: skip
 
 
 def _number_list(data: dict, key: str, where: str, low: float, high: float) -> tuple[float, ...]:
@@ -295,6 +313,9 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
     if not isinstance(grasp_data, dict):
         raise ConfigError("grasp", "must be a table")
     grasp = GraspConfig.from_mapping(grasp_data)
+    plugins = [c.label for c in controllers if c.kind == "plugin"]
+    # each plugin built once from its [grasp.<name>] table: a table it refuses fails here
+    check_plugin_tables(DEFAULT_PARAMS, grasp.plugins, plugins)
     scenario_name = data.get("name", name)
     if not isinstance(scenario_name, str):
         raise ConfigError("name", "must be a string")

@@ -12,6 +12,8 @@ Per controller:
   score interval ``[low, high]``; ``held_rate`` and ``held_ci95`` the same for "object in the
   hand at the end, caged included" (the success of the envelop and transition experiments
   needs an enveloping grasp; held is the looser reading, reported beside it).
+* ``errors``: the number of trials that ended in a fault (a plugin controller that raised or
+  returned a bad command: ``controller_error``); they count as failures.
 * ``outcomes``: the fraction of trials of each kind of final state (:data:`KINDS`; they sum
   to 1).
 * ``pose_change_deg_mean``, ``pose_change_deg_median`` and ``pose_change_deg_iqr`` (the
@@ -88,6 +90,7 @@ def summarize(results: Iterable, labels: Sequence[str]) -> dict[str, dict]:
         changes = sorted(r.pose_change_deg for r in wins if r.pose_change_deg is not None)
         out[label] = {
             "trials": n,
+            "errors": sum(1 for r in rows if getattr(r, "error", "")),  # trials ended in a fault
             "success_rate": len(wins) / n if n else 0.0,
             "success_ci95": list(wilson_interval(len(wins), n)),
             "held_rate": held / n if n else 0.0,

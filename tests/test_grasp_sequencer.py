@@ -284,7 +284,8 @@ def test_underactuated_sequence_uses_proximal_only():
     ("kwargs", "field"),
     [
         ({"type": "pinch"}, "type"),
-        ({"controller": "pid"}, "controller"),
+        ({"controller": "Pid-2"}, "controller"),  # no controller name at all
+        ({"controller": "sea"}, "controller"),  # not a grasp controller
         ({"ratio": 0.0}, "ratio"),
         ({"ratio": float("nan")}, "ratio"),
         ({"ratio": True}, "ratio"),

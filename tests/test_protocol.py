@@ -88,7 +88,7 @@ def test_grasp_defaults_and_values():
         ("release", pack(now=True), Code.UNKNOWN_FIELD),
         ("grasp", pack(type=None), Code.BAD_TYPE),
         ("grasp", pack(type="pinch"), Code.OUT_OF_RANGE),
-        ("grasp", pack(controller="pid"), Code.OUT_OF_RANGE),
+        ("grasp", pack(controller="Pid!"), Code.OUT_OF_RANGE),
         ("grasp", pack(ratio="0.5"), Code.BAD_TYPE),
         ("grasp", pack(ratio=False), Code.BAD_TYPE),
         ("grasp", pack(ratio=math.nan), Code.BAD_TYPE),
