@@ -34,6 +34,7 @@ from seagrip.controllers.vocabulary import (
     GraspType,
     Outcome,
     SeaMode,
+    plugin_name_problem,
 )
 
 from . import protocol
@@ -177,7 +178,20 @@ def format_info(info: dict[str, Any]) -> str:
         f"lease {limits.get('lease_s')} s (max {limits.get('max_lease_s')} s)",
         f"verbs {' '.join(info.get('verbs', []))}",
     ]
+    for c in info.get("controllers", []):
+        broken = "" if c.get("ok", True) else f"  BROKEN: {c.get('error')}"
+        lines.append(f"controller {c.get('name')} ({c.get('origin')}){broken}")
     return "\n".join(lines)
+
+
+def _controller_name(text: str) -> str:
+    """A built-in or plugin controller's name (the daemon says whether it is installed)."""
+    if text in map(str, GRASP_CONTROLLERS) or plugin_name_problem(text) is None:
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not {' or '.join(map(str, GRASP_CONTROLLERS))} or a plugin controller's "
+        "name ([a-z][a-z0-9_]*)"
+    )
 
 
 # --- the parser --------------------------------------------------------------------------------
@@ -264,8 +278,10 @@ def add_client_commands(sub: Any, common: argparse.ArgumentParser) -> None:
     grasp.add_argument(
         "--controller",
         default=Controller.MIMO,
-        choices=[str(c) for c in GRASP_CONTROLLERS],
-        help="squeeze controller",
+        type=_controller_name,
+        metavar="NAME",
+        help=f"squeeze controller: {' | '.join(map(str, GRASP_CONTROLLERS))} or a plugin "
+        "controller the daemon has installed (`seagrip info` lists them; default mimo)",
     )
     grasp.add_argument(
         "--ratio",

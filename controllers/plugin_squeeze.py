@@ -19,7 +19,7 @@ import numpy as np
 from .base import HandController, Proprioception
 from .errors import ConfigError, RequestRejected
 from .params import GripperParams
-from .registry import ControllerError, ControllerRegistry, default_registry
+from .registry import ControllerError, ControllerInfo, ControllerRegistry, default_registry
 from .vocabulary import Code, Controller, GraspRequest
 
 
@@ -142,3 +142,17 @@ def check_plugin_tables(
             registry.create(name, params, tables.get(name, {}))
         except ControllerError as exc:
             raise ConfigError(f"grasp.{name}", exc.reason) from None
+
+
+def load_plugins(
+    params: GripperParams,
+    tables: Mapping[str, Mapping[str, Any]],
+    registry: ControllerRegistry | None = None,
+) -> list[ControllerInfo]:
+    """Import every installed plugin now (a long-running process does this at start, so no
+    import happens inside a control tick) and check the ``[grasp.<name>]`` tables
+    (:func:`check_plugin_tables`). Returns the plugins that cannot be used, with why."""
+    registry = registry or default_registry()
+    registry.load_all()
+    check_plugin_tables(params, tables, registry=registry)
+    return registry.broken()

@@ -41,7 +41,8 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     [hardware]                   # passed verbatim to the hardware driver
     [hil]                        # passed verbatim to the hil driver factory
     [grasp]                      # grasp sequencer thresholds, timeouts and gains
-                                 # (controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO)
+                                 # (controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO;
+                                 # [grasp.<name>] the config of plugin controller <name>)
     [recorder]                   # the flight recorder; see seagrip.daemon.ecosystem_config
     [ros2]                       # ROS 2 over rmw_zenoh (--ros2); seagrip.daemon.ecosystem_config
 """
@@ -57,6 +58,8 @@ from typing import Any
 
 from seagrip.clients import protocol
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.plugin_squeeze import check_plugin_tables
 from seagrip.controllers.safety import SafetyConfig
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.vocabulary import LEASE
@@ -140,7 +143,8 @@ class DaemonConfig:
             for ep in endpoints:
                 if not isinstance(ep, str) or "/" not in ep:
                     raise ConfigError(name, f"{ep!r} is not an endpoint like tcp/127.0.0.1:7447")
-        GraspConfig.from_mapping(dict(self.grasp))  # raises ConfigError("grasp.<key>", ...)
+        grasp = GraspConfig.from_mapping(dict(self.grasp))  # raises ConfigError("grasp.<key>")
+        check_plugin_tables(DEFAULT_PARAMS, grasp.plugins)  # [grasp.<plugin>] tables too
         self.recorder.validate()  # raises ConfigError("recorder.<key>", ...)
         self.ros2.validate(self.loop.rate_hz)  # raises ConfigError("ros2.<key>", ...)
         if self.zenoh.config_file and not Path(self.zenoh.config_file).is_file():

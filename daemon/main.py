@@ -29,6 +29,8 @@ from seagrip.clients import protocol
 from seagrip.clients.protocol import F
 from seagrip.controllers.errors import ConfigError, DriverError, SeagripError
 from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.plugin_squeeze import load_plugins
+from seagrip.controllers.registry import default_registry
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
 from seagrip.controllers.vocabulary import (
@@ -77,13 +79,16 @@ def build_driver(cfg: DaemonConfig) -> Driver:
 def build_supervisor(cfg: DaemonConfig, driver: Driver) -> Supervisor:
     """The supervisor of an open driver: its calibration, command range and open pose."""
     motor_min, motor_max = driver.motor_limits
+    params, grasp = driver.calibrated_params(DEFAULT_PARAMS), GraspConfig.from_mapping(cfg.grasp)
+    for bad in load_plugins(params, grasp.plugins):  # every plugin imported now, not in a tick
+        log.warning("controller plugin %s (%s) skipped: %s", bad.name, bad.origin, bad.error)
     return Supervisor(
-        driver.calibrated_params(DEFAULT_PARAMS),
+        params,
         motor_min,
         motor_max,
         cfg.loop.period,
         cfg.safety,
-        GraspConfig.from_mapping(dict(cfg.grasp)),
+        grasp,
         open_pose=driver.open_pose_motor(),
     )
 
@@ -126,6 +131,7 @@ def build_info(cfg: DaemonConfig, driver: Driver, supervisor: Supervisor) -> dic
             "pulley_counts_per_rev": [a.pulley_counts_per_rev for a in desc.actuators],
         },
         "verbs": [v.value for v in protocol.Verb],
+        "controllers": default_registry().describe(),  # built-ins and plugins, broken ones too
     }
 
 

@@ -71,3 +71,22 @@ def sim_loop():
     yield make
     for driver in opened:
         driver.close()
+
+
+@pytest.fixture(scope="session")
+def installed_plugins(tmp_path_factory):
+    """The example plugin controller (examples/pd_squeeze) and the failing test plugins
+    (tests/plugins/faulty), pip-installed into a directory that is on ``sys.path`` for this
+    session; yields the directory (subprocesses need it as ``PYTHONPATH``)."""
+    import sys
+
+    from plugin_packages import EXAMPLE, FAULTY, pip_install
+
+    from seagrip.controllers.registry import rediscover
+
+    site = pip_install([EXAMPLE, FAULTY], tmp_path_factory.mktemp("plugins"))
+    sys.path.insert(0, str(site))
+    rediscover()
+    yield site
+    sys.path.remove(str(site))
+    rediscover()

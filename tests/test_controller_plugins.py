@@ -1,0 +1,167 @@
+"""Controllers from other packages, pip-installed and registered only through the
+``seagrip.controllers`` entry point, with nothing of seagrip changed: the tutorial's example
+(examples/pd_squeeze) in a sweep beside MIMO and in a real seagripd; plugins that raise, return
+bad commands or fail to import (tests/plugins/faulty) fault into a hold, become error rows, or
+are listed broken while the daemon runs on."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+
+import pytest
+
+from seagrip.clients.errors import RequestRejected
+from seagrip.clients.launch import DaemonProcess
+
+RATE = 500.0  # [Hz]
+
+SCENARIO = """
+experiment = "fingertip"
+controllers = ["mimo", "pd_squeeze", "raise_in_step", "nan_command"]
+
+[[objects]]
+name = "big_cylinder"
+
+[sweep]
+locations = [0.11, 0.13]
+distal_angles_deg = [0, 30]
+friction = [1.2, 0.6]
+
+[grasp.pd_squeeze]
+stiffness = 0.5
+ratio = 0.6
+
+[grasp.raise_in_step]
+after = 20
+"""
+
+
+def test_a_plugin_sweeps_beside_mimo_and_a_failing_one_is_error_rows(installed_plugins, tmp_path):
+    from seagrip.sim.cli import main
+
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text(SCENARIO)
+    out = tmp_path / "out"
+    args = ["experiment", "run", str(scenario), "--out", str(out), "--jobs", "2"]
+    assert main([*args, "--no-figures", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    mine = summary["controllers"]["pd_squeeze"]
+    assert mine["trials"] == 8 and mine["errors"] == 0
+    low, high = mine["success_ci95"]
+    assert 0.0 <= low <= mine["success_rate"] <= high <= 1.0
+    assert mine["success_rate"] > 0.5  # it grasps: the plugin ran the squeeze and the hold
+    pairs = {c["b"]: c for c in summary["comparisons"] if c["a"] == "mimo"}
+    assert pairs["pd_squeeze"]["pairs"] == 8 and 0.0 <= pairs["pd_squeeze"]["p_value"] <= 1.0
+    for name in ("raise_in_step", "nan_command"):
+        failing = summary["controllers"][name]
+        assert failing["trials"] == 8 and failing["errors"] == 8 and failing["success_rate"] == 0
+        assert pairs[name]["pairs"] == 8  # the sweep went on, and they pair like any other
+    with open(out / "trials.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 32
+    for row in rows:
+        if row["controller"] in ("raise_in_step", "nan_command"):
+            assert row["error"].startswith("controller_error: ")
+            assert f"controller '{row['controller']}'" in row["error"]
+            assert row["success"] == "False"
+        else:
+            assert row["error"] == ""
+    errors = {r["controller"]: r["error"] for r in rows if r["error"]}
+    assert "step raised RuntimeError: deliberate failure" in errors["raise_in_step"]
+    assert "step returned a non-finite command" in errors["nan_command"]
+
+
+def test_a_scenario_refuses_a_bad_plugin_table_or_a_broken_plugin(installed_plugins, tmp_path):
+    from seagrip.controllers.errors import ConfigError
+    from seagrip.sim.scenario import load_scenario
+
+    bad_table = SCENARIO.replace("stiffness = 0.5", "stiffness = -1.0")
+    (tmp_path / "a.toml").write_text(bad_table)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(tmp_path / "a.toml")
+    assert err.value.field == "grasp.pd_squeeze.stiffness"
+    broken = SCENARIO.replace('"nan_command"]', '"broken_import"]')
+    (tmp_path / "b.toml").write_text(broken)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(tmp_path / "b.toml")
+    assert err.value.field == "controllers[3]" and "ModuleNotFoundError" in err.value.reason
+    unknown = SCENARIO.replace('"nan_command"]', '"mylab_pd"]')
+    (tmp_path / "c.toml").write_text(unknown)
+    with pytest.raises(ConfigError, match="installed plugin controller .*pd_squeeze"):
+        load_scenario(tmp_path / "c.toml")
+
+
+DAEMON_CONFIG = """
+[grasp.pd_squeeze]
+stiffness = 0.5
+
+[grasp.raise_in_step]
+after = 100
+"""
+
+
+@pytest.fixture(scope="module")
+def plugin_daemon(installed_plugins, tmp_path_factory):
+    config = tmp_path_factory.mktemp("plugin_daemon") / "seagripd.toml"
+    config.write_text(DAEMON_CONFIG)
+    env = {"PYTHONPATH": str(installed_plugins)}
+    args = ("--config", str(config), "--rate", str(RATE))
+    with DaemonProcess(*args, gripper_id="plugins", env=env) as d:
+        yield d
+
+
+def test_seagripd_lists_plugins_with_their_origin_and_the_broken_one(plugin_daemon):
+    with plugin_daemon.gripper(timeout=3.0) as g:
+        listed = {c["name"]: c for c in g.info()["controllers"]}
+    assert listed["mimo"] == {"name": "mimo", "origin": "built-in", "ok": True}
+    assert listed["pd_squeeze"]["origin"] == "seagrip-pd-squeeze 0.1.0"
+    assert listed["pd_squeeze"]["ok"] and listed["raise_in_step"]["ok"]
+    broken = listed["broken_import"]
+    assert not broken["ok"] and "ModuleNotFoundError" in broken["error"]
+    assert broken["origin"] == "seagrip-faulty-plugins 0.1.0"
+    assert "controller plugin broken_import (seagrip-faulty-plugins 0.1.0) skipped" in (
+        plugin_daemon.output()
+    )
+
+
+def test_seagripd_grasps_with_a_plugin_and_refuses_unknown_or_broken_ones(plugin_daemon):
+    with plugin_daemon.gripper(timeout=3.0) as g:
+        g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
+        with pytest.raises(RequestRejected) as err:
+            g.grasp(controller="mylab_pd")
+        assert err.value.code == "out_of_range"
+        assert "'mylab_pd' is not one of mimo, torque_ratio, " in err.value.message
+        assert "pd_squeeze" in err.value.message and "broken_import" not in err.value.message
+        with pytest.raises(RequestRejected) as err:
+            g.grasp(controller="broken_import")
+        assert err.value.code == "controller_error" and "ModuleNotFoundError" in err.value.message
+        handle = g.grasp(type="fingertip", controller="pd_squeeze", distal_angle=0.5)
+        assert handle.wait(timeout=20.0) == "holding", handle.events
+        held = g.wait_state(lambda s: s["phase"] == "hold", timeout=3.0)
+        assert held["controller"] == "pd_squeeze" and held["sea_modes"] == ["pd_squeeze"] * 4
+        assert min(held["tau"][0], held["tau"][2]) > 0.3  # squeezing at its configured torque
+        g.release()
+        g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
+
+
+def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plugin_daemon):
+    with plugin_daemon.gripper(timeout=3.0) as g:
+        g.wait_state(lambda s: s["phase"] == "idle" and s["controller"] == "open", timeout=10.0)
+        handle = g.grasp(type="fingertip", controller="raise_in_step")
+        assert handle.wait(timeout=20.0) == "aborted"
+        faulted = g.wait_state(lambda s: s["phase"] == "fault", timeout=3.0)
+        assert faulted["fault"]["code"] == "controller_error"
+        assert (
+            "controller 'raise_in_step': step raised RuntimeError" in (faulted["fault"]["message"])
+        )
+        assert faulted["controller"] == "hold"
+        time.sleep(0.3)  # held: the motors stay where they were, the fingers keep pressing
+        later = g.wait_state(lambda s: s["seq"] > faulted["seq"] + 100, timeout=3.0)
+        assert later["phase"] == "fault" and later["cmd"] == faulted["cmd"]
+        assert min(later["tau"][0], later["tau"][2]) > 0.05
+        stats = g.stats(timeout=3.0)
+        assert stats["measured_rate_hz"] > 0.9 * RATE  # a shared 2-core machine
+        g.clear_fault()
+        g.wait_state(lambda s: s["phase"] == "idle", timeout=5.0)
