@@ -198,6 +198,7 @@ def _tune(args: argparse.Namespace) -> int:
     from .gains import apply_gains, load_gains
     from .scenario import resolve_scenario
     from .tune import TuneSettings, TuneStudy, format_outcome, stderr_note
+    from .tune_space import parse_bounds
 
     if args.seed is not None and args.seed < 0:
         raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
@@ -223,11 +224,16 @@ def _tune(args: argparse.Namespace) -> int:
         torque_target=_torque_target(args.torque_target),
         base=base,
         allow_test_set=args.allow_test_set,
+        controller=args.controller,
+        bounds=parse_bounds(args.bounds),
     )
     try:
         study = TuneStudy(settings, args.out, note=stderr_note)  # everything checked first
     except ConfigError as exc:
-        if exc.field in ("budget", "torque_tolerance", "torque_target", "params", "out", "seed"):
+        if exc.field in (
+            "budget", "torque_tolerance", "torque_target", "params", "out", "seed", "bounds",
+            "controller",
+        ):  # fmt: skip
             raise exc.renamed("--" + exc.field.replace("_", "-")) from None
         raise
     with _executor_options(args) as executor:
@@ -338,8 +344,9 @@ def build_tune_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         prog="seagrip tune",
-        description="Tune the MIMO gains (b, w, the torque ramp) and the sequencer's touch and "
-        "settle thresholds on a development scenario, with optuna. Success first, then pose "
+        description="Tune a controller on a development scenario, with optuna: the MIMO gains "
+        "(b, w, the torque ramp) and the sequencer's touch and settle thresholds, or a plugin "
+        "controller's numeric [grasp.NAME] keys (--controller NAME). Success first, then pose "
         "change, at a matched final torque (--torque-target). The study lives in --out: a "
         "stopped run resumes, a larger --budget extends it. Writes best.toml (a [grasp] "
         "table for scenario files, seagripd's config and experiment run --gains) and "
@@ -361,10 +368,20 @@ def build_tune_parser() -> argparse.ArgumentParser:
         help="trials per condition in each evaluation (default: the scenario's)",
     )  # fmt: skip
     parser.add_argument(
+        "--controller", default="mimo", metavar="NAME",
+        help="the controller to tune: mimo, or a plugin controller of the scenario, over the "
+        "numeric keys of its [grasp.NAME] table (default mimo)",
+    )  # fmt: skip
+    parser.add_argument(
         "--params", default=None, metavar="LIST",
         help="comma-separated parameters or groups to tune ("
         + ", ".join(f"{g}: {' '.join(n)}" for g, n in GROUPS.items())
-        + "; default: all)",
+        + "; a plugin's: NAME, or NAME.KEY; default: the controller's all)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--bounds", default=None, metavar="LIST",
+        help="comma-separated PARAM=LOW:HIGH search bounds, over those of the "
+        "[grasp.NAME.tune] table (default: /4..x4 around a positive start)",
     )  # fmt: skip
     parser.add_argument(
         "--torque-tolerance", type=float, default=DEFAULT_TORQUE_TOLERANCE, metavar="F",
@@ -372,9 +389,10 @@ def build_tune_parser() -> argparse.ArgumentParser:
         f"stay in (default {DEFAULT_TORQUE_TOLERANCE})",
     )  # fmt: skip
     parser.add_argument(
-        "--torque-target", default="start", metavar="start|baselines|N",
-        help="the final torque to match: the starting gains', the scenario's fixed-ratio "
-        "baselines' (ftr-R, run once), or N [N*m] (default start)",
+        "--torque-target", default="start", metavar="start|baselines|mimo|N",
+        help="the final torque to match: the starting configuration's, the scenario's "
+        "fixed-ratio baselines' (ftr-R, run once), MIMO's (tuning a plugin; run once), or N "
+        "[N*m] (default start)",
     )  # fmt: skip
     parser.add_argument(
         "--gains", metavar="FILE", help="start from this [grasp] table over the scenario's"

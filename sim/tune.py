@@ -1,9 +1,14 @@
-"""``seagrip tune``: the MIMO gains and the sequencer's thresholds, tuned on a development scenario.
+"""``seagrip tune``: a controller's parameters tuned on a development scenario.
 
-One **evaluation** runs every MIMO trial of the scenario (``mimo``, and ``mimo-then-R`` of a
-transition scenario; with its replicates and nuisances) under one candidate grasp
-configuration, through an executor (local processes or Ray). Every evaluation runs the same
-trials with the same seeds, so candidates are compared on the very same draws.
+The controller is MIMO (``--controller mimo``, the default: its gains and the sequencer's
+thresholds) or a plugin controller (``--controller NAME``: the numeric keys of its
+``[grasp.NAME]`` table). The search space and its bounds are in :mod:`seagrip.sim.tune_space`.
+
+One **evaluation** runs every trial of the tuned controller in the scenario (for MIMO ``mimo``,
+and ``mimo-then-R`` of a transition scenario; for a plugin its label; with the replicates and
+nuisances) under one candidate grasp configuration, through an executor (local processes or
+Ray). Every evaluation runs the same trials with the same seeds, so candidates are compared on
+the very same draws.
 
 **Objective** (minimised), success first, then pose change, at matched torque::
 
@@ -14,25 +19,23 @@ successful trials. The pose term is below ``1 / n``, so one more success always 
 pose change. **Matched torque** is a constraint: the mean final torque norm ``T`` of the
 successful trials must stay within ``torque_tolerance`` (relative) of a reference ``T_ref``;
 optuna's TPE sampler handles the constraint, and the best evaluation is the feasible one with
-the lowest ``J`` (no feasible one: the least violating). Gains that buy successes by squeezing
-harder do not count. ``torque_target`` sets ``T_ref``:
+the lowest ``J`` (no feasible one: the least violating). Parameters that buy successes by
+squeezing harder do not count. ``torque_target`` sets ``T_ref``:
 
-* ``"start"`` (default): the final torque of the starting (hand-scaled) configuration, which is
-  always the first evaluation: tuned gains grasp as firmly as the ones they replace;
+* ``"start"`` (default): the final torque of the starting configuration, which is always the
+  first evaluation: tuned parameters grasp as firmly as the ones they replace;
 * ``"baselines"``: the mean final torque of the scenario's fixed-torque-ratio baselines
-  (``ftr-R``, successful trials, the same seeds), run once: MIMO tuned to grasp as firmly as the
+  (``ftr-R``, successful trials, the same seeds), run once: tuned to grasp as firmly as the
   controllers it is compared with;
+* ``"mimo"`` (a plugin only): the mean final torque of the scenario's MIMO trials under the
+  starting configuration, run once: the plugin tuned to grasp as firmly as MIMO;
 * a number [N*m].
-
-**Search space** (:func:`search_space`): the baselines ``b1..b6`` (log, /4..x4 around the
-start), the off-diagonal weights ``w2`` and ``w4`` (log, up to 1; ``w1`` and ``w3`` stay: scaling
-them is the same as scaling the baselines), the reference torque ramp, and the thresholds of the
-touch and settle detectors. The thresholds are the sequencer's, shared by every controller.
 
 **Outputs** in the study directory: ``study.db`` (optuna's SQLite storage: a run stopped at any
 point resumes where it stopped, and a larger ``budget`` extends it), ``evaluations.csv`` (one
-row per finished evaluation) and ``best.toml`` (a ``[grasp]`` table, see
-:mod:`seagrip.sim.gains`), both rewritten after every evaluation.
+row per finished evaluation) and ``best.toml`` (a ``[grasp]`` table, with ``[grasp.NAME]`` for a
+plugin, see :mod:`seagrip.sim.gains`), both rewritten after every evaluation
+(:mod:`seagrip.sim.tune_results`).
 
 The paper's sweeps are the test set: tuning on a ``paper-*`` scenario, or on one that shares a
 condition with them, is refused unless explicitly allowed.
@@ -40,116 +43,37 @@ condition with them, is refused unless explicitly allowed.
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.registry import ControllerError, default_registry
 from seagrip.controllers.sequencer import GraspConfig
-from seagrip.controllers.statistics import wilson_interval
 
 from .executor import TrialExecutor
-from .experiment import RunnerConfig, TrialResult, TrialSpec
-from .gains import apply_gains, gains_table, gains_toml
+from .experiment import RunnerConfig, TrialSpec
 from .scenario import SCENARIO_DIR, Scenario, load_scenario
+from .tune_results import (  # noqa: F401 - re-exported: the public API of tune
+    Score,
+    TuneOutcome,
+    best_trial,
+    format_outcome,
+    score,
+    torque_violation,
+    write_outputs,
+)
+from .tune_space import GROUPS, MIMO, Param, candidate, search_space
 
-POSE_SCALE_DEG = 1.0  # [deg] P0 of the pose term P / (P + P0)
 DEFAULT_TORQUE_TOLERANCE = 0.1  # relative band around the reference torque
-TORQUE_TARGETS = ("start", "baselines")  # or a number [N*m]
+TORQUE_TARGETS = ("start", "baselines", "mimo")  # or a number [N*m]
 STUDY_NAME = "seagrip-tune"
 MIMO_KINDS = ("mimo", "transition")  # controller kinds whose gains are tuned
-
-
-@dataclass(frozen=True)
-class Param:
-    """One tuned number: ``mimo.b1`` .. ``mimo.b6``, ``mimo.w2``, ``mimo.w4``,
-    ``mimo.ramp_time`` or a :class:`GraspConfig` field; searched in ``[low, high]``."""
-
-    name: str
-    low: float
-    high: float
-    log: bool = True
-
-    def value(self, config: GraspConfig) -> float:
-        """This parameter's value in ``config``."""
-        group, _, key = self.name.partition(".")
-        if group != "mimo":
-            return float(getattr(config, self.name))
-        if key == "ramp_time":
-            return float(config.mimo.ramp_time)
-        vector = config.mimo.baselines if key[0] == "b" else config.mimo.weights
-        return float(vector[int(key[1:]) - 1])
-
-
-# name -> (factor below and above the start value, log scale, absolute cap or None)
-_RANGES: dict[str, tuple[float, bool, float | None]] = {
-    **{f"mimo.b{i}": (4.0, True, None) for i in range(1, 7)},
-    "mimo.w2": (4.0, True, 1.0),  # coupling to the other joints, at most the own weight
-    "mimo.w4": (4.0, True, 1.0),
-    "mimo.ramp_time": (3.0, True, None),
-    "touch_band": (3.0, True, None),  # [rad] touch: proximal angles still within this ...
-    "touch_dwell": (3.0, True, None),  # [s] ... for this long
-    "touch_torque_fraction": (1.5, False, 0.98),  # ... while pulling this x approach torque
-    "settle_torque_band": (3.0, True, None),  # [N*m] settled: torques within this ...
-    "settle_angle_band": (3.0, True, None),  # [rad] ... angles within this ...
-    "settle_dwell": (3.0, True, None),  # [s] ... for this long
-}
-GROUPS: dict[str, tuple[str, ...]] = {
-    "mimo": tuple(n for n in _RANGES if n.startswith("mimo.")),
-    "thresholds": tuple(n for n in _RANGES if not n.startswith("mimo.")),
-}
-
-
-def search_space(base: GraspConfig, names: Sequence[str] | None = None) -> list[Param]:
-    """The parameters named (names, or the groups ``mimo`` and ``thresholds``; default all),
-    each ranging around its value in ``base``. Raises ConfigError("params") on an unknown name."""
-    wanted: list[str] = []
-    for name in names or ("mimo", "thresholds"):
-        members = GROUPS.get(name, (name,))
-        for member in members:
-            if member not in _RANGES:
-                valid = ", ".join([*GROUPS, *_RANGES])
-                raise ConfigError("params", f"unknown parameter {name!r}; valid: {valid}")
-            if member not in wanted:
-                wanted.append(member)
-    space = []
-    for name in wanted:
-        factor, log, cap = _RANGES[name]
-        start = Param(name, 0.0, 0.0).value(base)
-        low, high = start / factor, start * factor
-        if cap is not None:
-            high = max(min(high, cap), start)
-        space.append(Param(name, low, high, log))
-    return space
-
-
-def candidate(base: GraspConfig, values: dict[str, float]) -> GraspConfig:
-    """``base`` with the parameters' ``values`` (by :class:`Param` name)."""
-    return apply_gains(base, _table(base, values))
-
-
-def _table(base: GraspConfig, values: dict[str, float]) -> dict[str, Any]:
-    table: dict[str, Any] = {k: v for k, v in values.items() if not k.startswith("mimo.")}
-    b, w = list(base.mimo.baselines), list(base.mimo.weights)
-    mimo: dict[str, Any] = {}
-    for name, value in values.items():
-        key = name.removeprefix("mimo.")
-        if key == name:
-            continue
-        if key == "ramp_time":
-            mimo["ramp_time"] = value
-        elif key[0] == "b":
-            b[int(key[1:]) - 1] = value
-        else:
-            w[int(key[1:]) - 1] = value
-    table["mimo"] = {"b": b, "w": w, **mimo}
-    return table
 
 
 # --- the test set is not tuned on ---------------------------------------------------------
@@ -189,52 +113,6 @@ def conflicts_with_test_set(scenario: Scenario, source: str) -> list[str]:
     return sorted(set(shared))
 
 
-# --- one evaluation -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Score:
-    """What an evaluation measured over its MIMO trials."""
-
-    trials: int
-    successes: int
-    pose_change_deg: float | None  # mean over the successful trials
-    torque_final: float | None  # [N*m] mean final torque norm over the successful trials
-
-    @property
-    def success_rate(self) -> float:
-        return self.successes / self.trials if self.trials else 0.0
-
-    @property
-    def objective(self) -> float:
-        """``J`` of the module docstring (lower is better)."""
-        n = max(self.trials, 1)
-        if self.pose_change_deg is None:
-            return 1.0 - self.success_rate + 1.0 / n
-        p = self.pose_change_deg
-        return 1.0 - self.success_rate + p / (p + POSE_SCALE_DEG) / n
-
-
-def score(results: Sequence[TrialResult]) -> Score:
-    """The :class:`Score` of one evaluation's trials."""
-    held = [r for r in results if r.success]
-    poses = [r.pose_change_deg for r in held if r.pose_change_deg is not None]
-    torques = [r.torque_final for r in held if r.torque_final is not None]
-    return Score(
-        trials=len(results),
-        successes=len(held),
-        pose_change_deg=sum(poses) / len(poses) if poses else None,
-        torque_final=sum(torques) / len(torques) if torques else None,
-    )
-
-
-def torque_violation(torque: float | None, reference: float, tolerance: float) -> float:
-    """How far ``torque`` is outside ``reference x (1 +- tolerance)``, relative (<= 0: inside)."""
-    if torque is None:
-        return 1.0
-    return abs(torque / reference - 1.0) - tolerance
-
-
 # --- the study ------------------------------------------------------------------------------
 
 
@@ -244,14 +122,17 @@ class TuneSettings:
 
     scenario: Scenario
     source: str  # the scenario's name or path, as given
-    budget: int  # evaluations in the study, the hand-scaled one included
+    budget: int  # evaluations in the study, the starting one included
     seed: int | None = None  # base seed of the trials (default the scenario's); sampler seed
     replicates: int | None = None  # default the scenario's
-    params: Sequence[str] | None = None  # names or groups (default all)
+    params: Sequence[str] | None = None  # names or groups (default: the controller's all)
     torque_tolerance: float = DEFAULT_TORQUE_TOLERANCE
-    torque_target: str | float = "start"  # T_ref: "start", "baselines" or [N*m]
+    torque_target: str | float = "start"  # T_ref: "start", "baselines", "mimo" or [N*m]
     base: GraspConfig | None = None  # start (default the scenario's grasp configuration)
     allow_test_set: bool = False
+    controller: str = MIMO  # "mimo", or the label of a plugin controller of the scenario
+    bounds: Mapping[str, tuple[float, float]] | None = None  # {param: (low, high)}, over the
+    # [grasp.<plugin>.tune] table's
 
     def check(self) -> None:
         if isinstance(self.budget, bool) or not isinstance(self.budget, int) or self.budget < 1:
@@ -266,28 +147,26 @@ class TuneSettings:
                 raise ConfigError(
                     "torque_target", f"{target!r} is not one of {list(TORQUE_TARGETS)} or N*m"
                 )
+            if target == "mimo" and self.controller == MIMO:
+                raise ConfigError("torque_target", "'mimo' matches another controller to MIMO")
         elif isinstance(target, bool) or not (
             isinstance(target, int | float) and math.isfinite(target) and 0 < target <= 10
         ):
             raise ConfigError("torque_target", f"must be in (0, 10] N*m, got {target!r}")
         if self.seed is not None and (not isinstance(self.seed, int) or self.seed < 0):
             raise ConfigError("seed", f"must be an integer >= 0, got {self.seed!r}")
+        plugins = [c.label for c in self.scenario.controllers if c.kind == "plugin"]
+        if self.controller != MIMO and self.controller not in plugins:
+            raise ConfigError(
+                "controller", f"{self.controller!r} is neither mimo nor a plugin controller of "
+                f"{self.scenario.name} (its plugins: {', '.join(plugins) or 'none'})",
+            )  # fmt: skip
 
-
-@dataclass(frozen=True)
-class TuneOutcome:
-    """The best evaluation and the hand-scaled one, from the whole study."""
-
-    best_number: int
-    best: Score
-    best_values: dict[str, float]
-    default: Score
-    torque_reference: float
-    torque_reference_source: str
-    evaluations: int
-    best_toml: Path
-    evaluations_csv: Path
-    test_set_conflicts: list[str]
+    def tuned(self, spec: TrialSpec) -> bool:
+        """``spec`` is a trial of the tuned controller."""
+        if self.controller == MIMO:
+            return spec.controller.kind in MIMO_KINDS
+        return spec.controller.label == self.controller
 
 
 class TuneStudy:
@@ -295,9 +174,9 @@ class TuneStudy:
     resumed) in ``out_dir``; :meth:`run` evaluates up to the budget.
 
     Raises :class:`ConfigError` naming the field for bad settings, a test-set scenario, a
-    scenario without MIMO trials, or a study of other settings in ``out_dir``, before anything
-    runs. ``note(text)``: what a user should see (the warning when tuning on test conditions is
-    allowed)."""
+    scenario without trials of the tuned controller, bounds its factory refuses, or a study of
+    other settings in ``out_dir``, before anything runs. ``note(text)``: what a user should see
+    (the warning when tuning on test conditions is allowed)."""
 
     def __init__(
         self,
@@ -313,46 +192,50 @@ class TuneStudy:
         settings.check()
         self.settings = settings
         scenario = settings.scenario
-        self.conflicts = conflicts_with_test_set(scenario, settings.source)
-        if self.conflicts and not settings.allow_test_set:
-            listed = "; ".join(self.conflicts[:3])
-            if len(self.conflicts) > 3:
-                listed += f"; and {len(self.conflicts) - 3} more"
+        self.conflicts = self._check_test_set(note)
+        self.base = settings.base or scenario.grasp
+        self.space = search_space(self.base, settings.params, settings.controller, settings.bounds)
+        _check_plugin_bounds(settings.controller, self.base, self.space)
+        seed = scenario.seed if settings.seed is None else settings.seed
+        trials = scenario.trials(seed, replicates=settings.replicates)
+        self.specs = [s for s in trials if settings.tuned(s)]
+        if not self.specs:
+            which = "MIMO controller (mimo, mimo-then-R)"
+            if settings.controller != MIMO:
+                which = f"controller {settings.controller!r} (its labels: {scenario.labels})"
+            raise ConfigError("scenario", f"{scenario.name} has no {which}")
+        reference_kind = {"baselines": "ftr", "mimo": "mimo"}.get(str(settings.torque_target))
+        self.reference_specs = [s for s in trials if s.controller.kind == reference_kind]
+        if reference_kind and not self.reference_specs:
+            what = "fixed-ratio baseline (ftr-R)" if reference_kind == "ftr" else "mimo trial"
+            raise ConfigError("torque_target", f"{scenario.name} has no {what} to match")
+        self.out = Path(out_dir)
+        self.study = self._open_study(seed)
+
+    def _check_test_set(self, note: Callable[[str], None] | None) -> list[str]:
+        settings = self.settings
+        conflicts = conflicts_with_test_set(settings.scenario, settings.source)
+        if conflicts and not settings.allow_test_set:
+            listed = "; ".join(conflicts[:3])
+            if len(conflicts) > 3:
+                listed += f"; and {len(conflicts) - 3} more"
             raise ConfigError(
                 "scenario",
                 f"tuning here would tune on the test set: {listed}. Tune on a development "
                 "scenario (sim/scenarios/dev-*.toml), or pass --allow-test-set to do it anyway",
             )
-        if self.conflicts and note:
+        if conflicts and note:
             note(
-                f"WARNING: tuning on {len(self.conflicts)} condition(s) of the paper's test set "
+                f"WARNING: tuning on {len(conflicts)} condition(s) of the paper's test set "
                 "(--allow-test-set): results on those sweeps are no longer held-out evidence"
             )
-        self.base = settings.base or scenario.grasp
-        self.space = search_space(self.base, settings.params)
-        seed = scenario.seed if settings.seed is None else settings.seed
-        self.specs = [
-            s
-            for s in scenario.trials(seed, replicates=settings.replicates)
-            if s.controller.kind in MIMO_KINDS
-        ]
-        if not self.specs:
-            raise ConfigError(
-                "scenario", f"{scenario.name} has no MIMO controller (mimo, mimo-then-R)"
-            )
-        self.baseline_specs = [
-            s for s in scenario.trials(seed, replicates=settings.replicates)
-            if s.controller.kind == "ftr"
-        ]  # fmt: skip
-        if settings.torque_target == "baselines" and not self.baseline_specs:
-            raise ConfigError(
-                "torque_target", f"{scenario.name} has no fixed-ratio baseline (ftr-R) to match"
-            )
+        return conflicts
+
+    def _open_study(self, seed: int):
+        optuna, settings = self._optuna, self.settings
         signature = _signature(
             self.specs, self.base, self.space, settings.torque_tolerance, settings.torque_target
         )
-
-        self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         storage = f"sqlite:///{(self.out / 'study.db').resolve()}"
@@ -363,7 +246,7 @@ class TuneStudy:
         stored = study.user_attrs.get("signature")
         if stored is None:
             study.set_user_attr("signature", signature)
-            study.set_user_attr("scenario", scenario.name)
+            study.set_user_attr("scenario", settings.scenario.name)
             study.set_user_attr("seed", seed)
             study.set_user_attr("torque_tolerance", settings.torque_tolerance)
             target = settings.torque_target
@@ -382,7 +265,7 @@ class TuneStudy:
         if not any(t.user_attrs.get("role") == "start" for t in study.get_trials(states=kept)):
             start = {p.name: p.value(self.base) for p in self.space}
             study.enqueue_trial(start, user_attrs={"role": "start"})
-        self.study = study
+        return study
 
     @property
     def done(self) -> int:
@@ -396,8 +279,10 @@ class TuneStudy:
         trials = self.study.get_trials(deepcopy=False, states=(complete,))
         if not trials:
             return ""
-        best = _score_of(best_trial(trials))
-        return f"best: {best.successes}/{best.trials} held, {_fmt(best.pose_change_deg, 'deg')}"
+        best = best_trial(trials).user_attrs
+        pose = best["pose_change_deg_mean"]
+        held = f"best: {best['successes']}/{best['trials']} held"
+        return held + (", -" if pose is None else f", {pose:.4f} deg")
 
     def run(
         self, executor: TrialExecutor, progress: Callable[[int, int], None] | None = None
@@ -409,9 +294,12 @@ class TuneStudy:
         done = self.done
         if progress:
             progress(min(done, budget), budget)
-        needs_baselines = self.settings.torque_target == "baselines"
-        if done < budget and needs_baselines and "torque_reference" not in self.study.user_attrs:
-            self._reference_from_baselines(executor)
+        if (
+            done < budget
+            and self.reference_specs
+            and "torque_reference" not in (self.study.user_attrs)
+        ):
+            self._reference_from_trials(executor)
         while done < budget:
             self.study.optimize(lambda t: self._evaluate(t, executor), n_trials=1, catch=())
             done = self.done
@@ -420,22 +308,22 @@ class TuneStudy:
                 progress(done, budget)
         return self._write_outputs()
 
-    def _reference_from_baselines(self, executor: TrialExecutor) -> None:
-        specs = self.baseline_specs
-        config = RunnerConfig(grasp=self.base)
-        baselines = score(executor.map(specs, config))
-        if baselines.torque_final is None:
-            raise ConfigError("torque_target", "the fixed-ratio baselines hold nothing here")
+    def _reference_from_trials(self, executor: TrialExecutor) -> None:
+        """T_ref from the baselines' or MIMO's trials under the starting configuration."""
+        specs = self.reference_specs
+        measured = score(executor.map(specs, RunnerConfig(grasp=self.base)))
+        what = "the fixed-ratio baselines" if specs[0].controller.kind == "ftr" else "MIMO"
+        if measured.torque_final is None:
+            raise ConfigError("torque_target", f"{what} hold nothing here")
         labels = sorted({s.controller.label for s in specs})
-        self.study.set_user_attr("torque_reference", baselines.torque_final)
+        self.study.set_user_attr("torque_reference", measured.torque_final)
         self.study.set_user_attr(
             "torque_reference_source",
-            f"the fixed-ratio baselines ({', '.join(labels)}; {baselines.successes}/"
-            f"{baselines.trials} held)",
+            f"{what} ({', '.join(labels)}; {measured.successes}/{measured.trials} held)",
         )
 
     def _evaluate(self, trial, executor: TrialExecutor) -> float:
-        values = {p.name: trial.suggest_float(p.name, p.low, p.high, log=p.log) for p in self.space}
+        values = {p.name: _suggest(trial, p) for p in self.space}
         config = RunnerConfig(grasp=candidate(self.base, values))
         wall0 = time.perf_counter()
         evaluation = score(executor.map(self.specs, config))
@@ -446,12 +334,12 @@ class TuneStudy:
             if evaluation.torque_final is None:
                 raise ConfigError(
                     "scenario",
-                    f"the starting gains hold nothing on {self.settings.scenario.name}: "
-                    "no torque to match",
+                    f"the starting configuration holds nothing on "
+                    f"{self.settings.scenario.name}: no torque to match",
                 )
             reference = evaluation.torque_final
             self.study.set_user_attr("torque_reference", reference)
-            self.study.set_user_attr("torque_reference_source", "the starting gains")
+            self.study.set_user_attr("torque_reference_source", "the starting configuration")
         violation = torque_violation(
             evaluation.torque_final, reference, self.settings.torque_tolerance
         )
@@ -468,10 +356,34 @@ class TuneStudy:
         return evaluation.objective
 
     def _write_outputs(self) -> TuneOutcome:
-        return _write_outputs(
+        return write_outputs(
             self.study, self.space, self.base, self.out / "evaluations.csv",
-            self.out / "best.toml", self.conflicts,
+            self.out / "best.toml", self.conflicts, self.settings.controller,
         )  # fmt: skip
+
+
+def _suggest(trial, p: Param) -> float | int:
+    if p.integer:
+        return trial.suggest_int(p.name, int(p.low), int(p.high), log=p.log)
+    return trial.suggest_float(p.name, p.low, p.high, log=p.log)
+
+
+def _check_plugin_bounds(controller: str, base: GraspConfig, space: list[Param]) -> None:
+    """A plugin's factory accepts both ends of every bound (ConfigError ``bounds`` if not)."""
+    if controller == MIMO:
+        return
+    for p in space:
+        if not p.name.startswith(f"{controller}."):
+            continue
+        for end in (p.low, p.high):
+            value = int(end) if p.integer else end
+            table = candidate(base, {p.name: value}).plugins[controller]
+            try:
+                default_registry().create(controller, DEFAULT_PARAMS, table)
+            except (ConfigError, ControllerError) as exc:
+                raise ConfigError(
+                    "bounds", f"{p.name} = {value:g} (a bound) is refused: {exc}"
+                ) from None
 
 
 def tune(
@@ -491,122 +403,13 @@ def _signature(specs, base: GraspConfig, space: list[Param], *torque) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def _score_of(trial) -> Score:
-    a = trial.user_attrs
-    return Score(a["trials"], a["successes"], a["pose_change_deg_mean"], a["torque_final_mean"])
-
-
-def best_trial(trials: Sequence) -> Any:
-    """The feasible evaluation (torque matched) with the lowest objective, the earlier on a
-    tie; with none feasible, the least violating."""
-    feasible = [t for t in trials if t.user_attrs.get("torque_violation", 1.0) <= 0]
-    if feasible:
-        return min(feasible, key=lambda t: (t.value, t.number))
-    return min(trials, key=lambda t: (t.user_attrs.get("torque_violation", 1.0), t.number))
-
-
-def _write_outputs(study, space, base, out_csv: Path, out_toml: Path, conflicts) -> TuneOutcome:
-    import optuna
-
-    trials = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-    trials = sorted(trials, key=lambda t: t.number)
-    names = [p.name for p in space]
-    fields = [
-        "evaluation", *names, "trials", "successes", "success_rate", "success_ci95_low",
-        "success_ci95_high", "pose_change_deg_mean", "torque_final_mean", "torque_reference",
-        "torque_violation", "feasible", "objective", "wall_s",
-    ]  # fmt: skip
-    tmp = out_csv.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for t in trials:
-            s = _score_of(t)
-            low, high = wilson_interval(s.successes, s.trials)
-            row = {
-                "evaluation": t.number,
-                **{n: t.params.get(n) for n in names},
-                "trials": s.trials,
-                "successes": s.successes,
-                "success_rate": s.success_rate,
-                "success_ci95_low": low,
-                "success_ci95_high": high,
-                "pose_change_deg_mean": s.pose_change_deg,
-                "torque_final_mean": s.torque_final,
-                "torque_reference": study.user_attrs["torque_reference"],
-                "torque_violation": t.user_attrs["torque_violation"],
-                "feasible": t.user_attrs["torque_violation"] <= 0,
-                "objective": t.value,
-                "wall_s": t.user_attrs.get("wall_s"),
-            }
-            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    tmp.replace(out_csv)
-    start = next(t for t in trials if t.user_attrs.get("role") == "start")
-    best = best_trial(trials)
-    reference = study.user_attrs["torque_reference"]
-    source = study.user_attrs["torque_reference_source"]
-    chosen = candidate(base, dict(best.params))
-    keys = [n for n in names if not n.startswith("mimo.")]
-    bs, ds = _score_of(best), _score_of(start)
-    comments = [
-        f"seagrip tune: evaluation {best.number}, the best of {len(trials)} on "
-        f"{study.user_attrs['scenario']} (seed {study.user_attrs['seed']}, {bs.trials} MIMO "
-        "trials each)",
-        f"  success {bs.successes}/{bs.trials}, pose change {_fmt(bs.pose_change_deg, 'deg')}, "
-        f"final torque {_fmt(bs.torque_final, 'N*m')}",
-        f"  hand-scaled start: success {ds.successes}/{ds.trials}, pose change "
-        f"{_fmt(ds.pose_change_deg, 'deg')}, final torque {_fmt(ds.torque_final, 'N*m')}",
-        f"  torque matched to {reference:.4f} N*m within "
-        f"{study.user_attrs['torque_tolerance']:.0%}: {source}"
-        + ("" if best.user_attrs["torque_violation"] <= 0 else " (NOT MET by any evaluation)"),
-        "A [grasp] table: paste it into a scenario file or seagripd's config, or pass this",
-        "file to `seagrip experiment run SCENARIO --gains FILE`.",
-    ]
-    if conflicts:
-        comments.insert(1, "  WARNING: tuned on conditions of the paper's test set")
-    tmp = out_toml.with_suffix(".toml.tmp")
-    tmp.write_text(gains_toml(gains_table(chosen, keys), comments))
-    tmp.replace(out_toml)
-    return TuneOutcome(
-        best_number=best.number,
-        best=bs,
-        best_values=dict(best.params),
-        default=ds,
-        torque_reference=reference,
-        torque_reference_source=source,
-        evaluations=len(trials),
-        best_toml=out_toml,
-        evaluations_csv=out_csv,
-        test_set_conflicts=list(conflicts),
-    )
-
-
-def _fmt(value: float | None, unit: str) -> str:
-    return "-" if value is None else f"{value:.4f} {unit}"
-
-
-def format_outcome(outcome: TuneOutcome) -> str:
-    """A short human-readable account of a study."""
-    b, d = outcome.best, outcome.default
-    rows = [
-        f"{'':<22}{'success':>12}{'pose chg':>12}{'|tau| end':>12}",
-        f"{'hand-scaled (eval 0)':<22}{d.successes:>6}/{d.trials:<5}"
-        f"{_fmt(d.pose_change_deg, 'deg'):>12}{_fmt(d.torque_final, ''):>12}",
-        f"{'best (eval ' + str(outcome.best_number) + ')':<22}{b.successes:>6}/{b.trials:<5}"
-        f"{_fmt(b.pose_change_deg, 'deg'):>12}{_fmt(b.torque_final, ''):>12}",
-        f"final torque matched to {outcome.torque_reference:.4f} N*m: "
-        f"{outcome.torque_reference_source}",
-        f"{outcome.evaluations} evaluations; {outcome.best_toml}, {outcome.evaluations_csv}",
-    ]
-    return "\n".join(rows)
-
-
 def stderr_note(text: str) -> None:
     print(text, file=sys.stderr)
 
 
 __all__ = [
     "GROUPS",
+    "TORQUE_TARGETS",
     "Param",
     "Score",
     "TuneOutcome",

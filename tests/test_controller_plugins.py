@@ -165,3 +165,72 @@ def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plug
         assert stats["measured_rate_hz"] > 0.9 * RATE  # a shared 2-core machine
         g.clear_fault()
         g.wait_state(lambda s: s["phase"] == "idle", timeout=5.0)
+
+
+TUNE_SCENARIO = """
+name = "tiny-plugin-dev"
+experiment = "fingertip"
+controllers = ["mimo", "pd_squeeze"]
+[[objects]]
+name = "cyl"
+shape = "cylinder"
+diameter = 0.056
+[sweep]
+locations = [0.11]
+distal_angles_deg = [15, 45]
+friction = [0.9]
+[grasp.pd_squeeze]
+stiffness = 0.4
+ki = 12
+ramp_time = 0.3
+[grasp.pd_squeeze.tune]
+stiffness = [0.05, 2.0]
+"""
+
+
+def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp_path, capsys):
+    import tomllib
+
+    from seagrip.controllers.sequencer import GraspConfig
+    from seagrip.sim.cli import main
+    from seagrip.sim.gains import apply_gains, load_gains
+
+    scenario = tmp_path / "tiny.toml"
+    scenario.write_text(TUNE_SCENARIO)
+    out = tmp_path / "study"
+    args = ["tune", str(scenario), "--out", str(out), "--quiet", "--controller", "pd_squeeze"]
+    tuned_at = ["--torque-target", "mimo", "--bounds", "pd_squeeze.ki=4:30"]
+    assert main([*args, "--budget", "3", *tuned_at]) == 0
+    with open(out / "evaluations.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3
+    names = ("pd_squeeze.stiffness", "pd_squeeze.ki", "pd_squeeze.ramp_time")
+    assert [float(rows[0][n]) for n in names] == [0.4, 12.0, 0.3]  # the start first
+    for r in rows:
+        assert int(r["trials"]) == 2  # its own trials, not MIMO's
+        assert 0.05 <= float(r["pd_squeeze.stiffness"]) <= 2.0  # the table's bounds
+        assert 4 <= int(r["pd_squeeze.ki"]) <= 30 and "." not in r["pd_squeeze.ki"]  # an int
+        assert 0.3 / 4 <= float(r["pd_squeeze.ramp_time"]) <= 0.3 * 4  # no bounds: /4..x4
+    text = (out / "best.toml").read_text()
+    assert "2 pd_squeeze trials each" in text
+    assert "torque matched to" in text and ": MIMO (mimo; " in text  # MIMO's final torque
+    best = tomllib.loads(text)["grasp"]["pd_squeeze"]
+    chosen = next(r for r in rows if f"evaluation {r['evaluation']}," in text)
+    assert best["stiffness"] == float(chosen["pd_squeeze.stiffness"])
+    assert best["ki"] == int(chosen["pd_squeeze.ki"])
+    assert best["tune"] == {"stiffness": [0.05, 2.0]}  # kept for the next study
+    tuned = apply_gains(GraspConfig(), load_gains(out / "best.toml"))
+    assert tuned.plugins["pd_squeeze"]["stiffness"] == best["stiffness"]
+    capsys.readouterr()
+
+    bad = [
+        (["--bounds", "pd_squeeze.stiffness=1:3"], "must hold the start value 0.4"),
+        (["--bounds", "pd_squeeze.ki=4:300"], "pd_squeeze.ki = 300 (a bound) is refused"),
+        (["--bounds", "pd_squeeze.kq=1:2"], "'pd_squeeze.kq' is not tuned here"),
+        (["--bounds", "ki=4"], "is not NAME=LOW:HIGH"),
+        (["--controller", "ftr"], "--controller: 'ftr' is neither mimo nor a plugin controller"),
+        (["--torque-target", "baselines"], "has no fixed-ratio baseline (ftr-R) to match"),
+    ]
+    for extra, message in bad:
+        assert main([*args, "--budget", "1", "--out", str(tmp_path / "x"), *extra]) == 1
+        assert message in capsys.readouterr().err
