@@ -253,6 +253,27 @@ class ControllerRegistry:
         return own, tables
 
 
+def fingerprint_difference(here: str, there: str) -> str:
+    """What differs between two :meth:`ControllerRegistry.fingerprint` strings, in words:
+    ``plugin 'x' (dist 1.0) is not installed there``, ``... is dist 0.9 there``, ..."""
+
+    def parse(text: str) -> dict[str, str]:
+        pairs = (item.partition("=") for item in text.split("; ") if item)
+        return {name: origin for name, _, origin in pairs}
+
+    mine, theirs = parse(here), parse(there)
+    out = []
+    for name, origin in mine.items():
+        if name not in theirs:
+            out.append(f"plugin {name!r} ({origin}) is not installed there")
+        elif theirs[name] != origin:
+            out.append(f"plugin {name!r} is {origin} here, {theirs[name]} there")
+    out += [
+        f"plugin {n!r} ({o}) is installed there only" for n, o in theirs.items() if n not in mine
+    ]
+    return "; ".join(out)
+
+
 def _plain_table(table: Mapping[str, Any], where: str) -> dict[str, Any]:
     """A config table as a plain dict (sub-tables too), its keys checked to be strings."""
     out: dict[str, Any] = {}
@@ -295,5 +316,6 @@ __all__ = [
     "ControllerRegistry",
     "Factory",
     "default_registry",
+    "fingerprint_difference",
     "rediscover",
 ]

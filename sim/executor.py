@@ -9,8 +9,9 @@ rows (apart from ``wall_s``).
 * ``ray``: Ray tasks of a few trials each. The cluster is the one at ``ray_address`` or
   ``RAY_ADDRESS`` (``host:port`` of its head, ``auto``, or ``ray://host:port`` with Ray Client);
   without either, a local Ray instance with ``jobs`` CPUs is started and stopped again. Every
-  node must have the same seagrip installed (``pip install 'seagrip[sim,cluster]'``): nothing of
-  the package is shipped to the workers, and a node that runs another version is refused.
+  node must have the same seagrip installed (``pip install 'seagrip[sim,cluster]'``), and the
+  same plugin controllers: nothing of the package is shipped to the workers, and a node that
+  runs another version, or lacks a plugin, is refused.
 
 An executor is a context manager that keeps its workers between :meth:`TrialExecutor.map` calls
 (``seagrip tune`` runs many sweeps through one). :func:`run_trials` is the one-shot form.
@@ -33,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from seagrip.controllers.errors import ConfigError, RequestRejected, SeagripError
+from seagrip.controllers.registry import default_registry, fingerprint_difference
 
 from .experiment import RunnerConfig, TrialResult, TrialSpec, run_trial
 
@@ -305,6 +307,12 @@ class RayExecutor(TrialExecutor):
                 ) from None
             if theirs != mine:
                 diff = {k: (mine.get(k), theirs.get(k)) for k in mine if mine[k] != theirs.get(k)}
+                if set(diff) == {"controllers"}:  # the same seagrip, not the same plugins
+                    missing = fingerprint_difference(mine["controllers"], theirs["controllers"])
+                    raise ConfigError(
+                        "executor", f"the Ray node {node}: {missing}; install the same plugin "
+                        "controllers on every node",
+                    )  # fmt: skip
                 raise ConfigError(
                     "executor",
                     f"the Ray node {node} runs another build (here, there): {diff}; install "
@@ -381,7 +389,8 @@ def _first_line(exc: BaseException) -> str:
 
 def runtime_fingerprint() -> dict[str, str]:
     """What must match on every worker for trials to give the same rows: the versions of
-    Python, seagrip, MuJoCo and NumPy and a digest of seagrip's sources."""
+    Python, seagrip, MuJoCo and NumPy, a digest of seagrip's sources, and the plugin
+    controllers with the distributions that provide them."""
     import mujoco
     import numpy
 
@@ -401,6 +410,7 @@ def runtime_fingerprint() -> dict[str, str]:
         "mujoco": mujoco.__version__,
         "numpy": numpy.__version__,
         "sources": digest.hexdigest()[:16],
+        "controllers": default_registry().fingerprint(),
     }
 
 

@@ -6,9 +6,17 @@ are listed broken while the daemon runs on."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import pytest
 
@@ -16,6 +24,12 @@ from seagrip.clients.errors import RequestRejected
 from seagrip.clients.launch import DaemonProcess
 
 RATE = 500.0  # [Hz]
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 SCENARIO = """
 experiment = "fingertip"
@@ -234,3 +248,72 @@ def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp
     for extra, message in bad:
         assert main([*args, "--budget", "1", "--out", str(tmp_path / "x"), *extra]) == 1
         assert message in capsys.readouterr().err
+
+
+
+@contextlib.contextmanager
+def ray_head(env: dict[str, str], work):
+    """A Ray cluster's head (``ray start --head --block``, 1 CPU) with this environment;
+    yields its address, ended by its pid."""
+    port = free_port()
+    log_path = work / f"ray-{port}.log"
+    temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths: < 108 bytes
+    command = [
+        str(Path(sys.executable).with_name("ray")), "start", "--head", "--block",
+        f"--port={port}", "--num-cpus=1", "--include-dashboard=false", "--disable-usage-stats",
+        "--object-store-memory=100000000", f"--temp-dir={temp_dir}",
+    ]  # fmt: skip
+    with open(log_path, "w") as log:
+        head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while "--block" not in log_path.read_text():
+            assert head.poll() is None, log_path.read_text()
+            assert time.monotonic() < deadline, "ray start did not come up"
+            time.sleep(0.2)
+        yield f"127.0.0.1:{port}"
+    finally:
+        head.terminate()
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            head.kill()
+            head.wait()
+        shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plugins, tmp_path):
+    """A cluster whose nodes lack the plugins is refused, naming them; one that has them (the
+    same site on its PYTHONPATH) runs the plugin's trial and gives the row it gives here."""
+    pytest.importorskip("ray")
+    from seagrip.controllers.errors import ConfigError
+    from seagrip.sim.executor import open_executor
+    from seagrip.sim.experiment import RunnerConfig, run_trial
+    from seagrip.sim.scenario import parse_scenario
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    with ray_head(env, tmp_path) as address, pytest.raises(ConfigError) as err:
+        open_executor("ray", jobs=1, ray_address=address).close()
+    message = str(err.value)
+    assert err.value.field == "executor"
+    assert "plugin 'pd_squeeze' (seagrip-pd-squeeze 0.1.0) is not installed there" in message
+    assert "install the same plugin controllers on every node" in message
+
+    data = {
+        "experiment": "fingertip", "controllers": ["pd_squeeze"],
+        "objects": [{"name": "big_cylinder"}],
+        "sweep": {"locations": [0.12], "distal_angles_deg": [30], "friction": [1.2]},
+    }  # fmt: skip
+    scenario = parse_scenario(data)
+    config = RunnerConfig(grasp=scenario.grasp)
+    spec = scenario.trials()[0]
+    here = run_trial(spec, config)
+    plugins_there = {**env, "PYTHONPATH": str(installed_plugins)}
+    with (
+        ray_head(plugins_there, tmp_path) as address,
+        open_executor("ray", jobs=1, ray_address=address) as executor,
+    ):
+        (there,) = executor.map([spec], config)
+    assert there.success and there.controller == "pd_squeeze"
+    assert {**there.row(), "wall_s": 0} == {**here.row(), "wall_s": 0}
