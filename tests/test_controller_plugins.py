@@ -31,6 +31,7 @@ def free_port() -> int:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
 
+
 SCENARIO = """
 experiment = "fingertip"
 controllers = ["mimo", "pd_squeeze", "raise_in_step", "nan_command"]
@@ -248,7 +249,6 @@ def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp
     for extra, message in bad:
         assert main([*args, "--budget", "1", "--out", str(tmp_path / "x"), *extra]) == 1
         assert message in capsys.readouterr().err
-
 
 
 @contextlib.contextmanager
