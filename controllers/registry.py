@@ -146,10 +146,9 @@ class ControllerRegistry:
         return info is not None and not info.builtin
 
     def fingerprint(self) -> str:
-        """The plugins and their distributions, one string (what a Ray node must match)."""
-        return "; ".join(
-            f"{c.name}={c.origin}" for c in self._info.values() if not c.builtin and c.ok
-        )
+        """The installed plugins (usable or not) and their distributions, one string: what a
+        Ray node must match. It does not depend on what was loaded."""
+        return "; ".join(f"{c.name}={c.origin}" for c in self._info.values() if not c.builtin)
 
     # --- loading ------------------------------------------------------------------------------
     def load(self, name: str) -> Factory:
