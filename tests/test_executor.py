@@ -236,7 +236,7 @@ def test_the_progress_bar_draws_one_line():
 
 def test_the_fingerprint_names_what_must_match_on_workers():
     mine = runtime_fingerprint()
-    assert set(mine) == {"python", "seagrip", "mujoco", "numpy", "sources"}
+    assert set(mine) == {"python", "seagrip", "mujoco", "numpy", "sources", "controllers"}
     assert mine == runtime_fingerprint()
 
 
