@@ -382,8 +382,9 @@ def _check_plugin_bounds(controller: str, base: GraspConfig, space: list[Param])
                 default_registry().create(controller, DEFAULT_PARAMS, table)
             except (ConfigError, ControllerError) as exc:
                 raise ConfigError(
-                    "bounds", f"{p.name} = {value:g} (a bound) is refused: {exc}"
-                ) from None
+                    "bounds", f"{p.name} = {value:g} (a bound) is refused by the controller: "
+                    f"{exc}; give its bounds in [grasp.{controller}.tune] or --bounds",
+                ) from None  # fmt: skip
 
 
 def tune(
