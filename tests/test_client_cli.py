@@ -210,6 +210,7 @@ def test_the_password_comes_from_a_file_or_the_environment(tmp_path, monkeypatch
         (("status", "--timeout", "soon"), "--timeout"),
         (("status", "--timeout", "0"), "--timeout"),
         (("grasp", "--type", "pinch"), "--type"),
+        (("grasp", "--controller", "My-PD"), "--controller"),
         (("sea", "--mode", "p9=torque"), "--mode"),
         (("sea", "--set", "p1=abc"), "--set"),
         (("move",), "--aperture"),

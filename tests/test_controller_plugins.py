@@ -141,6 +141,23 @@ def test_seagripd_lists_plugins_with_their_origin_and_the_broken_one(plugin_daem
     )
 
 
+def test_seagrip_info_lists_the_controllers_and_grasp_names_what_is_installed(
+    plugin_daemon, capsys
+):
+    from seagrip.clients.cli import main
+
+    where = ["--connect", plugin_daemon.endpoint, "--id", plugin_daemon.gripper_id]
+    assert main(["info", *where]) == 0
+    out = capsys.readouterr().out
+    assert "controller mimo (built-in)" in out
+    assert "controller pd_squeeze (seagrip-pd-squeeze 0.1.0)" in out
+    assert "controller broken_import (seagrip-faulty-plugins 0.1.0)  BROKEN: " in out
+    assert main(["grasp", "--controller", "mylab_pd", "--json", *where]) == 1
+    reply = json.loads(capsys.readouterr().out)
+    assert reply["error"]["code"] == "out_of_range"
+    assert "is not one of mimo, torque_ratio, " in reply["error"]["message"]
+
+
 def test_seagripd_grasps_with_a_plugin_and_refuses_unknown_or_broken_ones(plugin_daemon):
     with plugin_daemon.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
