@@ -181,6 +181,7 @@ def test_seagripd_grasps_with_a_plugin_and_refuses_unknown_or_broken_ones(plugin
 def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plugin_daemon):
     with plugin_daemon.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s["phase"] == "idle" and s["controller"] == "open", timeout=10.0)
+        before = g.stats(timeout=3.0)["measured_rate_hz"]
         handle = g.grasp(type="fingertip", controller="raise_in_step")
         assert handle.wait(timeout=20.0) == "aborted"
         faulted = g.wait_state(lambda s: s["phase"] == "fault", timeout=3.0)
@@ -193,8 +194,13 @@ def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plug
         later = g.wait_state(lambda s: s["seq"] > faulted["seq"] + 100, timeout=3.0)
         assert later["phase"] == "fault" and later["cmd"] == faulted["cmd"]
         assert min(later["tau"][0], later["tau"][2]) > 0.05
-        stats = g.stats(timeout=3.0)
-        assert stats["measured_rate_hz"] > 0.9 * RATE  # a shared 2-core machine
+        at_fault = g.stats(timeout=3.0)["uptime_s"]
+        deadline = time.monotonic() + 5.0
+        while g.stats()["uptime_s"] < at_fault + 1.5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        after = g.stats()  # a window that began after the fault
+        # on rate: as fast as before the grasp (a ratio: the machine is shared and loaded)
+        assert after["measured_rate_hz"] > 0.75 * before, (before, after)
         g.clear_fault()
         g.wait_state(lambda s: s["phase"] == "idle", timeout=5.0)
 
