@@ -49,7 +49,7 @@ from seagrip.controllers.vocabulary import (
 from . import protocol
 from .errors import ConfigError, NotConnected, RequestRejected, RequestTimeout, SeagripError
 from .protocol import Code, EventKind, F, Key, Verb
-from .transport import zenoh_config
+from .transport import reachability, zenoh_config
 
 __all__ = [
     "Event",
@@ -70,9 +70,11 @@ def client_config(
     user: str | None = None,
     password: str | None = None,
     shared_memory: bool = False,
+    open_timeout: float | None = None,
 ) -> zenoh.Config:
-    """zenoh client config: explicit endpoints, no multicast scouting, optional credentials
-    (:func:`seagrip.clients.transport.zenoh_config` in client mode)."""
+    """zenoh client config: explicit endpoints, no multicast scouting, optional credentials,
+    opening gives up after ``open_timeout`` [s] (:func:`seagrip.clients.transport.zenoh_config`
+    in client mode)."""
     return zenoh_config(
         mode="client",
         connect=connect,
@@ -80,6 +82,7 @@ def client_config(
         shared_memory=shared_memory,
         user=user,
         password=password,
+        open_timeout=open_timeout,
     )
 
 
@@ -471,7 +474,7 @@ class Gripper:
         if config is None:
             self.endpoints = [connect] if isinstance(connect, str) else list(connect)
         self._config = config or client_config(
-            connect, config_file=config_file, user=user, password=password
+            connect, config_file=config_file, user=user, password=password, open_timeout=timeout
         )
         self._credentials = user is not None or password is not None
         self._session: zenoh.Session | None = None
@@ -498,6 +501,12 @@ class Gripper:
             self._session = zenoh.open(self._config)
         except zenoh.ZError:
             refused = " (or it refused these credentials)" if self._credentials else ""
+            found = reachability(self.endpoints)
+            if "accepts TCP" in found:  # something listens, its zenoh did not answer in time
+                raise NotConnected(
+                    f"no zenoh session within {self.timeout:g} s: {found}, but nothing answered "
+                    f"there{refused} (a frozen or overloaded seagripd, or not zenoh)"
+                ) from None
             raise NotConnected(
                 f"nothing answers at {_describe(self.endpoints)}{refused}: start seagripd "
                 "there, or connect to the endpoint it listens on"
@@ -744,6 +753,9 @@ class Gripper:
             return NotConnected(
                 f"no gripper {self.id!r} at {where}; grippers there: {', '.join(ids)}"
             )
+        found = reachability(self.endpoints)
+        if "accepts TCP" in found:
+            return NotConnected(f"{message}: {found}, but no seagripd answers there")
         return NotConnected(
             f"no seagripd answers at {where}: start seagripd, or connect to its endpoint"
         )
@@ -778,8 +790,12 @@ class Gripper:
     def request(
         self, verb: str, fields: dict[str, Any] | None = None, timeout: float | None = None
     ) -> dict[str, Any]:
-        """Send ``verb`` with ``fields``; return the ok reply or raise :class:`RequestRejected`."""
-        reply = self._query(protocol.cmd_key(self.id, verb), protocol.encode(fields or {}), timeout)
+        """Send ``verb`` with ``fields``; return the ok reply or raise :class:`RequestRejected`.
+        The request carries ``expires`` (now plus the timeout): a daemon that could only apply
+        it after this client stopped waiting refuses it (``expired``) instead."""
+        timeout = self.timeout if timeout is None else timeout
+        fields = {**(fields or {}), F.EXPIRES.value: protocol.expires_after(timeout)}
+        reply = self._query(protocol.cmd_key(self.id, verb), protocol.encode(fields), timeout)
         if not reply.get(F.OK):
             error = reply.get(F.ERROR) or {}
             raise RequestRejected(

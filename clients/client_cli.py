@@ -736,7 +736,7 @@ def _not_connected(args: argparse.Namespace, exc: NotConnected) -> str:
     text = str(exc)
     if "no gripper" in text:
         return text + " (pass --id)"
-    if "liveliness token went away" in text:  # it was there: the endpoint is right
+    if "liveliness token went away" in text or "accepts TCP" in text:  # the endpoint is right
         return text
     refused = " (or it refused these credentials)" if "credentials" in text else ""
     return (

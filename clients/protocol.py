@@ -13,6 +13,7 @@ A bad request raises :class:`~seagrip.controllers.errors.RequestRejected` with a
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from enum import StrEnum
 from typing import Any
@@ -21,6 +22,7 @@ import msgpack
 
 from seagrip.controllers.errors import RequestRejected
 from seagrip.controllers.vocabulary import (
+    EXPIRES,
     JOINT_NAMES,
     N_JOINTS,
     Code,
@@ -51,8 +53,10 @@ __all__ = [
     "decode",
     "encode",
     "error_reply",
+    "expires_after",
     "key",
     "ok_reply",
+    "parse_command",
     "parse_request",
     "valid_id",
 ]
@@ -147,6 +151,7 @@ class F(StrEnum):
     OBJECT = "object"
     LOCATION = "location"
     FRICTION = "friction"
+    EXPIRES = "expires"  # [s] UNIX time after which a request must not be applied
     # stats
     RATE_HZ = "rate_hz"
     MEASURED_RATE_HZ = "measured_rate_hz"
@@ -220,13 +225,31 @@ def error_reply(code: str, message: str) -> dict[str, Any]:
     return {F.OK.value: False, F.ERROR.value: {F.CODE.value: str(code), F.MESSAGE.value: message}}
 
 
-def parse_request(verb: str, payload: bytes | bytearray | memoryview | None) -> Request:
-    """Decode and validate one command payload into its typed request (an empty payload is an
-    empty request); raises :class:`RequestRejected` naming the field."""
+def parse_command(
+    verb: str, payload: bytes | bytearray | memoryview | None
+) -> tuple[Request, float | None]:
+    """Decode and validate one command payload: its typed request (an empty payload is an empty
+    request) and its ``expires`` [s, UNIX time; None: never]. Raises :class:`RequestRejected`
+    naming the field."""
     if verb not in Verb.__members__.values():
         request_from_fields(verb, {})  # raises unknown_verb before looking at the payload
     if payload is not None and len(payload) > MAX_REQUEST_BYTES:
         raise RequestRejected(
             Code.TOO_LARGE, f"payload: {len(payload)} bytes, more than {MAX_REQUEST_BYTES}"
         )
-    return request_from_fields(verb, decode(payload, allow_empty=True, limits=REQUEST_LIMITS))
+    message = decode(payload, allow_empty=True, limits=REQUEST_LIMITS)
+    expires = message.pop(F.EXPIRES.value, None)
+    if expires is not None:
+        expires = EXPIRES.check(expires)
+    return request_from_fields(verb, message), expires
+
+
+def parse_request(verb: str, payload: bytes | bytearray | memoryview | None) -> Request:
+    """The typed request of one command payload (:func:`parse_command` without ``expires``)."""
+    return parse_command(verb, payload)[0]
+
+
+def expires_after(timeout: float) -> float:
+    """The ``expires`` of a request sent now whose sender waits ``timeout`` [s] for its reply:
+    this host's UNIX time plus the timeout."""
+    return time.time() + timeout

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 from collections.abc import Sequence
 
 import zenoh
@@ -81,10 +82,14 @@ def zenoh_config(
     shared_memory: bool = False,
     user: str | None = None,
     password: str | None = None,
+    open_timeout: float | None = None,
 ) -> zenoh.Config:
     """A zenoh config: ``mode`` (client | peer | router), ``listen`` and ``connect`` endpoints
     (one string or several), multicast scouting off, shared memory on or off, and user/password
-    authentication if ``user`` or ``password`` is given.
+    authentication if ``user`` or ``password`` is given. ``open_timeout`` [s]: the longest wait
+    for a peer to complete the session handshake (``transport/unicast/open_timeout``; zenoh's
+    default 10 s), so that opening a session to a peer that accepts TCP connections but does not
+    answer (a frozen daemon) fails within the caller's own timeout.
 
     Raises :class:`ConfigError` naming the argument (``mode``, ``listen``, ``connect``,
     ``config_file``, ``user``) when zenoh refuses it.
@@ -102,6 +107,9 @@ def zenoh_config(
     settings.append(
         ("transport/shared_memory/enabled", "shared_memory", json.dumps(bool(shared_memory)))
     )
+    if open_timeout is not None:
+        open_ms = max(1, round(open_timeout * 1e3))
+        settings.append(("transport/unicast/open_timeout", "open_timeout", json.dumps(open_ms)))
     if user is not None or password is not None:
         credentials = {"user": user or "", "password": password or ""}
         settings.append(("transport/auth/usrpwd", "user", json.dumps(credentials)))
@@ -122,10 +130,41 @@ def zenoh_config(
     return conf
 
 
+PROBE_TIMEOUT_S = 0.5  # [s] longest wait for a TCP connection in :func:`reachability`
+
+
+def reachability(endpoints: Sequence[str], timeout: float = PROBE_TIMEOUT_S) -> str:
+    """What a TCP connection to each ``tcp/host:port`` endpoint finds, in words, for the
+    message of a peer that did not answer: ``accepts TCP connections`` (a process listens but
+    its zenoh does not answer: frozen, overloaded or not zenoh), ``refuses connections`` (nothing
+    listens) or why it could not be reached. Other protocols are left out; "" if none is TCP."""
+    found = []
+    for ep in endpoints:
+        proto, _, address = ep.partition("/")
+        if proto != "tcp" or ":" not in address:
+            continue
+        host, _, port = address.rpartition(":")
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+                found.append(f"{ep} accepts TCP connections")
+        except ConnectionRefusedError:
+            found.append(f"{ep} refuses connections (nothing listens there)")
+        except (OSError, ValueError) as exc:
+            found.append(f"{ep} is not reachable ({type(exc).__name__}: {exc})")
+    return "; ".join(found)
+
+
 def _first_line(exc: Exception) -> str:
     """zenoh's message without its Rust source location, on one line."""
     text = str(exc).rsplit(" at /", 1)[0]
     return " ".join(line.strip(" |") for line in text.splitlines() if line.strip(" |^-"))
 
 
-__all__ = ["LINK_SETTINGS", "MODES", "RECEIVE_WORKERS", "use_receive_workers", "zenoh_config"]
+__all__ = [
+    "LINK_SETTINGS",
+    "MODES",
+    "RECEIVE_WORKERS",
+    "reachability",
+    "use_receive_workers",
+    "zenoh_config",
+]

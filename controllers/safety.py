@@ -66,6 +66,7 @@ class SafetyConfig:
     open_speed: float = 1.5
     on_shutdown: str = "hold"
     adopt_torque: float = 0.1
+    clock_skew_s: float = 0.25  # [s] a request applied this long after its `expires` is refused
 
     def __post_init__(self) -> None:
         if self.on_shutdown not in ON_SHUTDOWN:

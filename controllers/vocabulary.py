@@ -128,6 +128,7 @@ class Code(StrEnum):
     BUSY = "busy"  # request queue full
     TOO_LARGE = "too_large"  # request payload over the daemon's MAX_REQUEST_BYTES, not decoded
     SHUTTING_DOWN = "shutting_down"
+    EXPIRED = "expired"  # it would be applied after its `expires` (plus the clock skew allowed)
     UNSUPPORTED = "unsupported"  # the driver cannot do this (reset on real hardware)
     # the client's and the CLI's own failures (the daemon never sends these)
     TRANSPORT = "transport"  # zenoh answered the query with an error
@@ -221,6 +222,9 @@ LOCATION = Number("location", 0.03, 0.2, "m")
 """Object centre from the palm face, on the centre line [m] (``reset``)."""
 FRICTION = Number("friction", 0.05, 3.0, "")
 """Fingertip pad friction coefficient [-] (``reset``)."""
+EXPIRES = Number("expires", 0.0, 1e11, "s", low_open=True)
+"""When a request's sender stops waiting for its reply [s, UNIX time]: the daemon refuses
+(``expired``) a request it would apply later than this plus its ``safety.clock_skew_s``."""
 REQUEST_FIELDS: Mapping[str, Number] = {
     f.name: f for f in (RATIO, TORQUE, DISTAL_ANGLE, LEASE, APERTURE, SPEED, LOCATION, FRICTION)
 }

@@ -28,6 +28,8 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     on_shutdown = "hold"         # hold | open | torque_off: what SIGTERM leaves the servos doing
     adopt_torque = 0.1           # [N*m] above the spring's torque at start: adopt a grasp
     open_speed = 1.5             # speed of the return to the open pose [rad/s]
+    clock_skew_s = 0.25          # [s] how far a client's clock may be behind this host's: a
+                                 # request applied later than its `expires` plus this is refused
 
     [sim]                        # passed to SimDriver
     seed = 0
@@ -131,6 +133,7 @@ class DaemonConfig:
         _range("safety.joint_margin", s.joint_margin, 0.0, 0.5)
         _range("safety.stale_ticks", s.stale_ticks, 1, 1000)
         _range("safety.open_speed", s.open_speed, 0.05, s.max_motor_speed)
+        _range("safety.clock_skew_s", s.clock_skew_s, 0.0, 60.0)
         if not self.zenoh.listen and not self.zenoh.connect and not self.zenoh.config_file:
             raise ConfigError("zenoh.listen", "no listen or connect endpoint and no config_file")
         for name, endpoints in (

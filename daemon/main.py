@@ -47,7 +47,7 @@ from . import journal, wire
 from .config import DaemonConfig
 from .ecosystem import Ecosystem
 from .notify import SystemdNotifier
-from .service import ZenohService
+from .service import ZenohService, expiry_refusal
 from .timing import DeadlineClock, LoopStats, RateWatch
 
 log = logging.getLogger("seagripd")
@@ -192,6 +192,7 @@ class Daemon:
                 cfg.zenoh,
                 build_info(cfg, driver, supervisor),
                 complete_state=wire.GripperFields(supervisor.params),
+                clock_skew_s=cfg.safety.clock_skew_s,
             )
             ecosystem = Ecosystem()
             try:
@@ -294,6 +295,7 @@ class Daemon:
         next_watchdog = started
         applied = 0
         requests = service.requests
+        skew = self.cfg.safety.clock_skew_s
         end = None if self.duration is None else started + self.duration
         while not self.stop_requested.is_set():
             _, lateness = clock.wait()
@@ -307,6 +309,11 @@ class Daemon:
                 service.serve_scene(driver.scene_description())
             while not requests.empty():  # requests apply at the tick boundary
                 pending = requests.get_nowait()
+                late = expiry_refusal(pending, skew, time.time(), time.monotonic())
+                if late is not None:
+                    service.reply(pending, protocol.error_reply(late.code, late.message))
+                    journal.refused(pending.request.verb, late.code, late.message)
+                    continue
                 reply = apply_request(supervisor, driver, pending.request, now)
                 service.reply(pending, wire.reply_message(reply))
                 applied += 1

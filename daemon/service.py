@@ -35,7 +35,7 @@ from seagrip.clients import protocol
 from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, Key
 from seagrip.clients.transport import use_receive_workers, zenoh_config
 from seagrip.controllers.errors import ConfigError, RequestRejected
-from seagrip.controllers.vocabulary import Request
+from seagrip.controllers.vocabulary import Request, Verb
 
 from .config import ZenohConfig
 
@@ -121,6 +121,37 @@ class PendingRequest:
     reply_key: str
     received: float  # [s] monotonic
     on_reply: Callable[[dict[str, Any]], None] | None = None  # internal: gets the reply map
+    expires: float | None = None  # [s] UNIX time: not to be applied after this (+ clock skew)
+
+
+def expiry_refusal(
+    pending: PendingRequest, clock_skew_s: float, wall_now: float, monotonic_now: float
+) -> RequestRejected | None:
+    """The ``expired`` refusal of a request applied at ``wall_now`` [s, UNIX time], or None if
+    it may be applied: it has no ``expires``, it is a ``stop`` (always applied), or
+    ``wall_now <= expires + clock_skew_s``. The message says how late it is, and whether it was
+    late already when it arrived (the sender's clock is behind this host's by about that much,
+    or the network held it up) or became late waiting for the loop (this host stalled)."""
+    if pending.expires is None or pending.request.verb is Verb.STOP:
+        return None
+    late = wall_now - (pending.expires + clock_skew_s)
+    if late <= 0.0:
+        return None
+    waited = monotonic_now - pending.received
+    on_arrival = late - waited
+    if on_arrival > 0.0:
+        why = (
+            f"it had expired {on_arrival:.3f} s before seagripd received it: the sender's clock is "
+            f"at least {on_arrival + clock_skew_s:.3f} s behind this host's (at most "
+            f"{clock_skew_s:g} s allowed), or the network or this host held it up that long"
+        )
+    else:
+        why = f"seagripd was held up {waited:.3f} s before it could apply it"
+    return RequestRejected(
+        Code.EXPIRED,
+        f"expires: {pending.request.verb} not applied, {late:.3f} s past its expires "
+        f"(+ {clock_skew_s:g} s clock skew allowed): {why}; nothing changed",
+    )
 
 
 class ZenohService:
@@ -132,9 +163,12 @@ class ZenohService:
         cfg: ZenohConfig,
         info: dict[str, Any],
         complete_state: Callable[[dict[str, Any]], None] | None = None,
+        clock_skew_s: float = 0.25,
     ):
-        """complete_state: adds derived fields to each state map on the publisher thread."""
+        """complete_state: adds derived fields to each state map on the publisher thread;
+        clock_skew_s: how far past its ``expires`` a request is still applied [s]."""
         self._complete_state = complete_state
+        self.clock_skew_s = clock_skew_s
         self.gripper_id = gripper_id
         self.cfg = cfg
         self._info_payload = protocol.encode(info)
@@ -311,13 +345,22 @@ class ZenohService:
                 raise RequestRejected(
                     Code.TOO_LARGE, f"payload: {len(payload)} bytes, more than {MAX_REQUEST_BYTES}"
                 )
-            request = protocol.parse_request(verb, None if payload is None else payload.to_bytes())
+            request, expires = protocol.parse_command(
+                verb, None if payload is None else payload.to_bytes()
+            )
             if (busy := self._backlog()) is not None:
                 raise RequestRejected(Code.BUSY, busy)
         except RequestRejected as exc:
             self._refuse(query, reply_key, exc)
             return
-        self.requests.put(PendingRequest(request, query, reply_key, time.monotonic()))
+        pending = PendingRequest(request, query, reply_key, time.monotonic(), expires=expires)
+        # not raised: a traceback held in a local would keep the query alive until the cyclic
+        # collector runs, and zenoh ends a query (its final reply) only when it is dropped
+        late = expiry_refusal(pending, self.clock_skew_s, time.time(), pending.received)
+        if late is not None:
+            self._refuse(query, reply_key, late)
+            return
+        self.requests.put(pending)
 
     def _refuse(self, query: zenoh.Query, reply_key: str, exc: RequestRejected) -> None:
         with self._lock:
