@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 from collections.abc import Sequence
 
@@ -116,18 +117,45 @@ def zenoh_config(
     try:
         conf = zenoh.Config.from_file(os.fspath(config_file)) if config_file else zenoh.Config()
     except zenoh.ZError as exc:
-        raise ConfigError("config_file", f"{config_file}: {_first_line(exc)}") from None
+        raise ConfigError("config_file", f"{config_file}: {first_line(exc)}") from None
     for key, field, value in settings:
         try:
             conf.insert_json5(key, value)
         except zenoh.ZError as exc:
             shown = "(credentials)" if field == "user" else value  # never echo a password
-            raise ConfigError(field, f"{shown}: {_first_line(exc)}") from None
+            raise ConfigError(field, f"{shown}: {first_line(exc)}") from None
     defaults = zenoh.Config()
     for key, value in LINK_SETTINGS:
         if conf.get_json(key) == defaults.get_json(key):  # the file does not set it
             conf.insert_json5(key, value)
     return conf
+
+
+FILE_KEYS = (  # zenoh config keys that name a file zenoh reads when a session opens
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/link/tls/connect_certificate",
+)
+
+
+def check_files(conf: zenoh.Config) -> None:
+    """Raise :class:`ConfigError` (``config_file``) naming the key when a file the zenoh config
+    names (credentials, TLS keys and certificates: :data:`FILE_KEYS`) is missing or
+    unreadable, before zenoh would fail on it with a message carrying its source paths."""
+    for key in FILE_KEYS:
+        try:
+            value = json.loads(conf.get_json(key))
+        except (zenoh.ZError, ValueError):
+            continue
+        if not isinstance(value, str) or not value:
+            continue
+        if not os.path.isfile(value):
+            raise ConfigError("config_file", f"{key}: {value}: no such file")
+        if not os.access(value, os.R_OK):
+            raise ConfigError("config_file", f"{key}: {value}: not readable by this user")
 
 
 PROBE_TIMEOUT_S = 0.5  # [s] longest wait for a TCP connection in :func:`reachability`
@@ -154,9 +182,12 @@ def reachability(endpoints: Sequence[str], timeout: float = PROBE_TIMEOUT_S) -> 
     return "; ".join(found)
 
 
-def _first_line(exc: Exception) -> str:
-    """zenoh's message without its Rust source location, on one line."""
-    text = str(exc).rsplit(" at /", 1)[0]
+_RUST_LOCATION = re.compile(r"\s+at /\S+?\.rs:\d+\.?")
+
+
+def first_line(exc: Exception) -> str:
+    """zenoh's message without its Rust source locations, on one line."""
+    text = _RUST_LOCATION.sub("", str(exc))
     return " ".join(line.strip(" |") for line in text.splitlines() if line.strip(" |^-"))
 
 
@@ -164,6 +195,8 @@ __all__ = [
     "LINK_SETTINGS",
     "MODES",
     "RECEIVE_WORKERS",
+    "check_files",
+    "first_line",
     "reachability",
     "use_receive_workers",
     "zenoh_config",

@@ -50,6 +50,7 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -165,7 +166,9 @@ def _section(cls: type, name: str, data: Any):
     values = {}
     for k, v in data.items():
         if k not in known:
-            raise ConfigError(f"{name}.{k}", f"unknown key (known: {', '.join(known)})")
+            close = difflib.get_close_matches(str(k), list(known), n=1)
+            hint = f"did you mean {close[0]}? " if close else ""
+            raise ConfigError(f"{name}.{k}", f"unknown key ({hint}known: {', '.join(known)})")
         default = getattr(cls(), k)
         if isinstance(default, tuple):
             if not isinstance(v, list) or not all(isinstance(x, str) for x in v):

@@ -1,10 +1,12 @@
-"""``seagripd``: the gripper daemon.
+"""seagripd: the gripper daemon.
 
     seagripd [--config FILE] [--sim | --driver sim|hardware|hil] [--id ID]
              [--listen EP]... [--connect EP]... [--rate HZ] [--zenoh-config FILE] [--ros2]
+    seagripd --check-config --config FILE
+    seagripd --version
 
 With no arguments it runs the MuJoCo sim (the big cylinder on the table), listening on
-``tcp/127.0.0.1:7447`` with multicast scouting off, ready to grasp.
+tcp/127.0.0.1:7447 with multicast scouting off, ready to grasp.
 """
 
 from __future__ import annotations
@@ -40,13 +42,13 @@ from seagrip.controllers.vocabulary import (
     describe_requests,
 )
 from seagrip.drivers.base import Driver
-from seagrip.drivers.registry import make_driver
 
 from . import config as configuration
 from . import journal, wire
 from .config import DaemonConfig
 from .ecosystem import Ecosystem
 from .notify import SystemdNotifier
+from .preflight import preflight
 from .service import ZenohService, expiry_refusal
 from .timing import DeadlineClock, LoopStats, RateWatch
 
@@ -54,24 +56,6 @@ log = logging.getLogger("seagripd")
 
 VERSION = "0.1.0"
 SWITCH_INTERVAL = 2e-4  # [s] GIL switch interval: the loop thread gets the GIL back quickly
-
-
-def build_driver(cfg: DaemonConfig) -> Driver:
-    """The configured driver (built, not opened)."""
-    section: dict[str, Any] = dict(cfg.driver_section())
-    if cfg.driver in ("sim", "hil"):
-        # lock-step: each tick advances the physics by one control period (real time when it
-        # equals the loop period; any period in 0.5-50 ms works)
-        section.setdefault("control_period", cfg.loop.period)
-    elif cfg.driver == "hardware":
-        # the tick the bus retries must fit in (hardware.tick_budget: 0.75 of it by default)
-        section.setdefault("control_period", cfg.loop.period)
-    try:
-        return make_driver(cfg.driver, section)
-    except ConfigError as exc:
-        if exc.field.startswith(f"{cfg.driver}."):
-            raise
-        raise exc.renamed(f"{cfg.driver}.{exc.field}") from exc
 
 
 def build_supervisor(cfg: DaemonConfig, driver: Driver) -> Supervisor:
@@ -171,60 +155,74 @@ class Daemon:
         self.duration = duration
         self.stop_requested = threading.Event()
         self.notifier = SystemdNotifier()
+        self.hangups = 0  # SIGHUPs received
 
     def request_stop(self, *_: object) -> None:
         self.stop_requested.set()
 
+    def hang_up(self, *_: object) -> None:
+        """SIGHUP: counted here, logged by the loop (a handler must not take the log's lock)."""
+        self.hangups += 1
+
     def install_signal_handlers(self) -> None:
-        """SIGTERM and SIGINT stop the loop at a tick boundary (called again once the driver
-        and zenoh are up, in case a library reset the dispositions while starting)."""
+        """SIGTERM and SIGINT stop the loop at a tick boundary; SIGHUP is logged and changes
+        nothing (seagripd writes to stderr: it has no log file to reopen); SIGUSR1 and SIGUSR2
+        are ignored. Called again once the driver and zenoh are up, in case a library reset
+        the dispositions while starting."""
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
+        signal.signal(signal.SIGHUP, self.hang_up)
+        signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+        signal.signal(signal.SIGUSR2, signal.SIG_IGN)
 
     def run(self) -> int:
+        """Start, run until told to stop, stop. The start order: check everything that can be
+        checked (:func:`~seagrip.daemon.preflight.preflight`), bind zenoh, then open the driver
+        (it locks every device before it sends a byte); a start that fails leaves the devices
+        as they were (:meth:`~seagrip.drivers.base.Driver.close_after_failed_start`)."""
         cfg = self.cfg
-        driver = build_driver(cfg)
-        driver.open()
+        checked = preflight(cfg)
+        driver = checked.driver
+        service = ZenohService(cfg.id, cfg.zenoh, clock_skew_s=cfg.safety.clock_skew_s)
+        service.bind()
+        running = False
+        ecosystem = Ecosystem()
         try:
+            driver.open()
             supervisor = build_supervisor(cfg, driver)
-            service = ZenohService(
+            info = build_info(cfg, driver, supervisor)
+            if checked.recorder_dir:
+                info["recorder_dir"] = checked.recorder_dir
+            service.serve(info, complete_state=wire.GripperFields(supervisor.params))
+            start_supervisor(supervisor, driver, time.monotonic())
+            ecosystem = Ecosystem.start(cfg, service, supervisor, driver, VERSION)
+            # what start-up built (modules, the sim model, the ROS 2 type store) lives as long
+            # as the daemon: keep the collector's full passes from walking it inside a tick
+            gc.collect()
+            gc.freeze()
+            if threading.current_thread() is threading.main_thread():
+                self.install_signal_handlers()
+            self._ready_status = f"running {driver.description.driver} at {cfg.loop.rate_hz:g} Hz"
+            log.info(
+                "seagripd %s: %s driver, %g Hz, id %s, listen %s",
+                VERSION,
+                cfg.driver,
+                cfg.loop.rate_hz,
                 cfg.id,
-                cfg.zenoh,
-                build_info(cfg, driver, supervisor),
-                complete_state=wire.GripperFields(supervisor.params),
-                clock_skew_s=cfg.safety.clock_skew_s,
+                ",".join(cfg.zenoh.listen),
             )
-            ecosystem = Ecosystem()
-            try:
-                service.open()
-                start_supervisor(supervisor, driver, time.monotonic())
-                ecosystem = Ecosystem.start(cfg, service, supervisor, driver, VERSION)
-                # what start-up built (modules, the sim model, the ROS 2 type store) lives as long
-                # as the daemon: keep the collector's full passes from walking it inside a tick
-                gc.collect()
-                gc.freeze()
-                if threading.current_thread() is threading.main_thread():
-                    self.install_signal_handlers()
-                self._ready_status = (
-                    f"running {driver.description.driver} at {cfg.loop.rate_hz:g} Hz"
-                )
-                log.info(
-                    "seagripd %s: %s driver, %g Hz, id %s, listen %s",
-                    VERSION,
-                    cfg.driver,
-                    cfg.loop.rate_hz,
-                    cfg.id,
-                    ",".join(cfg.zenoh.listen),
-                )
-                self._loop(supervisor, driver, service, ecosystem)
-            finally:
-                self.notifier.stopping()
+            running = True
+            self._loop(supervisor, driver, service, ecosystem)
+        finally:
+            self.notifier.stopping()
+            if running:
                 journal.stopping(supervisor.phase, "signal" if self.stop_requested.is_set() else "")
                 self._leave_devices(supervisor, driver, service)
-                ecosystem.close()
-                service.close()
-                self.notifier.close()
-        finally:  # a start that failed leaves the devices as on_shutdown says, too
+            ecosystem.close()
+            service.close()
+            self.notifier.close()
+            if not running:  # a failed start: the devices hold what they held
+                driver.close_after_failed_start()
             driver.close(hold=cfg.safety.on_shutdown == "hold")
         log.info("stopped")
         return 0
@@ -294,6 +292,7 @@ class Daemon:
         watchdog_every = self.notifier.watchdog_interval
         next_watchdog = started
         applied = 0
+        hangups_logged = 0
         requests = service.requests
         skew = self.cfg.safety.clock_skew_s
         end = None if self.duration is None else started + self.duration
@@ -332,6 +331,13 @@ class Daemon:
                 hand_over(out.state, events)
             if now >= next_stats:
                 next_stats += cfg.stats_period_s
+                if self.hangups != hangups_logged:
+                    hangups_logged = self.hangups
+                    log.warning(
+                        "SIGHUP: ignored (seagripd logs to stderr, it has no log file to "
+                        "reopen); running on in phase %s",
+                        supervisor.phase,
+                    )
                 service.publish_stats(
                     self._stats(
                         cfg, stats, clock, now - started, applied, service, supervisor, driver
@@ -378,12 +384,48 @@ class Daemon:
         }
 
 
+DESCRIPTION = """\
+The seagrip gripper daemon: runs the control loop and serves the gripper on zenoh
+(seagrip/<id>/...). With no arguments it runs the MuJoCo sim (the big cylinder on the
+table) on tcp/127.0.0.1:7447, ready to grasp."""
+EPILOG = """\
+exit status: 0 stopped cleanly (SIGTERM, SIGINT), 1 a start or run failure (a busy
+endpoint or device, a device that does not answer), 2 a config or usage error.
+
+signals: SIGTERM and SIGINT stop at a tick boundary and leave the servos as
+[safety] on_shutdown says; SIGHUP is logged and ignored (the daemon writes to stderr
+and owns no log file to reopen); SIGUSR1 and SIGUSR2 are ignored; SIGKILL leaves the
+servos holding their last commands, and the next start adopts them.
+
+examples:
+  seagripd                                     the sim, on loopback
+  seagripd --config /etc/seagrip/seagrip.toml  the configured driver
+  seagripd --check-config --config FILE        check FILE; opens nothing
+  seagripd --driver hil                        real drivers on emulated buses"""
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="seagripd", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="seagripd",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--version", action="version", version=f"seagripd {VERSION} (wire protocol v1)"
+    )
     parser.add_argument(
         "--config",
-        help="TOML config file (defaults documented in "
-        "seagrip.daemon.config and deploy/seagrip.toml)",
+        metavar="FILE",
+        help="TOML config file (every key and its default: deploy/seagrip.toml); "
+        "default: the built-in defaults (the sim driver)",
+    )
+    parser.add_argument(
+        "--check-config",
+        action="store_true",
+        help="check the config (every key, type and range, and the files it names: zenoh "
+        "config, credentials, TLS, calibration, recorder directory) and exit 0 if it is "
+        "good, 2 naming the field if not; opens no device and no zenoh port",
     )
     group = parser.add_mutually_exclusive_group()
     group.add_argument(
@@ -393,8 +435,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         dest="driver",
         help="use the MuJoCo sim driver (the default)",
     )
-    group.add_argument("--driver", choices=configuration.DRIVER_NAMES)
-    parser.add_argument("--id", dest="gripper_id", help="gripper id: keys are seagrip/<id>/...")
+    group.add_argument(
+        "--driver",
+        choices=configuration.DRIVER_NAMES,
+        help="sim: the MuJoCo model; hardware: the servo bus and the CAN encoder board of "
+        "the config's [hardware] section; hil: the hardware drivers on emulated buses "
+        "backed by the sim (default: the config's driver, else sim)",
+    )
+    parser.add_argument(
+        "--id",
+        dest="gripper_id",
+        metavar="ID",
+        help=f"gripper id: keys are seagrip/<id>/... (default {protocol.DEFAULT_ID})",
+    )
     parser.add_argument(
         "--listen",
         action="append",
@@ -404,7 +457,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--connect", action="append", metavar="EP", help="zenoh endpoint to connect to; repeatable"
     )
-    parser.add_argument("--rate", type=float, metavar="HZ", help="control rate (100-1000 Hz)")
+    parser.add_argument(
+        "--rate", type=float, metavar="HZ", help="control rate, 100-1000 Hz (default 500)"
+    )
     parser.add_argument(
         "--zenoh-config",
         metavar="FILE",
@@ -430,6 +485,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     listener = _log_off_the_loop(args.log_level.upper())
     try:
+        if args.check_config:
+            return _check_config(args)
         return _run(args)
     finally:
         listener.stop()  # writes out what is still queued
@@ -449,18 +506,41 @@ def _log_off_the_loop(level: str) -> logging.handlers.QueueListener:
     return listener
 
 
+def _config(args: argparse.Namespace) -> DaemonConfig:
+    """The config file with the command line's overrides; raises :class:`ConfigError`."""
+    return configuration.with_overrides(
+        configuration.load(args.config),
+        driver=args.driver,
+        gripper_id=args.gripper_id,
+        listen=args.listen,
+        connect=args.connect,
+        rate_hz=args.rate,
+        zenoh_config=args.zenoh_config,
+        ros2=args.ros2,
+    )
+
+
+def _check_config(args: argparse.Namespace) -> int:
+    """``--check-config``: one line per check on stdout; 0 good, 2 with the field named."""
+    if args.config is None:
+        print("seagripd: --check-config needs --config FILE", file=sys.stderr)
+        return 2
+    try:
+        checked = preflight(_config(args), create=False)
+    except ConfigError as exc:
+        print(f"seagripd: config error: {exc}", file=sys.stderr)
+        return 2
+    print("\n".join(checked.lines))
+    if checked.recorder_dir.startswith("unusable"):
+        print(f"seagripd: config error: recorder.dir: {checked.recorder_dir}", file=sys.stderr)
+        return 2
+    print(f"{args.config}: ok")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     try:
-        cfg = configuration.with_overrides(
-            configuration.load(args.config),
-            driver=args.driver,
-            gripper_id=args.gripper_id,
-            listen=args.listen,
-            connect=args.connect,
-            rate_hz=args.rate,
-            zenoh_config=args.zenoh_config,
-            ros2=args.ros2,
-        )
+        cfg = _config(args)
     except ConfigError as exc:
         print(f"seagripd: config error: {exc}", file=sys.stderr)
         return 2

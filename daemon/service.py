@@ -33,8 +33,8 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, Key
-from seagrip.clients.transport import use_receive_workers, zenoh_config
-from seagrip.controllers.errors import ConfigError, RequestRejected
+from seagrip.clients.transport import first_line, use_receive_workers, zenoh_config
+from seagrip.controllers.errors import ConfigError, RequestRejected, SeagripError
 from seagrip.controllers.vocabulary import Request, Verb
 
 from .config import ZenohConfig
@@ -48,7 +48,14 @@ MAX_PENDING = 64  # queued requests beyond this are refused with `busy`
 MAX_TELEMETRY = 256  # events and stats waiting for the publisher thread; beyond: oldest dropped
 MAX_REPLIES = 4 * MAX_PENDING  # replies waiting for the reply thread; beyond: oldest dropped
 DROP = zenoh.CongestionControl.DROP
-__all__ = ["MAX_PENDING", "MAX_REQUEST_BYTES", "PendingRequest", "ZenohService", "session_config"]
+__all__ = [
+    "MAX_PENDING",
+    "MAX_REQUEST_BYTES",
+    "EndpointBusy",
+    "PendingRequest",
+    "ZenohService",
+    "session_config",
+]
 
 
 class Outbox:
@@ -96,6 +103,25 @@ class Outbox:
         with self._cond:
             self._closed = True
             self._cond.notify_all()
+
+
+class EndpointBusy(SeagripError):
+    """A listen endpoint of the daemon is in use (another seagripd?)."""
+
+
+def bind_error(cfg: ZenohConfig, exc: zenoh.ZError) -> SeagripError:
+    """What a failed ``zenoh.open`` of the daemon means, in one line without zenoh's source
+    paths: a busy endpoint, or the ``zenoh`` setting it could not use."""
+    why = first_line(exc)
+    endpoints = ", ".join(cfg.listen) or "(the config file's)"
+    if "in use" in why.lower():
+        cause = "address already in use" if "already in use" in why.lower() else why
+        return EndpointBusy(
+            f"zenoh endpoint {endpoints} is busy ({cause}): another seagripd listens there? "
+            "Nothing was opened; pass --listen with a free endpoint"
+        )
+    field = "zenoh.config_file" if cfg.config_file and not cfg.listen else "zenoh.listen"
+    return ConfigError(field, f"zenoh cannot open a session on {endpoints}: {why}")
 
 
 def session_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
@@ -157,21 +183,13 @@ def expiry_refusal(
 class ZenohService:
     """Declares the v1 keys of one gripper and moves data between zenoh and the loop."""
 
-    def __init__(
-        self,
-        gripper_id: str,
-        cfg: ZenohConfig,
-        info: dict[str, Any],
-        complete_state: Callable[[dict[str, Any]], None] | None = None,
-        clock_skew_s: float = 0.25,
-    ):
-        """complete_state: adds derived fields to each state map on the publisher thread;
-        clock_skew_s: how far past its ``expires`` a request is still applied [s]."""
-        self._complete_state = complete_state
+    def __init__(self, gripper_id: str, cfg: ZenohConfig, clock_skew_s: float = 0.25):
+        """clock_skew_s: how far past its ``expires`` a request is still applied [s]."""
+        self._complete_state: Callable[[dict[str, Any]], None] | None = None
         self.clock_skew_s = clock_skew_s
         self.gripper_id = gripper_id
         self.cfg = cfg
-        self._info_payload = protocol.encode(info)
+        self._info_payload = b""
         self.requests: queue.SimpleQueue[PendingRequest] = queue.SimpleQueue()
         self.scene_requests: queue.SimpleQueue[queue.SimpleQueue] = queue.SimpleQueue()
         self._outbox = Outbox(MAX_TELEMETRY)  # telemetry: ("state",) ("event", m) ("stats", m)
@@ -188,11 +206,31 @@ class ZenohService:
         self._lock = threading.Lock()
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def open(self) -> None:
-        gid = self.gripper_id
+    def bind(self) -> None:
+        """Open the zenoh session: its listen endpoints are bound, nothing is declared yet.
+        Raises :class:`EndpointBusy` (a listen endpoint is in use) or :class:`ConfigError`
+        (``zenoh.*``: an endpoint that cannot be resolved or bound, a file the zenoh config
+        names), before any device is opened."""
         # peers that go unreachable together must not stall the others' commands (transport.py)
         use_receive_workers()
-        self._session = s = zenoh.open(session_config(self.cfg))
+        conf = session_config(self.cfg)
+        try:
+            self._session = zenoh.open(conf)
+        except zenoh.ZError as exc:
+            raise bind_error(self.cfg, exc) from None
+
+    def serve(
+        self,
+        info: dict[str, Any],
+        complete_state: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
+        """Declare the keys (``info`` is what ``seagrip/<id>/info`` answers) and start the
+        sender threads. complete_state: adds derived fields to each state map on the
+        publisher thread."""
+        gid = self.gripper_id
+        self._info_payload = protocol.encode(info)
+        self._complete_state = complete_state
+        s = self.session
         # every publication uses congestion control drop: a peer whose queue is full loses
         # samples, nobody waits for it (docs/protocol.md, "Delivery")
         self._pub_state = s.declare_publisher(

@@ -79,6 +79,12 @@ class Driver(ABC):
             finally:
                 self._closing_holds = False
 
+    def close_after_failed_start(self) -> None:
+        """Close after a start that failed before the loop ran: what the devices held when
+        the driver opened, they hold still (a hardware driver switches off only what its
+        open switched on)."""
+        self.close(hold=True)
+
     @property
     def is_open(self) -> bool:
         return self._is_open

@@ -32,6 +32,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+from .devlock import DeviceLock
 from .errors import BusFault, DeviceNotConnected, DriverConfigError
 
 COUNTS_PER_REV = 16384
@@ -171,13 +172,22 @@ class EncoderReader:
         self._index = {eid: k for k, eid in enumerate(self.encoder_ids)}
         self._tracks = [_Track() for _ in ids]
         self._bus = None
+        self.lock = DeviceLock.for_can(interface, channel)  # None: no lock (virtual)
         self.bad_frames = 0
         self.last_bad_frame = ""
 
     # --- lifecycle ----------------------------------------------------------------------------
+    def lock_channel(self) -> None:
+        """Take the channel's lock (:class:`~seagrip.drivers.devlock.DeviceBusy` if another
+        process holds it) without opening it; :meth:`open` takes it too."""
+        if self.lock is not None:
+            self.lock.acquire()
+
     def open(self) -> None:
+        """Lock the channel, then open it (an slcan adapter gets its set-up commands)."""
         import can
 
+        self.lock_channel()
         kwargs = dict(self.bus_kwargs)
         buffered = kwargs.pop("buffered", True)
         if self.interface == "slcan":
@@ -199,6 +209,7 @@ class EncoderReader:
                     **kwargs,
                 )
         except (can.CanError, OSError, ValueError) as exc:
+            self._unlock()
             raise DeviceNotConnected(f"CAN {self.interface}:{self.channel}: {exc}") from exc
         self._tracks = [_Track() for _ in self.encoder_ids]
 
@@ -215,6 +226,14 @@ class EncoderReader:
                 raise DeviceNotConnected(
                     f"CAN {self.interface}:{self.channel}: close: {exc}"
                 ) from exc
+            finally:
+                self._unlock()
+        else:
+            self._unlock()
+
+    def _unlock(self) -> None:
+        if self.lock is not None:
+            self.lock.release()
 
     @property
     def is_open(self) -> bool:

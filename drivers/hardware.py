@@ -211,6 +211,7 @@ class HardwareDriver(Driver):
         self.reopens = 0
         self.reboots = 0
         self.eeprom_writes = 0
+        self._enabled_here: list[int] = []  # servos whose torque the last open switched on
         self._cache_conversions()
         self._description = self._describe()
 
@@ -288,22 +289,35 @@ class HardwareDriver(Driver):
 
     # --- lifecycle ----------------------------------------------------------------------------
     def _open(self) -> None:
+        """Lock both buses, then open the encoders and wait for their frames, and only then
+        send anything to the servos: a start that fails on a busy, missing or silent device
+        leaves the servos as they were (holding or limp)."""
         self._lost.clear()
-        enabled = self._open_servos()
         try:
+            self.encoders.lock_channel()
+            self.bus.open()  # locks the port, sends nothing
             self.encoders.open()
             self.encoders.wait_for_frames(self.encoder_timeout)
         except BaseException:
-            # the servos are left as they were found: an adopted servo keeps holding (a failed
-            # start never lets go of an object), one this open switched on goes limp again
-            self._torque_off_quietly(enabled)
+            self._close_ports()
+            raise
+        try:
+            self._enabled_here = self._set_up_servos()
+        except BaseException:
             self._close_ports()
             raise
 
-    def _open_servos(self) -> list[int]:
-        """Open the servo bus and set every servo up, adopting those already set up; the ids of
-        the servos whose torque this switched on."""
-        self.bus.open()
+    def close_after_failed_start(self) -> None:
+        """Torque off on the servos this open switched on; the ones found holding keep
+        holding (a failed start never changes what the servos hold)."""
+        if self.is_open and "servo bus" not in self._lost:
+            for failure in self._torque_off_quietly(self._enabled_here):
+                log.warning("torque off failed: %s", failure)
+        self.close(hold=True)
+
+    def _set_up_servos(self) -> list[int]:
+        """Set every servo up (the bus is open), adopting those already set up; the ids of
+        the servos whose torque this switched on. On failure those go limp again."""
         kept: list[str] = []
         enabled: list[int] = []
         try:
@@ -316,7 +330,6 @@ class HardwareDriver(Driver):
                 self._read_back_goals()
         except BaseException:
             self._torque_off_quietly(enabled)
-            self._close_servo_bus()
             raise
         self._hw_errors.clear()
         if kept:
@@ -325,6 +338,7 @@ class HardwareDriver(Driver):
                 "from the goals they hold",
                 ",".join(kept),
             )
+        return enabled
 
     def _setup_servo(self, i: int, sid: int, may_reboot: bool = True) -> bool:
         """Bring servo ``sid`` (joint ``i``) to the configured setup; True when it was set up

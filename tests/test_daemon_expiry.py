@@ -56,6 +56,7 @@ def _idle(g) -> None:
 def test_a_grasp_sent_to_a_frozen_daemon_is_not_applied_when_it_resumes(daemon):
     with daemon.gripper(timeout=1.0) as g:
         _idle(g)
+        assert wait_until(lambda: g.daemon_present is True, 3.0)  # a timeout, not "absent"
         os.kill(daemon.proc.pid, signal.SIGSTOP)
         try:
             sent = time.monotonic()

@@ -19,7 +19,7 @@ from seagrip.controllers.safety import SafetyConfig
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.daemon import config as configuration
 from seagrip.daemon.ecosystem_config import RecorderConfig, Ros2Config
-from seagrip.daemon.main import build_driver
+from seagrip.daemon.preflight import build_driver
 from seagrip.drivers.hardware import HardwareDriver
 from seagrip.drivers.hil import HilDriver
 from seagrip.drivers.sim import make_sim_driver

@@ -27,6 +27,7 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from ..devlock import DeviceLock
 from ..errors import BusFault, DeviceNotConnected, DriverConfigError, DriverTimeout
 from . import protocol2 as p2
 from .tables import Item
@@ -105,16 +106,21 @@ class ServoBus:
             raise DriverConfigError("retries", f"must be >= 0, got {self.retries}")
         self._serial = None
         self._fd = -1
+        self.lock = DeviceLock.for_port(f"servo bus {self.port}", self.port, "serial")
         self._reader = p2.PacketReader()
         self.low_latency_active = False
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> None:
+        """Lock the port (:class:`~seagrip.drivers.devlock.DeviceBusy` if another process
+        holds it; nothing is sent) and open it."""
         import serial  # pyserial; imported here so the codec works without it
 
+        self.lock.acquire()
         try:
-            self._serial = serial.Serial(self.port, self.baudrate, timeout=0, exclusive=True)
+            self._serial = serial.Serial(self.port, self.baudrate, timeout=0)
         except (serial.SerialException, OSError, ValueError) as exc:
+            self.lock.release()
             raise DeviceNotConnected(f"port {self.port!r}: {exc}") from exc
         if self.low_latency:
             # FTDI adapters (U2D2) buffer 16 ms by default; ptys do not support the ioctl.
@@ -127,6 +133,7 @@ class ServoBus:
             self._fd = self._serial.fileno()
         except (OSError, ValueError) as exc:
             self._serial = None
+            self.lock.release()
             raise DeviceNotConnected(f"port {self.port!r}: {exc}") from exc
         self._reader.clear()
 
@@ -151,6 +158,8 @@ class ServoBus:
                 serial_port.close()
             except (OSError, ValueError) as exc:  # pyserial's SerialException is an OSError
                 raise DeviceNotConnected(f"servo bus {self.port!r}: close: {exc}") from exc
+            finally:
+                self.lock.release()
 
     @property
     def is_open(self) -> bool:

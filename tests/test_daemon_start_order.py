@@ -1,0 +1,142 @@
+"""The start order: every device locked before any is touched, everything that can fail checked
+before the first byte goes to a device, zenoh bound before the driver opens, and a failed start
+never changes what the servos hold. Real ``seagrip emulate`` (its own process: servo bus on a
+pty, the encoder board over slcan on a pty) and real ``seagripd --driver hardware`` processes.
+
+* A second daemon whose config names the running daemon's CAN channel (but another servo port)
+  exits 1 naming the busy adapter; the running daemon stays in hold without a fault.
+* A second daemon on the running daemon's zenoh endpoint exits 1 at once naming the endpoint,
+  without opening its driver (it would have stopped at the servo port's lock otherwise).
+* A start with a CAN channel that does not exist, or a listen endpoint that cannot be resolved,
+  exits non-zero and leaves servo torque off, as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+
+import pytest
+
+from seagrip.clients.launch import DaemonProcess, free_port, seagripd_command
+from seagrip.drivers.calibration import dump_calibration
+from seagrip.drivers.dynamixel.bus import ServoBus
+from seagrip.drivers.dynamixel.tables import XL430_W250
+from seagrip.drivers.emulators.handshake import EmulatorProcess, hardware_config
+from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
+
+RIG_BUS = {**HIL_BUS_DEFAULTS, "tick_budget": 0.05}
+EXIT_WITHIN_S = 30.0  # [s] a refused start (the interpreter and its imports on a busy host)
+
+
+@pytest.fixture
+def rig(tmp_path):
+    """A standalone emulator and a function writing a hardware daemon config for it, with
+    ``[hardware]`` keys replaced."""
+    calibration = dump_calibration(mounting_calibration(), tmp_path / "calibration.toml")
+
+    def config(**hardware) -> str:
+        info = {**emulator.info, **{k: v for k, v in hardware.items() if k in emulator.info}}
+        info["servo_port"] = hardware.pop("port", info["servo_port"])
+        path = tmp_path / f"seagrip-{len(list(tmp_path.glob('seagrip-*')))}.toml"
+        path.write_text(
+            hardware_config(info, calibration, **RIG_BUS)
+            + f"\n[recorder]\ndir = {json.dumps(str(tmp_path))}\n"
+        )
+        return str(path)
+
+    with EmulatorProcess(["--nice", "10", "--realtime"]) as emulator:
+        yield emulator, config
+
+
+def torque(emulator) -> list[int]:
+    info = emulator.info
+    with ServoBus(info["servo_port"], 4_000_000, timeout=0.05, budget=0.5) as bus:
+        item = XL430_W250.table["torque_enable"]
+        return [bus.read_item(i, item) for i in info["servo_ids"].values()]
+
+
+def start(config: str, *args: str) -> subprocess.CompletedProcess:
+    """``seagripd --config CONFIG ARGS`` that is expected to stop by itself."""
+    return subprocess.run(
+        seagripd_command("--config", config, *args),
+        capture_output=True,
+        text=True,
+        timeout=EXIT_WITHIN_S,
+    )
+
+
+def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first_holds(rig):
+    emulator, config = rig
+    first = DaemonProcess("--config", config(), gripper_id="first")
+    with first, first.gripper(timeout=3.0) as g:
+        g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
+        assert g.grasp(type="fingertip").wait(timeout=20.0) == "holding"
+        # another servo port (a pty nobody serves), the first daemon's CAN channel
+        master, slave = os.openpty()
+        try:
+            other_port = os.ttyname(slave)
+            done = start(config(port=other_port), "--listen", f"tcp/127.0.0.1:{free_port()}")
+        finally:
+            os.close(master)
+            os.close(slave)
+        assert done.returncode == 1, done
+        message = done.stderr.strip().splitlines()[-1]
+        assert "CAN slcan:" in message and "in use by another process" in message, done.stderr
+        assert "Traceback" not in done.stderr
+        # the same zenoh endpoint (and the same devices): refused before the driver opens
+        done = start(config(), "--listen", first.endpoint)
+        assert done.returncode == 1, done
+        message = done.stderr.strip().splitlines()[-1]
+        assert f"zenoh endpoint {first.endpoint} is busy" in message, done.stderr
+        assert "servo bus" not in done.stderr and ".rs" not in done.stderr
+        assert "on_shutdown" not in done.stderr
+        # the first daemon never noticed
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            state = g.state()
+            assert state.phase == "hold" and state.fault is None and state.grasped, state
+            time.sleep(0.05)
+        assert "fault" not in first.output(100_000)
+
+
+def eeprom_return_delay(emulator, value: int | None = None) -> list[int]:
+    """Every servo's Return Delay Time (an EEPROM item the driver's set-up writes to 0), after
+    writing ``value`` to all of them (torque off) if given."""
+    info = emulator.info
+    item = XL430_W250.table["return_delay_time"]
+    with ServoBus(info["servo_port"], 4_000_000, timeout=0.05, budget=0.5) as bus:
+        if value is not None:
+            for sid in info["servo_ids"].values():
+                bus.write_item(sid, item, value)
+        return [bus.read_item(sid, item) for sid in info["servo_ids"].values()]
+
+
+@pytest.mark.parametrize(
+    "broken",
+    [
+        pytest.param({"can_channel": "/dev/seagrip-no-such-adapter"}, id="missing-can-channel"),
+        pytest.param({"listen": "tcp/no-such-host.invalid:7447"}, id="unresolvable-endpoint"),
+        pytest.param({"credentials": "/nonexistent/seagrip-credentials.txt"}, id="credentials"),
+    ],
+)
+def test_a_start_that_fails_leaves_the_servos_untouched(rig, broken, tmp_path):
+    emulator, config = rig
+    assert torque(emulator) == [0, 0, 0, 0]
+    assert eeprom_return_delay(emulator, 7) == [7, 7, 7, 7]  # what a set-up would rewrite
+    listen = broken.pop("listen", f"tcp/127.0.0.1:{free_port()}")
+    args = ["--listen", listen]
+    if "credentials" in broken:
+        zenoh_file = tmp_path / "zenoh.json5"
+        usrpwd = json.dumps({"dictionary_file": broken.pop("credentials")})
+        zenoh_file.write_text(f"{{ transport: {{ auth: {{ usrpwd: {usrpwd} }} }} }}")
+        args += ["--zenoh-config", str(zenoh_file)]
+    done = start(config(**broken), *args)
+    assert done.returncode != 0, done
+    assert "Traceback" not in done.stderr and ".rs:" not in done.stderr, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert any(w in last for w in ("no-such-adapter", "no-such-host", "seagrip-credentials")), last
+    assert torque(emulator) == [0, 0, 0, 0]
+    assert eeprom_return_delay(emulator) == [7, 7, 7, 7]  # not one byte was written
