@@ -165,6 +165,8 @@ class F(StrEnum):
     REQUESTS = "requests"
     REJECTED = "rejected"
     DROPPED = "dropped"
+    LOG_DROPPED = "log_dropped"  # log lines dropped because stderr was not read fast enough
+    LOG_SUMMARISED = "log_summarised"  # refused requests counted in a summary line, not one each
     UPTIME_S = "uptime_s"
 
 

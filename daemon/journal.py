@@ -5,6 +5,10 @@ and the shutdown. Lines go to the ``seagripd`` logger (stderr, so journald under
 from __future__ import annotations
 
 import logging
+import math
+import threading
+import time
+from collections import Counter
 from collections.abc import Iterable
 
 from seagrip.controllers.supervisor import SupervisorEvent
@@ -51,9 +55,70 @@ def events(batch: Iterable[SupervisorEvent]) -> None:
             log.info("%s%s %s", event.kind, rid, dict(details))
 
 
+REFUSALS_PER_WINDOW = 5  # refusals logged one by one per window; the others are counted
+REFUSAL_WINDOW_S = 1.0  # [s]
+
+
+class RefusalLog:
+    """Refused requests in the log without flooding it: the first
+    :data:`REFUSALS_PER_WINDOW` of each :data:`REFUSAL_WINDOW_S` window get a line each, the
+    rest one summary line per window (how many, by verb and code). Thread-safe: the zenoh
+    threads and the loop refuse requests."""
+
+    def __init__(self, per_window: int = REFUSALS_PER_WINDOW, window_s: float = REFUSAL_WINDOW_S):
+        self.per_window = per_window
+        self.window_s = window_s
+        self._lock = threading.Lock()
+        self._start = -math.inf
+        self._logged = 0
+        self._counted: Counter[tuple[str, str]] = Counter()
+        self.summarised = 0  # refusals that got no line of their own, since start
+
+    def refused(self, verb: str, code: str | None, message: str | None) -> None:
+        now = time.monotonic()
+        with self._lock:
+            summary = self._roll(now)
+            if self._logged < self.per_window:
+                self._logged += 1
+                line = (verb, code, message)
+            else:
+                self._counted[(str(verb), str(code))] += 1
+                self.summarised += 1
+                line = None
+        if summary:
+            log.info("%s", summary)
+        if line is not None:
+            log.info("refused %s: %s: %s", *line)
+
+    def flush(self) -> None:
+        """Log the summary of a window that has ended (the loop calls this once a second)."""
+        with self._lock:
+            summary = self._roll(time.monotonic())
+        if summary:
+            log.info("%s", summary)
+
+    def _roll(self, now: float) -> str:
+        if now - self._start < self.window_s:
+            return ""
+        counted, span = self._counted, now - self._start
+        self._start, self._logged, self._counted = now, 0, Counter()
+        if not counted:
+            return ""
+        kinds = ", ".join(f"{verb} {code} x{n}" for (verb, code), n in counted.most_common(8))
+        more = "" if len(counted) <= 8 else f", and {len(counted) - 8} more kinds"
+        return (
+            f"refused {sum(counted.values())} more requests in the last {min(span, 99):.1f} s "
+            f"(not logged one by one): {kinds}{more}"
+        )
+
+
+REFUSALS = RefusalLog()
+"""The daemon's one refusal log (the zenoh service and the loop)."""
+
+
 def refused(verb: str, code: str | None, message: str | None) -> None:
-    """A request the supervisor refused."""
-    log.info("refused %s: %s: %s", verb, code, message)
+    """A request refused (by the zenoh service or the supervisor)."""
+    REFUSALS.refused(verb, code, message)
 
 
 def stopping(phase: str, why: str) -> None:

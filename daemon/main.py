@@ -14,9 +14,7 @@ from __future__ import annotations
 import argparse
 import gc
 import logging
-import logging.handlers
 import os
-import queue
 import signal
 import sys
 import threading
@@ -47,6 +45,7 @@ from . import config as configuration
 from . import journal, wire
 from .config import DaemonConfig
 from .ecosystem import Ecosystem
+from .logsink import LogSink
 from .notify import SystemdNotifier
 from .preflight import preflight
 from .service import ZenohService, expiry_refusal
@@ -147,11 +146,15 @@ def start_supervisor(supervisor: Supervisor, driver: Driver, now: float) -> None
 class Daemon:
     """Driver + supervisor + zenoh service + the fixed-rate loop.
 
-    duration: stop after this long [s] (None: until SIGTERM/SIGINT).
+    duration: stop after this long [s] (None: until SIGTERM/SIGINT); log_sink: the log whose
+    dropped records the stats count.
     """
 
-    def __init__(self, cfg: DaemonConfig, *, duration: float | None = None):
+    def __init__(
+        self, cfg: DaemonConfig, *, duration: float | None = None, log_sink: LogSink | None = None
+    ):
         self.cfg = cfg
+        self.log_sink = log_sink
         self.duration = duration
         self.stop_requested = threading.Event()
         self.notifier = SystemdNotifier()
@@ -331,6 +334,7 @@ class Daemon:
                 hand_over(out.state, events)
             if now >= next_stats:
                 next_stats += cfg.stats_period_s
+                journal.REFUSALS.flush()
                 if self.hangups != hangups_logged:
                     hangups_logged = self.hangups
                     log.warning(
@@ -340,7 +344,15 @@ class Daemon:
                     )
                 service.publish_stats(
                     self._stats(
-                        cfg, stats, clock, now - started, applied, service, supervisor, driver
+                        cfg,
+                        stats,
+                        clock,
+                        now - started,
+                        applied,
+                        service,
+                        supervisor,
+                        driver,
+                        self.log_sink,
                     )
                 )
             if seq == 1:  # the first tick ran: announce the gripper and tell systemd
@@ -362,6 +374,7 @@ class Daemon:
         service: ZenohService,
         supervisor: Supervisor,
         driver: Driver,
+        log_sink: LogSink | None = None,
     ) -> dict[str, Any]:
         return {
             F.T.value: time.monotonic(),
@@ -377,6 +390,8 @@ class Daemon:
             F.REQUESTS.value: applied,
             F.REJECTED.value: service.rejected,
             F.DROPPED.value: service.dropped,
+            F.LOG_DROPPED.value: 0 if log_sink is None else log_sink.dropped,
+            F.LOG_SUMMARISED.value: journal.REFUSALS.summarised,
             F.UPTIME_S.value: round(uptime, 3),
             F.PHASE.value: supervisor.phase.value,
             STALE_TICKS: supervisor.bad_reading_ticks,
@@ -483,27 +498,13 @@ def main(argv: list[str] | None = None) -> int:
     # seagripd never renders: keep mujoco (sim and hil drivers) from loading an OpenGL backend
     os.environ["MUJOCO_GL"] = "disable"
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    listener = _log_off_the_loop(args.log_level.upper())
+    log_sink = LogSink(args.log_level.upper()).start()
     try:
         if args.check_config:
             return _check_config(args)
-        return _run(args)
+        return _run(args, log_sink)
     finally:
-        listener.stop()  # writes out what is still queued
-
-
-def _log_off_the_loop(level: str) -> logging.handlers.QueueListener:
-    """Log records go through a queue to a thread that writes them to stderr (the journal under
-    systemd), so a log line never makes the control loop wait for a slow pipe."""
-    records: queue.SimpleQueue = queue.SimpleQueue()
-    stderr = logging.StreamHandler(sys.stderr)
-    stderr.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-    root = logging.getLogger()
-    root.setLevel(level)
-    root.addHandler(logging.handlers.QueueHandler(records))
-    listener = logging.handlers.QueueListener(records, stderr)
-    listener.start()
-    return listener
+        log_sink.stop()  # writes out what is still queued
 
 
 def _config(args: argparse.Namespace) -> DaemonConfig:
@@ -538,7 +539,7 @@ def _check_config(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, log_sink: LogSink | None = None) -> int:
     try:
         cfg = _config(args)
     except ConfigError as exc:
@@ -546,7 +547,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     sys.setswitchinterval(SWITCH_INTERVAL)
     np.seterr(all="ignore")  # non-finite values are caught by the safety limits
-    daemon = Daemon(cfg)
+    daemon = Daemon(cfg, log_sink=log_sink)
     daemon.install_signal_handlers()
     try:
         return daemon.run()

@@ -37,6 +37,7 @@ from seagrip.clients.transport import first_line, use_receive_workers, zenoh_con
 from seagrip.controllers.errors import ConfigError, RequestRejected, SeagripError
 from seagrip.controllers.vocabulary import Request, Verb
 
+from . import journal
 from .config import ZenohConfig
 
 log = logging.getLogger("seagripd.service")
@@ -403,7 +404,7 @@ class ZenohService:
     def _refuse(self, query: zenoh.Query, reply_key: str, exc: RequestRejected) -> None:
         with self._lock:
             self.rejected += 1
-        log.info("refused %s: %s: %s", reply_key.rsplit("/", 1)[-1], exc.code, exc.message)
+        journal.refused(reply_key.rsplit("/", 1)[-1], exc.code, exc.message)
         query.reply(
             reply_key,
             protocol.encode(protocol.error_reply(exc.code, exc.message)),
