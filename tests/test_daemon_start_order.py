@@ -24,7 +24,7 @@ from seagrip.clients.launch import DaemonProcess, free_port, seagripd_command
 from seagrip.drivers.calibration import dump_calibration
 from seagrip.drivers.dynamixel.bus import ServoBus
 from seagrip.drivers.dynamixel.tables import XL430_W250
-from seagrip.drivers.emulators.handshake import EmulatorProcess, hardware_config
+from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
 
 RIG_BUS = {**HIL_BUS_DEFAULTS, "tick_budget": 0.05}
