@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import socket
 from collections.abc import Sequence
 
 import zenoh
@@ -81,10 +83,14 @@ def zenoh_config(
     shared_memory: bool = False,
     user: str | None = None,
     password: str | None = None,
+    open_timeout: float | None = None,
 ) -> zenoh.Config:
     """A zenoh config: ``mode`` (client | peer | router), ``listen`` and ``connect`` endpoints
     (one string or several), multicast scouting off, shared memory on or off, and user/password
-    authentication if ``user`` or ``password`` is given.
+    authentication if ``user`` or ``password`` is given. ``open_timeout`` [s]: the longest wait
+    for a peer to complete the session handshake (``transport/unicast/open_timeout``; zenoh's
+    default 10 s), so that opening a session to a peer that accepts TCP connections but does not
+    answer (a frozen daemon) fails within the caller's own timeout.
 
     Raises :class:`ConfigError` naming the argument (``mode``, ``listen``, ``connect``,
     ``config_file``, ``user``) when zenoh refuses it.
@@ -102,19 +108,22 @@ def zenoh_config(
     settings.append(
         ("transport/shared_memory/enabled", "shared_memory", json.dumps(bool(shared_memory)))
     )
+    if open_timeout is not None:
+        open_ms = max(1, round(open_timeout * 1e3))
+        settings.append(("transport/unicast/open_timeout", "open_timeout", json.dumps(open_ms)))
     if user is not None or password is not None:
         credentials = {"user": user or "", "password": password or ""}
         settings.append(("transport/auth/usrpwd", "user", json.dumps(credentials)))
     try:
         conf = zenoh.Config.from_file(os.fspath(config_file)) if config_file else zenoh.Config()
     except zenoh.ZError as exc:
-        raise ConfigError("config_file", f"{config_file}: {_first_line(exc)}") from None
+        raise ConfigError("config_file", f"{config_file}: {first_line(exc)}") from None
     for key, field, value in settings:
         try:
             conf.insert_json5(key, value)
         except zenoh.ZError as exc:
             shown = "(credentials)" if field == "user" else value  # never echo a password
-            raise ConfigError(field, f"{shown}: {_first_line(exc)}") from None
+            raise ConfigError(field, f"{shown}: {first_line(exc)}") from None
     defaults = zenoh.Config()
     for key, value in LINK_SETTINGS:
         if conf.get_json(key) == defaults.get_json(key):  # the file does not set it
@@ -122,10 +131,73 @@ def zenoh_config(
     return conf
 
 
-def _first_line(exc: Exception) -> str:
-    """zenoh's message without its Rust source location, on one line."""
-    text = str(exc).rsplit(" at /", 1)[0]
+FILE_KEYS = (  # zenoh config keys that name a file zenoh reads when a session opens
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/link/tls/connect_certificate",
+)
+
+
+def check_files(conf: zenoh.Config) -> None:
+    """Raise :class:`ConfigError` (``config_file``) naming the key when a file the zenoh config
+    names (credentials, TLS keys and certificates: :data:`FILE_KEYS`) is missing or
+    unreadable, before zenoh would fail on it with a message carrying its source paths."""
+    for key in FILE_KEYS:
+        try:
+            value = json.loads(conf.get_json(key))
+        except (zenoh.ZError, ValueError):
+            continue
+        if not isinstance(value, str) or not value:
+            continue
+        if not os.path.isfile(value):
+            raise ConfigError("config_file", f"{key}: {value}: no such file")
+        if not os.access(value, os.R_OK):
+            raise ConfigError("config_file", f"{key}: {value}: not readable by this user")
+
+
+PROBE_TIMEOUT_S = 0.5  # [s] longest wait for a TCP connection in :func:`reachability`
+
+
+def reachability(endpoints: Sequence[str], timeout: float = PROBE_TIMEOUT_S) -> str:
+    """What a TCP connection to each ``tcp/host:port`` endpoint finds, in words, for the
+    message of a peer that did not answer: ``accepts TCP connections`` (a process listens but
+    its zenoh does not answer: frozen, overloaded or not zenoh), ``refuses connections`` (nothing
+    listens) or why it could not be reached. Other protocols are left out; "" if none is TCP."""
+    found = []
+    for ep in endpoints:
+        proto, _, address = ep.partition("/")
+        if proto != "tcp" or ":" not in address:
+            continue
+        host, _, port = address.rpartition(":")
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+                found.append(f"{ep} accepts TCP connections")
+        except ConnectionRefusedError:
+            found.append(f"{ep} refuses connections (nothing listens there)")
+        except (OSError, ValueError) as exc:
+            found.append(f"{ep} is not reachable ({type(exc).__name__}: {exc})")
+    return "; ".join(found)
+
+
+_RUST_LOCATION = re.compile(r"\s+at /\S+?\.rs:\d+\.?")
+
+
+def first_line(exc: Exception) -> str:
+    """zenoh's message without its Rust source locations, on one line."""
+    text = _RUST_LOCATION.sub("", str(exc))
     return " ".join(line.strip(" |") for line in text.splitlines() if line.strip(" |^-"))
 
 
-__all__ = ["LINK_SETTINGS", "MODES", "RECEIVE_WORKERS", "use_receive_workers", "zenoh_config"]
+__all__ = [
+    "LINK_SETTINGS",
+    "MODES",
+    "RECEIVE_WORKERS",
+    "check_files",
+    "first_line",
+    "reachability",
+    "use_receive_workers",
+    "zenoh_config",
+]

@@ -193,7 +193,7 @@ class Supervisor:
         self.open_pose = self.limits.clip(open_pose)  # [rad]
         self.seq = 0
         self.phase: Phase = Phase.IDLE
-        self.controller: Controller = Controller.OPEN
+        self.controller: Controller | str = Controller.OPEN  # str: a plugin controller
         self.sequencer: GraspSequencer | None = None
         self.grasp_request: int | None = None
         self.fault: dict[str, str] | None = None
@@ -329,7 +329,7 @@ class Supervisor:
         sense = self.filter.last
         if self.lease_until is not None and now >= self.lease_until:
             self.lease_until = None
-            self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": self.controller.value})
+            self._emit(now, EventKind.LEASE_EXPIRED, None, {"controller": str(self.controller)})
             self._enter_open(sense)
         slew = True
         if self.phase in HOLD_PHASES:
@@ -668,7 +668,7 @@ class Supervisor:
         self._outcomes_sent = 0
         self._grasped = self._release_requested = False
         self.lease_until = None
-        self.controller = Controller(request.controller)
+        self.controller = request.controller  # a Controller, or a plugin controller's name
         self._set_phase(sequencer.phase, now, rid)
         return {"request": rid}
 
