@@ -1,9 +1,10 @@
 """Real-time factor of the simulated gripper ticked by the full control stack, against the physics.
 
 The stack is the daemon's tick without the clock, as the experiment runner and the tests run it:
-:func:`~seagrip.controllers.supervisor.run_tick` over a :class:`SimDriver`, i.e. the driver's
-read (quantisation) -> :class:`Supervisor` ``.step`` (sensing, the active controller, the safety
-limits, the state snapshot) -> the driver's write (servo slew, ``mj_step``). Two figures:
+:func:`~seagrip.controllers.shell.run_for` (``run_tick`` after ``run_tick``) over a
+:class:`SimDriver`, i.e. the driver's read (quantisation) -> :class:`Supervisor` ``.step``
+(sensing, the active controller, the safety limits, the state snapshot) -> the driver's write
+(servo slew, ``mj_step``). Two figures:
 
 * **sea**: a ``SeaRequest`` puts all four SEAs in torque mode, squeezing the big cylinder
   (the request is renewed every second, as a streaming client does);
@@ -32,7 +33,9 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.outputs import TickOutput
+from seagrip.controllers.shell import run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import (
     Controller,
     GraspRequest,
@@ -84,27 +87,31 @@ def run_stack(
         low, high = driver.motor_limits
         dt = driver.control_period
         supervisor = Supervisor(driver.params, low, high, dt, open_pose=driver.open_pose_motor())
-        now = 0.0
-        supervisor.start(driver.read(), now)
+        start_from_driver(supervisor, driver, 0.0)
         ticks = int(round(sim_seconds * rate_hz))
         renew_every = ticks + 1 if renew is None else max(1, int(round(renew * rate_hz)))
         ctrl = driver.mj_data.ctrl
         log = np.empty((ticks, ctrl.size)) if record else None
-        phase = ""
-        start = time.perf_counter()
-        for k in range(ticks):
-            if k % renew_every == 0:
+        counter = iter(range(1, ticks + 1))
+
+        def after_tick(out: TickOutput, now: float) -> bool:
+            k = next(counter)
+            if log is not None:
+                log[k - 1] = ctrl
+            if k % renew_every == 0:  # the next tick's request, at this tick boundary
                 reply = supervisor.apply(request(), now)
                 if not reply.ok:
                     raise RuntimeError(f"the benchmark request was refused: {reply.message}")
-            now += dt
-            out = run_tick(supervisor, driver, now)
-            if log is not None:
-                log[k] = ctrl
-            phase = out.state.phase
+            return False
+
+        reply = supervisor.apply(request(), 0.0)
+        if not reply.ok:
+            raise RuntimeError(f"the benchmark request was refused: {reply.message}")
+        start = time.perf_counter()
+        run = run_for(supervisor, driver, sim_seconds, until=after_tick)
         wall = time.perf_counter() - start
         in_contact = bool(driver.evaluator.contacts())
-        return StackRun(wall, ticks, phase, in_contact, ctrl.copy(), log)
+        return StackRun(wall, run.ticks, run.last.state.phase, in_contact, ctrl.copy(), log)
 
 
 def run_physics(rate_hz: float, ctrl: np.ndarray) -> float:

@@ -15,7 +15,14 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-__all__ = ["DriverStatus", "Event", "HandController", "Proprioception", "ReadFailure", "Reading"]
+__all__ = [
+    "DriverStatus",
+    "HandController",
+    "Proprioception",
+    "ReadFailure",
+    "Reading",
+    "SequencerEvent",
+]
 
 
 class DriverStatus(NamedTuple):
@@ -61,8 +68,10 @@ class Proprioception(NamedTuple):
     tau: list[float]  # [N*m] joint torques measured through the springs
 
 
-class Event(NamedTuple):
-    """Something that happened during a tick (published on ``seagrip/<id>/event``)."""
+class SequencerEvent(NamedTuple):
+    """Something the grasp sequencer saw during a tick; the supervisor passes it on as a
+    :class:`~seagrip.controllers.outputs.SupervisorEvent` (published on
+    ``seagrip/<id>/event``)."""
 
     kind: str  # "phase", "touch", "grasp_done", ...
     details: dict[str, Any]

@@ -73,6 +73,6 @@ class SeaModel:
         return self.motor_for_torque(np.broadcast_to(tau, (4,)), self.pulley_angle(q))
 
 
-def open_pose_motor(params: GripperParams, slack: float = 0.005) -> np.ndarray:
+def nominal_open_pose(params: GripperParams, slack: float = 0.005) -> np.ndarray:
     """Motor commands [rad] of the open pose: joints at their open limits, tendons slack."""
     return SeaModel(params).pulley_angle(np.array(params.joint_lower)) - slack

@@ -97,6 +97,35 @@ class SeaModes:
         for i in range(4):
             self.set(i, modes[i], setpoints[i])
 
+    def switch(
+        self,
+        sense: Proprioception,
+        last_cmd: Sequence[float],
+        modes: Sequence[SeaMode],
+        force: bool = False,
+    ) -> None:
+        """Change to ``modes`` bumplessly, each actuator holding what it measures (``last_cmd``
+        [rad], the command last sent, in motor position mode), before new setpoints; ``force``:
+        every actuator, changed or not.
+
+        A changed mode's integrator is re-based on its next step so that the first command
+        equals the last one sent; a zero-length step here does that re-basing while the
+        setpoint still equals the measured value, so the setpoints set afterwards act in full
+        (a motor position setpoint is reached exactly, not offset by the re-basing)."""
+        changed = force
+        for i, mode in enumerate(modes):
+            if force or mode is not self._modes[i]:
+                if mode is SeaMode.MOTOR_POSITION:
+                    held = last_cmd[i]
+                elif mode is SeaMode.PULLEY_POSITION:
+                    held = sense.pulley[i]
+                else:
+                    held = sense.tau[i]
+                self.set(i, mode, held)
+                changed = True
+        if changed:
+            self.step(sense, 0.0)
+
     def reset(self, motor_cmd: Sequence[float]) -> None:
         """Continue from ``motor_cmd`` (the command last sent to the servos) [rad]."""
         self._last_cmd = four("motor_cmd", motor_cmd)

@@ -43,13 +43,13 @@ from typing import Any
 
 import numpy as np
 
-from .base import Event, HandController, Proprioception
+from .base import HandController, Proprioception, SequencerEvent
 from .errors import ConfigError, InvalidPhase, RequestRejected
 from .mimo import MimoController, MimoGains, tendon_stretch
 from .params import GripperParams
 from .plugin_squeeze import PluginSqueeze, plugin_squeeze
 from .registry import default_registry
-from .sea import SeaModel, open_pose_motor
+from .sea import SeaModel, nominal_open_pose
 from .sea_modes import SeaGains, SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
 from .touch_geometry import fingers_closed
@@ -215,12 +215,12 @@ class GraspSequencer(HandController):
         self.reason: str | None = None
         self.touch_q: np.ndarray | None = None  # [rad] joint angles at touch
         self.touch_tau: np.ndarray | None = None  # [N*m] joint torques at touch
-        self._events: list[Event] = []
+        self._events: list[SequencerEvent] = []
         self._modes = SeaModes(self.model, self.config.sea)
         self._controller: JointTorqueController | MimoController | PluginSqueeze | None = None
         # a plugin's squeeze, built with the request (a refusal comes back as the reply)
         self._plugin = plugin_squeeze(params, request, self.config.plugins, self.uses_joint_angles)
-        self._open_cmd = open_pose_motor(params, self.config.open_slack).tolist()  # [rad]
+        self._open_cmd = nominal_open_pose(params, self.config.open_slack).tolist()  # [rad]
         self._last_cmd: list[float] | None = None  # [rad]
         self._sense: Proprioception | None = None  # the tick's sensing
         self._t = 0.0  # [s] time since reset
@@ -321,7 +321,7 @@ class GraspSequencer(HandController):
         """:meth:`drain_events` would return some."""
         return bool(self._events)
 
-    def drain_events(self) -> list[Event]:
+    def drain_events(self) -> list[SequencerEvent]:
         events, self._events = self._events, []
         return events
 
@@ -457,7 +457,7 @@ class GraspSequencer(HandController):
         self.touch_q = np.array(q)
         self.touch_tau = np.array(tau)
         self._events.append(
-            Event(
+            SequencerEvent(
                 EventKind.TOUCH,
                 {"t": self._t, "q": self.touch_q.tolist(), "tau": self.touch_tau.tolist()},
             )
@@ -604,7 +604,7 @@ class GraspSequencer(HandController):
         self.outcome = outcome
         self.reason = reason
         details = {"t": self._t, "outcome": outcome, "reason": reason, "stage": self._stage}
-        self._events.append(Event(EventKind.GRASP_DONE, details))
+        self._events.append(SequencerEvent(EventKind.GRASP_DONE, details))
 
     def _set_phase(self, phase: Phase, **details: Any) -> None:
         previous = self.phase
@@ -612,7 +612,7 @@ class GraspSequencer(HandController):
         self._handler = _HANDLERS[phase]
         self._phase_t = 0.0
         info = {"t": self._t, "phase": phase.value, "previous": previous.value, **details}
-        self._events.append(Event(EventKind.PHASE, info))
+        self._events.append(SequencerEvent(EventKind.PHASE, info))
 
     def _require(self, action: str, allowed: tuple[Phase, ...]) -> None:
         if self.phase not in allowed:

@@ -37,8 +37,9 @@ class Phase(StrEnum):
     FAULT = "fault"
 
 
-HOLD_PHASES = (Phase.STOPPED, Phase.FAULT)
-"""Phases in which every motor is held at its measured angle until ``clear_fault``."""
+HALTED_PHASES = (Phase.STOPPED, Phase.FAULT)
+"""Phases in which the hand is halted: every motor stays at its measured angle (controller
+``halted``) until ``clear_fault``. (Not :attr:`Phase.HOLD`, a grasp that holds an object.)"""
 
 
 class Outcome(StrEnum):
@@ -65,14 +66,15 @@ class GraspType(StrEnum):
 
 class Controller(StrEnum):
     """What drives the hand (``state.controller``): the two grasp controllers, streamed SEA
-    setpoints, the open pose, the hold after an e-stop or a fault, or the commands the servos
-    already held when the daemon started (a grasp adopted across a restart)."""
+    setpoints, the open pose, the halt after an e-stop or a fault (every motor kept at its
+    measured angle), or the commands the servos already held when the daemon started (a grasp
+    adopted across a restart)."""
 
     MIMO = "mimo"
     TORQUE_RATIO = "torque_ratio"
     SEA = "sea"
     OPEN = "open"
-    HOLD = "hold"
+    HALTED = "halted"
     ADOPTED = "adopted"
 
 

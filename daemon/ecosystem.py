@@ -10,7 +10,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from seagrip.controllers.errors import ConfigError
-from seagrip.controllers.supervisor import GripperState, Supervisor
+from seagrip.controllers.outputs import GripperState
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.drivers.base import Driver
 
 from .config import DaemonConfig

@@ -11,7 +11,7 @@ import time
 from collections import Counter
 from collections.abc import Iterable
 
-from seagrip.controllers.supervisor import SupervisorEvent
+from seagrip.controllers.outputs import SupervisorEvent
 from seagrip.controllers.vocabulary import EventKind
 
 log = logging.getLogger("seagripd")

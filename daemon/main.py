@@ -27,14 +27,15 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import F
-from seagrip.controllers.errors import ConfigError, DriverError, SeagripError
+from seagrip.controllers.errors import ConfigError, SeagripError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.plugin_squeeze import load_plugins
 from seagrip.controllers.registry import default_registry
 from seagrip.controllers.sequencer import GraspConfig
-from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.shell import apply_request, run_tick, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import (
-    HOLD_PHASES,
+    HALTED_PHASES,
     JOINT_NAMES,
     Controller,
     EventKind,
@@ -132,21 +133,16 @@ def start_supervisor(supervisor: Supervisor, driver: Driver, now: float) -> None
     """Start the supervisor from the first healthy reading (a sensor may need a few ticks to
     report) and the commands the servos already hold (a grasp held across a restart is
     adopted); raises :class:`DriverError` if no healthy reading comes."""
-    for attempt in range(START_ATTEMPTS):
-        try:
-            reading = driver.read()
-            details = {"driver": driver.description.driver}
-            supervisor.start(reading, now, details, held=driver.held_command())
-            if supervisor.controller is Controller.ADOPTED:
-                log.info(
-                    "the servos hold an object: adopted (phase hold, controller adopted); "
-                    "release or grasp to go on"
-                )
-            return
-        except DriverError:
-            if attempt == START_ATTEMPTS - 1:
-                raise
-            time.sleep(START_RETRY_S)
+    details = {"driver": driver.description.driver}
+    start_from_driver(
+        supervisor, driver, now, details,
+        attempts=START_ATTEMPTS, between=lambda: time.sleep(START_RETRY_S),
+    )  # fmt: skip
+    if supervisor.controller is Controller.ADOPTED:
+        log.info(
+            "the servos hold an object: adopted (phase hold, controller adopted); "
+            "release or grasp to go on"
+        )
 
 
 class Daemon:
@@ -242,7 +238,7 @@ class Daemon:
         opens the hand first and then turns torque off, ``torque_off`` turns it off at once.
         Devices that went away are skipped (logged); nothing here raises for them."""
         action = self.cfg.safety.on_shutdown
-        if action == "open" and supervisor.started and supervisor.phase not in HOLD_PHASES:
+        if action == "open" and supervisor.started and supervisor.phase not in HALTED_PHASES:
             try:
                 self._open_hand(supervisor, driver, service)
             except Exception as exc:  # noqa: BLE001 - the devices are left safe all the same
@@ -276,7 +272,7 @@ class Daemon:
             kinds = {e.kind for e in out.events}
             if kinds & {EventKind.POSE_REACHED, EventKind.STALLED}:
                 return
-            if supervisor.phase in HOLD_PHASES:
+            if supervisor.phase in HALTED_PHASES:
                 log.warning("opening the hand stopped: phase %s", supervisor.phase)
                 return
         log.warning("the hand did not open within %g s", OPEN_ON_SHUTDOWN_S)
@@ -400,7 +396,7 @@ class Daemon:
             F.LOG_SUMMARISED.value: journal.REFUSALS.summarised,
             F.UPTIME_S.value: round(uptime, 3),
             F.PHASE.value: supervisor.phase.value,
-            STALE_TICKS: supervisor.bad_reading_ticks,
+            STALE_TICKS: supervisor.readings.bad_ticks,
             BUS: driver.counters(),
         }
 

@@ -32,7 +32,7 @@ from seagrip.clients import protocol
 from seagrip.clients.protocol import Code, EventKind, F
 from seagrip.clients.recording import RecordingWriter, epoch_offset
 from seagrip.controllers.errors import RequestRejected
-from seagrip.controllers.supervisor import GripperState
+from seagrip.controllers.outputs import GripperState
 from seagrip.controllers.vocabulary import shown
 
 from .ecosystem_config import RecorderConfig

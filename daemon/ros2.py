@@ -44,8 +44,8 @@ import numpy as np
 import zenoh
 
 from seagrip.clients.protocol import EventKind, F
+from seagrip.controllers.outputs import GripperState
 from seagrip.controllers.params import GripperParams
-from seagrip.controllers.supervisor import GripperState
 from seagrip.controllers.touch_geometry import finger_segments
 from seagrip.controllers.vocabulary import (
     JOINT_NAMES,

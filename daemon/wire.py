@@ -9,8 +9,8 @@ import numpy as np
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import F
+from seagrip.controllers.outputs import GripperState, Reply, SupervisorEvent, gripper_fields
 from seagrip.controllers.params import GripperParams
-from seagrip.controllers.supervisor import GripperState, Reply, SupervisorEvent, gripper_fields
 
 
 def state_message(state: GripperState) -> dict[str, Any]:

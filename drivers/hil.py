@@ -216,9 +216,9 @@ class HilDriver(HardwareDriver):
 
     def open_pose_motor(self) -> list[float]:
         """[rad] motor commands of the emulated scene's open pose."""
-        from seagrip.drivers.mujoco.scene import open_pose_motor
+        from seagrip.drivers.mujoco.scene import scene_open_pose
 
-        return open_pose_motor(DEFAULT_PARAMS, self._sim_kwargs["scene"]).tolist()
+        return scene_open_pose(DEFAULT_PARAMS, self._sim_kwargs["scene"]).tolist()
 
 
 def _scene(obj: str | None, location: float | None, friction: float | None):

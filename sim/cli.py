@@ -12,7 +12,8 @@ from seagrip.controllers.errors import ConfigError, SeagripError
 def _snapshot(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before mujoco is imported
     from seagrip.controllers.safety import SafetyConfig
-    from seagrip.controllers.supervisor import Supervisor, run_tick
+    from seagrip.controllers.shell import run_for, start_from_driver
+    from seagrip.controllers.supervisor import Supervisor
     from seagrip.controllers.vocabulary import LEASE, SeaMode, SeaRequest
     from seagrip.drivers.mujoco.driver import SimDriver
     from seagrip.drivers.mujoco.scene import scene_from_options
@@ -34,13 +35,12 @@ def _snapshot(args: argparse.Namespace) -> int:
             supervisor = Supervisor(
                 driver.params, low, high, dt, safety, open_pose=driver.open_pose_motor()
             )
-            supervisor.start(driver.read(), 0.0)
+            start_from_driver(supervisor, driver, 0.0)
             torque = SeaRequest((SeaMode.TORQUE,) * 4, (args.close_torque,) * 4, LEASE.high)
             reply = supervisor.apply(torque, 0.0)
             if not reply.ok:
                 raise ConfigError("--close-torque", reply.message)
-            for k in range(int(args.settle / dt)):
-                run_tick(supervisor, driver, (k + 1) * dt)
+            run_for(supervisor, driver, args.settle)
         out = render_png(driver.mj_model, driver.mj_data, args.out, args.width, args.height)
     print(out)
     return 0

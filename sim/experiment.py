@@ -26,7 +26,8 @@ import numpy as np
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.shell import run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import (
     Code,
     Controller,
@@ -83,46 +84,19 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
             underactuated_ratio=ctrl.ratio if ua else None,
         )
         evaluator = driver.evaluator
-        now = 0.0
-        supervisor.start(driver.read(), now)
-        reply = supervisor.apply(_request(spec, cfg), now)
+        start_from_driver(supervisor, driver, 0.0)
+        reply = supervisor.apply(_request(spec, cfg), 0.0)
         trial = _TrialLog(ctrl)
-        if reply.ok:
-            ticks = int(round(cfg.max_time / dt))
-        elif reply.code == Code.CONTROLLER_ERROR:  # a plugin that fails to build: an error row
-            trial.fault, ticks = {"code": reply.code, "message": reply.message}, 0
-        else:
-            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
-        limits = LimitWatch(params, cfg.scoring)
-        holding_since: float | None = None
-        transition_done = ctrl.kind != "transition"
-        state = supervisor.snapshot(now)
-        for _ in range(ticks):
-            now += dt
-            out = run_tick(supervisor, driver, now)
-            state = out.state
-            if trial.record(out.events, state) and trial.touch_q is None:
-                trial.touch_q = evaluator.joint_angles()
-            if trial.touch_q is not None:  # from the touch on: did a joint bear on a limit?
-                limits.observe(evaluator)
-            phase = state.phase
-            if phase == Phase.HOLD:
-                if holding_since is None:
-                    holding_since = now
-                if now - holding_since >= cfg.hold_time:
-                    if transition_done:
-                        break
-                    reply = supervisor.apply(TransitionRequest(ctrl.ratio), now)
-                    if not reply.ok:
-                        raise ConfigError(
-                            "trial", f"the transition request was refused: {reply.message}"
-                        )
-                    transition_done = True
-                    holding_since = None
-            elif phase in (Phase.RELEASE, Phase.IDLE, Phase.STOPPED, Phase.FAULT):
-                break
-            else:
-                holding_since = None
+        seconds = cfg.max_time
+        if not reply.ok:
+            if reply.code != Code.CONTROLLER_ERROR:
+                raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
+            # a plugin that fails to build: an error row
+            trial.fault, seconds = {"code": reply.code, "message": reply.message}, 0.0
+        watch = _TrialWatch(supervisor, evaluator, trial, LimitWatch(params, cfg.scoring), cfg)
+        run = run_for(supervisor, driver, seconds, until=watch)
+        state = supervisor.snapshot(0.0) if run.last is None else run.last.state
+        limits = watch.limits
         # the hand still holds (a transition that timed out keeps holding): judge by ground truth
         holding = supervisor.phase is Phase.HOLD
         score = score_grasp(
@@ -166,6 +140,47 @@ def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:
     if grasp.tendon_compliance is not None:
         return grasp
     return replace(grasp, tendon_compliance=0.0 if nuisance is None else nuisance.cable_stretch)
+
+
+class _TrialWatch:
+    """What a trial looks at after every tick (the ``until`` of :func:`run_for`): the touch
+    and the outcome (``trial``), whether a joint bears on a limit from the touch on
+    (``limits``), the transition to request after ``hold_time`` of holding; True ends the
+    trial (held long enough, released, idle, stopped or in fault)."""
+
+    def __init__(self, supervisor, evaluator, trial: _TrialLog, limits: LimitWatch, cfg):
+        self.supervisor, self.evaluator = supervisor, evaluator
+        self.trial, self.limits, self.cfg = trial, limits, cfg
+        self.holding_since: float | None = None
+        self.transition_done = trial.ctrl.kind != "transition"
+
+    def __call__(self, out, now: float) -> bool:
+        state, trial = out.state, self.trial
+        if trial.record(out.events, state) and trial.touch_q is None:
+            trial.touch_q = self.evaluator.joint_angles()
+        if trial.touch_q is not None:  # from the touch on: did a joint bear on a limit?
+            self.limits.observe(self.evaluator)
+        phase = state.phase
+        if phase in _ENDS:
+            return True
+        if phase != Phase.HOLD:
+            self.holding_since = None
+            return False
+        if self.holding_since is None:
+            self.holding_since = now
+        if now - self.holding_since < self.cfg.hold_time:
+            return False
+        if self.transition_done:
+            return True
+        reply = self.supervisor.apply(TransitionRequest(trial.ctrl.ratio), now)
+        if not reply.ok:
+            raise ConfigError("trial", f"the transition request was refused: {reply.message}")
+        self.transition_done = True
+        self.holding_since = None
+        return False
+
+
+_ENDS = (Phase.RELEASE, Phase.IDLE, Phase.STOPPED, Phase.FAULT)
 
 
 class _TrialLog:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -16,6 +15,7 @@ class SimLoop:
     LEASE_S = 5.0  # [s] the longest lease the default safety settings allow
 
     def __init__(self, driver):
+        from seagrip.controllers.shell import start_from_driver
         from seagrip.controllers.supervisor import Supervisor
 
         self.driver = driver
@@ -24,8 +24,8 @@ class SimLoop:
             driver.params, low, high, driver.control_period, open_pose=driver.open_pose_motor()
         )
         self.now = 0.0
-        self.supervisor.start(driver.read(), self.now)
-        self.commands: list[np.ndarray] = []
+        start_from_driver(self.supervisor, driver, self.now)
+        self.commands: list[list[float]] = []
 
     @property
     def sense(self):
@@ -45,13 +45,13 @@ class SimLoop:
         assert reply.ok, reply
 
     def run(self, seconds: float):
-        from seagrip.controllers.supervisor import run_tick
+        from seagrip.controllers.shell import run_for
 
-        dt = self.driver.control_period
-        for _ in range(int(round(seconds / dt))):
-            self.now += dt
-            out = run_tick(self.supervisor, self.driver, self.now)
+        def keep(out, now) -> bool:
             self.commands.append(out.command)
+            return False
+
+        self.now = run_for(self.supervisor, self.driver, seconds, self.now, keep).now
         return self.sense
 
 

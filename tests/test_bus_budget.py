@@ -5,7 +5,7 @@
 * A servo reporting a CRC error in the instruction it got is retried like a corrupt reply.
 * Through the supervisor (the real hardware driver on in-process emulators): a CRC error that
   the retries cannot fix within the tick is a bad reading like a timeout — the tick runs on the
-  last good reading, counted (``bad_reading_ticks``, the driver's ``crc_errors``), and only
+  last good reading, counted (``readings.bad_ticks``, the driver's ``crc_errors``), and only
   ``safety.stale_ticks`` of them in a row fault.
 
 Timing figures come from ``benchmarks/noisy_bus.py``; these tests check behaviour.
@@ -18,7 +18,8 @@ import time
 import pytest
 
 from seagrip.controllers.safety import SafetyConfig
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.shell import run_tick, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.drivers.dynamixel.bus import CorruptReply, ServoBus
 from seagrip.drivers.dynamixel.tables import XL430_W250
 from seagrip.drivers.emulators import Emulators, ServoBusEmulator, ServoFaults
@@ -81,15 +82,8 @@ def test_crc_errors_get_the_grace_of_timeouts_and_are_counted():
         drv.open()
         low, high = drv.motor_limits
         supervisor = Supervisor(drv.params, low, high, 0.002, SafetyConfig(stale_ticks=3))
-        deadline = time.monotonic() + 2.0
-        while True:  # the encoders need a moment after open
-            try:
-                supervisor.start(drv.read(), 0.0, held=drv.held_command())
-                break
-            except Exception:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.01)
+        # the encoders need a moment after open
+        start_from_driver(supervisor, drv, 0.0, attempts=200, between=lambda: time.sleep(0.01))
         now = 0.0
 
         def tick(corrupt: int = 0):
@@ -106,14 +100,14 @@ def test_crc_errors_get_the_grace_of_timeouts_and_are_counted():
         for _ in range(2):  # every attempt of the read corrupt: the tick runs on the last reading
             state = tick(corrupt=3 * 4)
             assert state.phase == "idle" and state.fault is None
-        assert supervisor.bad_reading_ticks == 2
+        assert supervisor.readings.bad_ticks == 2
         assert drv.counters()["crc_errors"] >= crc + 2
         assert tick().fault is None  # one good reading resets the count
         for _ in range(3):
             state = tick(corrupt=3 * 4)
         assert state.phase == "fault" and state.fault["code"] == "stale_reading", state.fault
         assert "CRC" in state.fault["message"]
-        assert supervisor.bad_reading_ticks == 5
+        assert supervisor.readings.bad_ticks == 5
     finally:
         drv.close()
         emu.stop()

@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from seagrip.clients.cli import main as seagrip
 from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.errors import ConfigError
-from seagrip.controllers.supervisor import GripperState
+from seagrip.controllers.outputs import GripperState
 from seagrip.daemon import config as configuration
 from seagrip.daemon.ecosystem_config import RecorderConfig, recordings_dir
 from seagrip.daemon.recorder import FlightRecorder

@@ -17,7 +17,7 @@ import pytest
 
 from seagrip.controllers.errors import ConfigError, InvalidPhase, RequestRejected
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.sea import SeaModel, open_pose_motor
+from seagrip.controllers.sea import SeaModel, nominal_open_pose
 from seagrip.controllers.sensing import ProprioceptionFilter
 from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
 from seagrip.controllers.touch_geometry import fingers_closed
@@ -52,7 +52,7 @@ class JointPlant:
         self.damping = 0.01  # [N*m*s/rad]
         self.q = self.lower.copy()
         self.qd = np.zeros(4)
-        self.motor = open_pose_motor(params)
+        self.motor = nominal_open_pose(params)
         self.cmd = self.motor.copy()
         self.t = 0.0
         self.filter = ProprioceptionFilter(self.model)
@@ -273,7 +273,7 @@ def test_underactuated_sequence_uses_proximal_only():
     seq = UnderactuatedGraspSequencer(
         DEFAULT_PARAMS, GraspRequest("fingertip", "torque_ratio", ratio=0.4), ua_ratio=0.4
     )
-    start_cmd = open_pose_motor(DEFAULT_PARAMS)
+    start_cmd = nominal_open_pose(DEFAULT_PARAMS)
     run(seq, plant, 4.0, until=lambda s: s.phase is Phase.HOLD)
     assert seq.outcome == "holding"
     np.testing.assert_allclose(plant.cmd[[1, 3]], start_cmd[[1, 3]])  # distal SEAs untouched

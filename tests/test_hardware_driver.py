@@ -17,7 +17,8 @@ import pytest
 
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.safety import SafetyConfig
-from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.shell import apply_request, run_tick, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import ClearFaultRequest
 from seagrip.drivers.emulators import Emulators, EncoderFaults, ServoFaults
 from seagrip.drivers.errors import DriverConfigError, DriverError, DriverTimeout
@@ -377,7 +378,7 @@ def test_overload_then_clear_fault_recovers_without_a_restart(rig):
         SafetyConfig(stale_ticks=3),
         open_pose=emu.sim.open_pose_motor(),
     )
-    supervisor.start(drv.read(), 0.0, held=drv.held_command())
+    start_from_driver(supervisor, drv, 0.0)
     now = 0.0
 
     def tick(n: int):

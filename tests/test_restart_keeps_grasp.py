@@ -26,7 +26,8 @@ import pytest
 
 from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.safety import SafetyConfig
-from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.shell import apply_request, run_tick
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import GraspRequest, ReleaseRequest
 from seagrip.drivers.calibration import dump_calibration
 from seagrip.drivers.dynamixel import protocol2 as p2

@@ -13,7 +13,8 @@ from seagrip.controllers.base import DriverStatus, Proprioception, Reading
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.safety import SafetyConfig, SafetyLimits
 from seagrip.controllers.sea import SeaModel
-from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.shell import apply_request, run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import ClearFaultRequest, ReleaseRequest, SeaRequest
 from seagrip.drivers.errors import BusFault, DriverTimeout
 from seagrip.drivers.mujoco.driver import SimDriver
@@ -53,7 +54,7 @@ class Bench:
             driver.params, low, high, DT, safety, open_pose=driver.open_pose_motor()
         )
         self.t = 0.0
-        self.supervisor.start(driver.read(), self.t)
+        start_from_driver(self.supervisor, driver, self.t)
         self.events: list = list(self.supervisor.drain_events())
         self.replies: list = []
 
@@ -75,15 +76,16 @@ def tick(core: Bench, n: int = 1, requests=()) -> list[dict]:
     states, replies = [], []
     if requests:
         core.replies = replies
-    for _ in range(n):
-        core.t += DT
-        out = run_tick(core.supervisor, core.driver, core.t)
+
+    def after(out, now) -> bool:
+        nonlocal requests
         core.events.extend(out.events)
         states.append(out.state._asdict())
-        for request in requests:
-            reply = apply_request(core.supervisor, core.driver, request, core.t)
-            replies.append(reply)
+        replies.extend(apply_request(core.supervisor, core.driver, r, now) for r in requests)
         requests = ()
+        return False
+
+    core.t = run_for(core.supervisor, core.driver, n * DT, core.t, after).now
     return states
 
 
@@ -235,3 +237,48 @@ def test_limits_unit():
         np.full(4, -0.6), _sense([0] * 4, [0] * 4, [0] * 4), np.full(4, -0.6), 0.002, slew=False
     )
     assert out.cmd == pytest.approx([-0.5] * 4)
+
+
+def test_a_handler_that_fails_refuses_the_request_and_faults_and_the_loop_goes_on(core):
+    """A bug in a request handler (here a request whose field was changed to a string after
+    its checks) is a refused request and a ``request_error`` fault, never an exception out of
+    ``apply``: the motors are held and the ticks go on."""
+    from seagrip.controllers.vocabulary import MoveRequest, StopRequest
+
+    tick(core, 20)
+    request = MoveRequest(aperture=0.05)
+    object.__setattr__(request, "aperture", "wide")  # what no decoder lets through
+    reply = core.supervisor.apply(request, core.t)
+    assert not reply.ok and reply.code == "fault" and "TypeError" in reply.message
+    states = tick(core, 50)
+    assert states[-1]["phase"] == "fault" and states[-1]["fault"]["code"] == "request_error"
+    assert all(s["cmd"] == states[0]["cmd"] for s in states)  # held where it was
+    assert core.supervisor.apply(StopRequest(), core.t).ok  # requests are still served
+
+
+def test_clear_fault_has_one_path_from_stopped_and_from_fault(core):
+    """From ``stopped`` and from ``fault`` alike: ``fault_cleared`` (with ``adopted``), then the
+    phase the start-up rule gives (here nothing is held: the hand opens, phase idle)."""
+    from seagrip.controllers.vocabulary import StopRequest
+
+    tick(core, 20)
+    for halt in (StopRequest(), None):
+        if halt is None:
+            core.driver.stale = True
+            tick(core, 5)
+            core.driver.stale = False
+            tick(core, 1)
+            assert core.supervisor.phase == "fault"
+        else:
+            assert core.supervisor.apply(halt, core.t).ok
+            tick(core, 1)
+        kinds(core)
+        tick(core, 1, [ClearFaultRequest()])
+        assert core.replies[0].ok, core.replies[0]
+        events = [e for e in core.events] + list(core.supervisor.drain_events())
+        names = [e.kind for e in events]
+        assert names.index("fault_cleared") < names.index("phase"), names
+        cleared = next(e for e in events if e.kind == "fault_cleared")
+        assert cleared.details["adopted"] is False
+        assert core.supervisor.phase == "idle"
+        tick(core, 20)

@@ -10,7 +10,8 @@ import pytest
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.shell import run_tick, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import (
     JOINT_NAMES,
     Controller,
@@ -107,7 +108,7 @@ def _grasp(controller: str, obj: str, location: float, angle_deg: float, grasp: 
         sup = Supervisor(DEFAULT_PARAMS, low, high, driver.control_period,
                          open_pose=driver.open_pose_motor())  # fmt: skip
         now = 0.0
-        sup.start(driver.read(), now)
+        start_from_driver(sup, driver, now)
         kind = Controller.MIMO if controller == "mimo" else Controller.TORQUE_RATIO
         ratio = 0.5 if controller == "mimo" else float(controller.split("-")[1])
         reply = sup.apply(GraspRequest(grasp, kind, ratio, None, math.radians(angle_deg)), now)

@@ -8,7 +8,7 @@ from test_grasp_sequencer import DT, JointPlant
 
 from seagrip.controllers.base import Proprioception
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.sea import SeaModel, open_pose_motor
+from seagrip.controllers.sea import SeaModel, nominal_open_pose
 from seagrip.controllers.sensing import ProprioceptionFilter
 from seagrip.controllers.torque_ratio import (
     JointTorqueController,
@@ -102,7 +102,7 @@ def test_on_the_mujoco_sim_torque_ratio_reaches_its_torques():
     sensing = ProprioceptionFilter(model)
     scene = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"], location=0.12, friction=1.2)
     with SimDriver(scene, seed=3, noise=True) as driver:
-        np.testing.assert_allclose(driver.open_pose_motor(), open_pose_motor(DEFAULT_PARAMS))
+        np.testing.assert_allclose(driver.open_pose_motor(), nominal_open_pose(DEFAULT_PARAMS))
         ctrl = TorqueRatioController(model, 0.3, 0.5)
         reading = driver.read()
         sense = sensing.update(reading.t, reading.motor, reading.pulley)

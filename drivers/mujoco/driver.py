@@ -46,8 +46,8 @@ from .scene import (
     OBJECT_BODY,
     SceneSpec,
     build_xml,
-    open_pose_motor,
     scene_from_options,
+    scene_open_pose,
     spring_share,
 )
 
@@ -198,7 +198,7 @@ class SimDriver(Driver):
 
     def open_pose_motor(self) -> list[float]:
         """[rad] motor commands of the open pose: each tendon just slack at the open limit."""
-        return open_pose_motor(self.params, self.scene).tolist()
+        return scene_open_pose(self.params, self.scene).tolist()
 
     # --- I/O ----------------------------------------------------------------------------------
     def read(self) -> Reading:
@@ -283,7 +283,7 @@ class SimDriver(Driver):
         d.qpos[self._joint_qpos] = self.params.joint_lower
         imp = self.imperfections
         # the open pose as commanded, where the servo's wrong zero puts it
-        open_motor = open_pose_motor(self.params, self.scene) - np.array(imp.motor_zero)
+        open_motor = scene_open_pose(self.params, self.scene) - np.array(imp.motor_zero)
         d.qpos[self._motor_qpos] = open_motor
         d.ctrl[:] = open_motor
         mujoco.mj_forward(m, d)

@@ -151,7 +151,7 @@ def joint_pulley_radii(params: GripperParams, scene: SceneSpec) -> tuple[float, 
 OPEN_POSE_SLACK = 0.005  # [rad] motor angle below the taut point in the open pose
 
 
-def open_pose_motor(params: GripperParams, scene: SceneSpec) -> np.ndarray:
+def scene_open_pose(params: GripperParams, scene: SceneSpec) -> np.ndarray:
     """[rad] motor commands of the open pose: every joint at its open limit, each tendon just
     slack (the underactuated variant: one tendon per finger over both joints, distal SEAs idle)."""
     r_sea = params.sea.pulley_radius
