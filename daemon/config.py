@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -66,6 +65,7 @@ from seagrip.controllers.plugin_squeeze import check_plugin_tables
 from seagrip.controllers.safety import SafetyConfig
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.vocabulary import LEASE
+from seagrip.drivers.toml_files import read_toml
 
 from .ecosystem_config import RecorderConfig, Ros2Config
 
@@ -227,14 +227,7 @@ def load(path: str | Path | None) -> DaemonConfig:
     """Read a TOML config file; ``None`` gives the defaults."""
     if path is None:
         return DaemonConfig().validate()
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError("config", f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("config", f"{path}: {exc}") from None
-    return from_mapping(data)
+    return from_mapping(read_toml(path, "config"))
 
 
 def with_overrides(

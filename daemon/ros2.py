@@ -34,7 +34,6 @@ import math
 import queue
 import threading
 import time
-import uuid as uuidlib
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -489,8 +488,6 @@ def _before(stamp: tuple[int, int], limit) -> bool:
     return (stamp[0], stamp[1]) <= (limit.sec, limit.nanosec)
 
 
-def new_goal_id() -> bytes:
-    return uuidlib.uuid4().bytes
 
 
 __all__ = ["ACTION", "Ros2Node", "fingertip_gap", "grasp_torque"]

@@ -33,7 +33,6 @@ from __future__ import annotations
 import json
 import math
 import time
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -48,6 +47,7 @@ from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .base import Driver
 from .errors import DriverError
+from .toml_files import read_toml
 
 FORMAT_VERSION = 1
 UNCALIBRATED = "uncalibrated"
@@ -192,16 +192,16 @@ def parse_calibration(data: Mapping[str, Any], origin: str = "calibration") -> C
 def load_calibration(path: str | Path) -> Calibration:
     """Read a ``.toml`` or ``.json`` calibration file."""
     path = Path(path)
+    if path.suffix != ".json":
+        return parse_calibration(read_toml(path, "calibration"), "calibration")
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError("calibration", f"cannot read {str(path)!r}: {exc.strerror}") from exc
+        raise ConfigError("calibration", f"cannot read {path}: {exc.strerror}") from exc
     try:
-        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(
-            "calibration", f"{str(path)!r} is not valid {path.suffix[1:] or 'TOML'}: {exc}"
-        ) from exc
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError("calibration", f"{path} is not valid JSON: {exc}") from exc
     return parse_calibration(data, "calibration")
 
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
+from seagrip.drivers.toml_files import read_toml
 
 MIMO_NAMES = {"b": "baselines", "w": "weights"}  # file key -> MimoGains field
 
@@ -38,12 +38,7 @@ def load_gains(path: str | Path) -> dict[str, Any]:
     """The ``[grasp]`` table of a gains file, validated (:func:`apply_gains` cannot fail on
     it over the default configuration). Errors name ``gains`` or ``grasp.<key>``."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError("gains", f"cannot read {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("gains", f"{path} is not valid TOML: {exc}") from None
+    data = read_toml(path, "gains")
     for key in data:
         if key != "grasp":
             raise ConfigError(key, f"unknown key in {path}; a gains file holds one [grasp] table")

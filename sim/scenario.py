@@ -51,7 +51,6 @@ comparisons compare the controllers, not their luck). The sensor noise has a see
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,6 +62,7 @@ from seagrip.controllers.registry import ControllerError, default_registry
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.vocabulary import plugin_name_problem
 from seagrip.drivers.mujoco.objects import ObjectSpec, parse_object
+from seagrip.drivers.toml_files import read_toml
 
 from .nuisance import Nuisance, NuisanceConfig, condition_seed
 from .trial import ControllerLabel, TrialSpec
@@ -307,15 +307,7 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
-    return parse_scenario(data, name=path.stem)
+    return parse_scenario(read_toml(path, "scenario"), name=path.stem)
 
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
