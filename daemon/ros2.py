@@ -488,6 +488,4 @@ def _before(stamp: tuple[int, int], limit) -> bool:
     return (stamp[0], stamp[1]) <= (limit.sec, limit.nanosec)
 
 
-
-
 __all__ = ["ACTION", "Ros2Node", "fingertip_gap", "grasp_torque"]
