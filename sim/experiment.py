@@ -49,25 +49,16 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
     """Run one trial to its end and score it.
 
     The trial is the daemon's tick without the clock: the supervisor of a sim driver, ticked
-    through :func:`~seagrip.controllers.supervisor.run_tick`, with the grasp and the transition
+    through :func:`~seagrip.controllers.shell.run_for`, with the grasp and the transition
     submitted as requests (the path the wire's requests take). Ground truth only scores.
     """
     cfg = config or RunnerConfig()
     params = cfg.params
     ctrl = spec.controller
     ua = ctrl.kind == "ua"
-    scene = SceneSpec(
-        obj=spec.obj,
-        location=spec.location,
-        friction=spec.friction,
-        variant="underactuated" if ua else "sea",
-        ua_ratio=ctrl.ratio if ua else None,
-    )
     nuisance = spec.nuisance
-    imperfections = None
-    if nuisance is not None:
-        scene = nuisance.scene(scene)
-        imperfections = nuisance.imperfections()
+    scene = _scene(spec)
+    imperfections = None if nuisance is None else nuisance.imperfections()
     wall0 = time.perf_counter()
     with SimDriver(
         scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise,
@@ -132,6 +123,21 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
         error="" if trial.fault is None else f"{trial.fault['code']}: {trial.fault['message']}",
     )
+
+
+def _scene(spec: TrialSpec) -> SceneSpec:
+    """The trial's scene: its object, place and pads, on the variant its controller needs, with
+    the bench's drawn nuisances."""
+    ctrl = spec.controller
+    ua = ctrl.kind == "ua"
+    scene = SceneSpec(
+        obj=spec.obj,
+        location=spec.location,
+        friction=spec.friction,
+        variant="underactuated" if ua else "sea",
+        ua_ratio=ctrl.ratio if ua else None,
+    )
+    return scene if spec.nuisance is None else spec.nuisance.scene(scene)
 
 
 def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:

@@ -190,7 +190,7 @@ def scene_from_options(
 def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = None) -> str:
     """MJCF text of the gripper and scene."""
     scene = scene or SceneSpec()
-    g, servo, sea = params.geometry, params.servo, params.sea
+    g, servo = params.geometry, params.servo
     root = ET.Element("mujoco", model="seagrip")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     table = scene.obj is not None and scene.table_friction > 0
@@ -249,14 +249,31 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
         pos=f"0 {g.base_y - 0.015 - 0.012} 0", material="finger",
     )  # fmt: skip
 
-    r_prox, r_dist = joint_pulley_radii(params, scene)
-    radii = (r_prox, r_dist)
     for finger in (0, 1):
         _add_finger(world, params, scene, finger)
     for i, name in enumerate(JOINT_NAMES):
         _add_motor(world, params, name, index=i)
     _add_object(world, scene)
 
+    _add_tendons(root, params, scene)
+
+    actuators = ET.SubElement(root, "actuator")
+    for name in JOINT_NAMES:
+        ET.SubElement(
+            actuators, "position", name=f"servo_{name}", joint=f"motor_{name}",
+            kp=f"{servo.kp}", kv=f"{servo.kv}", ctrlrange=f"{servo.min_angle} {servo.max_angle}",
+            forcerange=f"{-servo.stall_torque} {servo.stall_torque}",
+        )  # fmt: skip
+    return ET.tostring(root, encoding="unicode")
+
+
+def _add_tendons(root: ET.Element, params: GripperParams, scene: SceneSpec) -> None:
+    """Each SEA's tendon: a tension-only fixed tendon from the motor over its joint pulleys
+    (both of a finger's joints on the underactuated variant), its spring in series with the
+    cable."""
+    sea = params.sea
+    r_prox, r_dist = joint_pulley_radii(params, scene)
+    radii = (r_prox, r_dist)
     tendons = ET.SubElement(root, "tendon")
     for finger in (0, 1):
         p_name, d_name = JOINT_NAMES[2 * finger], JOINT_NAMES[2 * finger + 1]
@@ -276,15 +293,6 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
             ET.SubElement(tendon, "joint", joint=f"motor_{sea_name}", coef=f"{sea.pulley_radius}")
             for joint, radius in joints:
                 ET.SubElement(tendon, "joint", joint=joint, coef=f"{-radius}")
-
-    actuators = ET.SubElement(root, "actuator")
-    for name in JOINT_NAMES:
-        ET.SubElement(
-            actuators, "position", name=f"servo_{name}", joint=f"motor_{name}",
-            kp=f"{servo.kp}", kv=f"{servo.kv}", ctrlrange=f"{servo.min_angle} {servo.max_angle}",
-            forcerange=f"{-servo.stall_torque} {servo.stall_torque}",
-        )  # fmt: skip
-    return ET.tostring(root, encoding="unicode")
 
 
 def build_model(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = None):
