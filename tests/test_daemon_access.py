@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import acl_config
 
 from seagrip.clients import Gripper
 from seagrip.clients.errors import NotConnected, RequestTimeout
@@ -22,23 +23,8 @@ from seagrip.clients.launch import DaemonProcess
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 
 
-def _acl_config(tmp_path: Path) -> Path:
-    creds = tmp_path / "credentials.txt"
-    shipped = (DEPLOY / "credentials.example").read_text()  # installed as the README says
-    creds.write_text(
-        shipped.replace("change-me-operator", "op-secret").replace(
-            "change-me-observer", "obs-secret"
-        )
-    )
-    text = (DEPLOY / "zenoh-acl.json5").read_text()
-    assert "/etc/seagrip/credentials.txt" in text
-    config = tmp_path / "zenoh-acl.json5"
-    config.write_text(text.replace("/etc/seagrip/credentials.txt", str(creds)))
-    return config
-
-
 def test_wrong_credentials_cannot_command_with_access_control_on(tmp_path):
-    config = _acl_config(tmp_path)
+    config = acl_config(tmp_path)
     with DaemonProcess(
         "--zenoh-config", str(config), gripper_id="acl", user="operator", password="op-secret"
     ) as d:  # ready once the operator sees state

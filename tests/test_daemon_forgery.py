@@ -13,7 +13,7 @@ import time
 
 import msgpack
 import zenoh
-from test_daemon_access import _acl_config
+from helpers import acl_config
 
 from seagrip.clients import Gripper
 from seagrip.clients.client import client_config
@@ -54,7 +54,7 @@ def _replies(session: zenoh.Session, selector: str, payload: bytes | None = None
 
 
 def test_nobody_but_the_daemon_publishes_or_answers(tmp_path):
-    config = _acl_config(tmp_path)
+    config = acl_config(tmp_path)
     obs = {"user": "observer", "password": "obs-secret"}
     op = {"user": "operator", "password": "op-secret"}
     with DaemonProcess("--zenoh-config", str(config), gripper_id="forge", **op) as d:

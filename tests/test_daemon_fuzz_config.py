@@ -10,9 +10,9 @@ import datetime
 import tomllib
 
 import pytest
+from helpers import FUZZ, REPO, garbled_text, keys_of, section, toml_values
 from hypothesis import given
 from hypothesis import strategies as st
-from test_fuzz_files import FUZZ, REPO, garbled_text, keys_of, section, toml_values
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.safety import SafetyConfig

@@ -10,13 +10,11 @@ one-line, field-named error as an out-of-range one, and no traceback.
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import subprocess
-from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from helpers import FUZZ, garbled_text, keys_of, section, toml_values
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from seagrip.clients.launch import free_port, seagripd_command
@@ -26,65 +24,6 @@ from seagrip.controllers.sequencer import GraspConfig
 from seagrip.drivers.mujoco.objects import ObjectSpec
 from seagrip.drivers.mujoco.scene import SceneSpec, build_model
 from seagrip.sim.scenario import SCENARIO_DIR, load_scenario, parse_object, parse_scenario
-
-REPO = Path(__file__).resolve().parents[1]
-FUZZ = settings(
-    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
-
-# what tomllib can produce
-toml_scalars = (
-    st.booleans()
-    | st.integers(-(2**63), 2**63 - 1)
-    | st.floats(allow_nan=True, allow_infinity=True)
-    | st.text(max_size=16)
-    | st.dates()
-    | st.datetimes()
-    | st.times()
-)
-toml_values = st.recursive(
-    toml_scalars,
-    lambda inner: (
-        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
-near_numbers = st.sampled_from([0, 1, -1, 0.0, 0.5, 2, 3, 100, 250.0, 500, 1000, 1e9, -0.0])
-
-
-def keys_of(cls) -> list[str]:
-    if dataclasses.is_dataclass(cls):
-        return [f.name for f in dataclasses.fields(cls)]
-    return [p for p in inspect.signature(cls).parameters if p not in ("self", "hardware")]
-
-
-def section(names: list[str]):
-    return st.dictionaries(
-        st.sampled_from([*names, "bogus"]), near_numbers | toml_values, max_size=4
-    )
-
-
-def garbled_text(path: Path):
-    """The file's text with characters replaced, deleted or inserted."""
-    text = path.read_text()
-
-    @st.composite
-    def build(draw):
-        chars = list(text)
-        for _ in range(draw(st.integers(1, 6))):
-            at = draw(st.integers(0, len(chars)))
-            kind = draw(st.sampled_from(["replace", "delete", "insert"]))
-            piece = draw(st.text(alphabet="=[]\"'#.,-0123456789abcxyz \n\t{}", max_size=4))
-            if kind == "replace" and at < len(chars):
-                chars[at : at + len(piece)] = piece
-            elif kind == "delete":
-                del chars[at : at + draw(st.integers(1, 20))]
-            else:
-                chars[at:at] = piece
-        return "".join(chars)
-
-    return build()
-
 
 # --- scenario files -----------------------------------------------------------------------------
 object_tables = st.fixed_dictionaries(

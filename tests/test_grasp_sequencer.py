@@ -1,10 +1,6 @@
 """The grasp sequencer against a scripted joint-space plant: every phase and every outcome.
 
-The plant (:class:`JointPlant`) is a small explicit simulation written for these tests: four
-joints with SEA springs (tension only), extension springs, damping and limits, servos that follow
-their commands at a limited speed, and an "object" that couples the two fingers: when the sum of
-the two proximal angles reaches ``object_sum`` the object is squeezed between them (stiff contact),
-and it can slide sideways freely. Sensing goes through the real ProprioceptionFilter.
+The plant is :class:`helpers.JointPlant`.
 """
 
 from __future__ import annotations
@@ -14,86 +10,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import DT, JointPlant
 
 from seagrip.controllers.errors import ConfigError, InvalidPhase, RequestRejected
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.sea import SeaModel, nominal_open_pose
-from seagrip.controllers.sensing import ProprioceptionFilter
+from seagrip.controllers.sea import nominal_open_pose
 from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
 from seagrip.controllers.touch_geometry import fingers_closed
 from seagrip.controllers.underactuated import UnderactuatedGraspSequencer
 from seagrip.controllers.vocabulary import GraspRequest, Phase
-
-DT = 0.002  # [s] control period
-
-
-class JointPlant:
-    """Scripted joint-space plant of the gripper (see the module docstring)."""
-
-    def __init__(
-        self,
-        params=DEFAULT_PARAMS,
-        object_sum: float | None = -0.6,  # [rad] q_p1 + q_p2 at contact (None: no object)
-        distal_walls: float | None = None,  # [rad] distal stop angle (an object face), or None
-        contact_stiffness: float = 80.0,  # [N*m/rad]
-        substeps: int = 8,
-    ):
-        self.params = params
-        self.model = SeaModel(params)
-        self.object_sum = object_sum
-        self.distal_walls = distal_walls
-        self.k_contact = contact_stiffness
-        self.substeps = substeps
-        self.inertia = 3e-4  # [kg*m^2]
-        self.lower = np.array(params.joint_lower)
-        self.upper = np.array(params.joint_upper)
-        self.k_ext = np.array([params.joint(i).extension_stiffness for i in range(4)])
-        self.rest = np.array([params.joint(i).extension_rest for i in range(4)])
-        self.damping = 0.01  # [N*m*s/rad]
-        self.q = self.lower.copy()
-        self.qd = np.zeros(4)
-        self.motor = nominal_open_pose(params)
-        self.cmd = self.motor.copy()
-        self.t = 0.0
-        self.filter = ProprioceptionFilter(self.model)
-
-    def pulley(self) -> np.ndarray:
-        """Pulley angles [rad]: the joint map of the joint angles (the tendons do not stretch)."""
-        return self.model.pulley_angle(self.q)
-
-    def sense(self):
-        return self.filter.update(self.t, self.motor.copy(), self.pulley())
-
-    def contact_torque(self) -> np.ndarray:
-        tau = np.zeros(4)
-        if self.object_sum is not None:
-            pen = self.q[0] + self.q[2] - self.object_sum
-            if pen > 0:
-                f = self.k_contact * pen + 0.5 * max(self.qd[0] + self.qd[2], 0.0)
-                tau[0] = tau[2] = -f
-        if self.distal_walls is not None:
-            for i in (1, 3):
-                pen = self.q[i] - self.distal_walls
-                if pen > 0:
-                    tau[i] = -(self.k_contact * pen + 0.5 * max(self.qd[i], 0.0))
-        return tau
-
-    def step(self, cmd: np.ndarray, dt: float = DT) -> None:
-        self.cmd = np.asarray(cmd, dtype=float)
-        h = dt / self.substeps
-        max_speed = self.params.servo.max_speed
-        for _ in range(self.substeps):
-            self.motor += np.clip((self.cmd - self.motor) / 0.004, -max_speed, max_speed) * h
-            pulley = self.pulley()
-            tendon = np.maximum(self.model.joint_torque(self.motor, pulley), 0.0)
-            torque = tendon - self.k_ext * (self.q - self.rest) - self.damping * self.qd
-            torque += self.contact_torque()
-            self.qd += torque / self.inertia * h
-            self.q += self.qd * h
-            low, high = self.q < self.lower, self.q > self.upper
-            self.q = np.clip(self.q, self.lower, self.upper)
-            self.qd[low | high] = 0.0
-        self.t += dt
 
 
 def run(seq, plant: JointPlant, seconds: float, until=None):

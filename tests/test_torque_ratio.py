@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_grasp_sequencer import DT, JointPlant
+from helpers import DT, JointPlant
 
 from seagrip.controllers.base import Proprioception
 from seagrip.controllers.params import DEFAULT_PARAMS
