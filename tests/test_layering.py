@@ -291,3 +291,14 @@ def test_a_reset_with_an_object_table_loads_nothing_of_the_bench():
         [sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True
     )
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_test_modules_do_not_import_each_other():
+    """What tests share lives in tests/helpers.py (and conftest.py's fixtures)."""
+    found = [
+        f"{path.name} -> {name}"
+        for path in sorted((ROOT / "tests").glob("*.py"))
+        for name in edges(path)
+        if name.startswith("test_")
+    ]
+    assert found == []
