@@ -74,7 +74,7 @@ class Controller(StrEnum):
     TORQUE_RATIO = "torque_ratio"
     SEA = "sea"
     OPEN = "open"
-    HALTED = "halted"
+    HALTED = "hold"  # the wire value of protocol v1 (the halt of stopped and fault)
     ADOPTED = "adopted"
 
 
