@@ -169,6 +169,7 @@ def test_seagripd_grasps_with_a_plugin_and_refuses_unknown_or_broken_ones(plugin
         with pytest.raises(RequestRejected) as err:
             g.grasp(controller="broken_import")
         assert err.value.code == "controller_error" and "ModuleNotFoundError" in err.value.message
+        g.reset(object="big_cylinder", location=0.12).wait(timeout=10.0)  # as at start
         handle = g.grasp(type="fingertip", controller="pd_squeeze", distal_angle=0.5)
         assert handle.wait(timeout=20.0) == "holding", handle.events
         held = g.wait_state(lambda s: s["phase"] == "hold", timeout=3.0)
@@ -181,6 +182,7 @@ def test_seagripd_grasps_with_a_plugin_and_refuses_unknown_or_broken_ones(plugin
 def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plugin_daemon):
     with plugin_daemon.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s["phase"] == "idle" and s["controller"] == "open", timeout=10.0)
+        g.reset(object="big_cylinder", location=0.12).wait(timeout=10.0)  # as at start
         before = g.stats(timeout=3.0)["measured_rate_hz"]
         handle = g.grasp(type="fingertip", controller="raise_in_step")
         assert handle.wait(timeout=20.0) == "aborted"
