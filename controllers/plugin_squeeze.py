@@ -58,18 +58,27 @@ class PluginSqueeze:
 
 def checked_command(name: str, command: Any) -> list[float]:
     """``command`` as four finite floats [rad], else :class:`ControllerError` saying why."""
-    try:
-        values = np.asarray(command, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ControllerError(name, f"step returned {_kind(command)}: {exc}") from None
-    if values.shape != (4,):
-        raise ControllerError(
-            name, f"step returned shape {values.shape}, expected 4 motor commands [p1, d1, p2, d2]"
-        )
-    out = values.tolist()
-    if not all(map(math.isfinite, out)):
+    if type(command) is np.ndarray and command.dtype == _FLOAT and command.shape == _FOUR:
+        out = command.tolist()  # the usual case, without a conversion
+    else:
+        try:
+            values = np.asarray(command, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ControllerError(name, f"step returned {_kind(command)}: {exc}") from None
+        if values.shape != _FOUR:
+            raise ControllerError(
+                name,
+                f"step returned shape {values.shape}, expected 4 motor commands [p1, d1, p2, d2]",
+            )
+        out = values.tolist()
+    total = out[0] + out[1] + out[2] + out[3]  # NaN when any is NaN or an infinity
+    if total - total != 0.0 and not all(map(math.isfinite, out)):
         raise ControllerError(name, f"step returned a non-finite command {out}")
     return out
+
+
+_FLOAT = np.dtype(float)
+_FOUR = (4,)
 
 
 def plugin_squeeze(
