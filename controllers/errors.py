@@ -14,6 +14,8 @@ that every layer, the thin client included, shares it without importing anything
     |   +-- Unsupported                   ... because the driver cannot do it (``unsupported``)
     +-- RequestTimeout (TimeoutError)     no reply or outcome in time (client)
     +-- NotConnected (ConnectionError)    no daemon answers, or a driver/device is not open
+    +-- ControllerError                   a plugin controller failed to load, build or tick
+    |                                     (registry.py: it names the plugin; controller_error)
     +-- DriverError                       talking to the actuators went wrong
         +-- DriverTimeout (TimeoutError)
         +-- BusFault (OSError)            corrupt or short bytes, a device hardware error
