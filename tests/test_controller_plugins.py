@@ -6,30 +6,20 @@ are listed broken while the daemon runs on."""
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import os
-import shutil
-import socket
 import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import pytest
+from ray_head import ray_head
 
 from seagrip.clients.errors import RequestRejected
 from seagrip.clients.launch import DaemonProcess
 
 RATE = 500.0  # [Hz]
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 SCENARIO = """
@@ -276,37 +266,6 @@ def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp
         assert message in capsys.readouterr().err
 
 
-@contextlib.contextmanager
-def ray_head(env: dict[str, str], work):
-    """A Ray cluster's head (``ray start --head --block``, 1 CPU) with this environment;
-    yields its address, ended by its pid."""
-    port = free_port()
-    log_path = work / f"ray-{port}.log"
-    temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths: < 108 bytes
-    command = [
-        str(Path(sys.executable).with_name("ray")), "start", "--head", "--block",
-        f"--port={port}", "--num-cpus=1", "--include-dashboard=false", "--disable-usage-stats",
-        "--object-store-memory=100000000", f"--temp-dir={temp_dir}",
-    ]  # fmt: skip
-    with open(log_path, "w") as log:
-        head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
-    try:
-        deadline = time.monotonic() + 60
-        while "--block" not in log_path.read_text():
-            assert head.poll() is None, log_path.read_text()
-            assert time.monotonic() < deadline, "ray start did not come up"
-            time.sleep(0.2)
-        yield f"127.0.0.1:{port}"
-    finally:
-        head.terminate()
-        try:
-            head.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            head.kill()
-            head.wait()
-        shutil.rmtree(temp_dir, ignore_errors=True)
-
-
 @pytest.mark.slow
 def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plugins, tmp_path):
     """A cluster whose nodes lack the plugins is refused, naming them; one that has them (the
@@ -318,7 +277,7 @@ def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plu
     from seagrip.sim.scenario import parse_scenario
 
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    with ray_head(env, tmp_path) as address, pytest.raises(ConfigError) as err:
+    with ray_head(tmp_path, 1, env) as address, pytest.raises(ConfigError) as err:
         open_executor("ray", jobs=1, ray_address=address).close()
     message = str(err.value)
     assert err.value.field == "executor"
@@ -336,7 +295,7 @@ def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plu
     here = run_trial(spec, config)
     plugins_there = {**env, "PYTHONPATH": str(installed_plugins)}
     with (
-        ray_head(plugins_there, tmp_path) as address,
+        ray_head(tmp_path, 1, plugins_there) as address,
         open_executor("ray", jobs=1, ray_address=address) as executor,
     ):
         (there,) = executor.map([spec], config)

@@ -7,16 +7,15 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import asdict
 from pathlib import Path
 
 import pytest
+from ray_head import free_port, ray_head
 
 from seagrip.controllers.errors import ConfigError, RequestRejected
 from seagrip.sim.cli import main as sim_main
@@ -79,44 +78,12 @@ def reference(specs):
     return rows(run_trials(specs, RunnerConfig(), jobs=1))
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    """An existing Ray cluster: a head started by ``ray start --block`` (2 CPUs), ended by its
-    pid, which takes its raylet and GCS with it. Yields its address."""
-    port = _free_port()
-    ray_cli = Path(sys.executable).with_name("ray")
-    log_path = tmp_path_factory.mktemp("ray") / "ray-start.log"
-    temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths: < 108 bytes
-    with open(log_path, "w") as log:
-        head = subprocess.Popen(
-            [
-                str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
-                "--include-dashboard=false", "--disable-usage-stats",
-                "--object-store-memory=100000000", f"--temp-dir={temp_dir}",
-            ],
-            stdout=log, stderr=subprocess.STDOUT,
-        )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while "--block" not in log_path.read_text():
-            assert head.poll() is None, log_path.read_text()
-            assert time.monotonic() < deadline, "ray start did not come up"
-            time.sleep(0.2)
-        yield f"127.0.0.1:{port}"
-    finally:
-        head.terminate()
-        try:
-            head.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            head.kill()
-            head.wait()
-        shutil.rmtree(temp_dir, ignore_errors=True)
+    """An existing Ray cluster: a head started by ``ray start --block`` (2 CPUs). Yields its
+    address."""
+    with ray_head(tmp_path_factory.mktemp("ray")) as address:
+        yield address
 
 
 @pytest.fixture(scope="module")
@@ -215,7 +182,7 @@ def test_ray_address_in_the_environment_is_the_cluster_to_join():
         "try:\n    open_executor('ray')\n"
         "except Exception as exc:\n    print(type(exc).__name__, exc.field, exc.reason)\n"
     )
-    env = {**os.environ, "RAY_ADDRESS": f"127.0.0.1:{_free_port()}"}
+    env = {**os.environ, "RAY_ADDRESS": f"127.0.0.1:{free_port()}"}
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env
     )
