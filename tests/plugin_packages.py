@@ -33,5 +33,12 @@ def pip_install(projects: list[Path], work: Path) -> Path:
     ]  # fmt: skip
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     if done.returncode != 0:
-        raise RuntimeError(f"pip install failed:\n{done.stdout}\n{done.stderr}")
+        hint = ""
+        if "bdist_wheel" in done.stdout + done.stderr:
+            hint = (
+                "this venv's setuptools cannot build wheels offline: install the dev extra "
+                "(`pip install -e '.[dev]'`, as `make .venv/.installed` does), which brings "
+                "setuptools>=77\n"
+            )
+        raise RuntimeError(f"pip install failed: {hint}{done.stdout}\n{done.stderr}")
     return site
