@@ -4,7 +4,10 @@ example package it installs is the one the suite installs."""
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -27,15 +30,26 @@ def test_the_example_package_registers_what_the_tutorial_says():
     assert "pip install --no-build-isolation -e examples/pd_squeeze" in TUTORIAL
 
 
-def test_the_tutorials_files_are_valid(installed_plugins):
+def test_the_tutorials_files_are_valid(installed_plugins, tmp_path):
     from seagrip.controllers.sequencer import GraspConfig
-    from seagrip.daemon.config import from_mapping
     from seagrip.sim.scenario import SCENARIO_DIR, parse_scenario
     from seagrip.sim.tune_space import search_space
 
     daemon_toml, appended = heredocs()
-    config = from_mapping(tomllib.loads(daemon_toml))  # seagripd --config pd-seagripd.toml
-    assert GraspConfig.from_mapping(config.grasp).plugins == {"pd_squeeze": {"stiffness": 0.4}}
+    daemon_config = tmp_path / "pd-seagripd.toml"
+    daemon_config.write_text(daemon_toml)
+    env = {**os.environ, "PYTHONPATH": str(installed_plugins)}
+    check = [sys.executable, "-m", "seagrip.daemon.main", "--check-config"]
+    done = subprocess.run(
+        [*check, "--config", str(daemon_config)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
+    assert done.returncode == 0, done.stderr
+    grasp = tomllib.loads(daemon_toml)["grasp"]
+    assert GraspConfig.from_mapping(grasp).plugins == {"pd_squeeze": {"stiffness": 0.4}}
 
     # cp dev-fingertip.toml pd-dev.toml; sed the controllers line; append the tables
     sed = re.search(r"sed -i 's/\^controllers = \.\*/(.*?)/' pd-dev\.toml", TUTORIAL).group(1)
