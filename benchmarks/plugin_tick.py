@@ -1,14 +1,13 @@
 """What a plugin controller costs per tick, against the built-in squeeze controllers.
 
 A fingertip grasp of the big cylinder on the sim driver, ticked by the daemon's supervisor
-(:func:`~seagrip.controllers.supervisor.run_tick`), with each controller in turn: ``mimo``,
+(:func:`~seagrip.controllers.shell.run_for`), with each controller in turn: ``mimo``,
 ``torque_ratio`` and the tutorial's plugin ``pd_squeeze`` (``examples/pd_squeeze``; install it
 first: ``pip install --no-build-isolation -e examples/pd_squeeze``). Once the grasp holds, the
 supervisor's ``step`` alone (sensing, the sequencer, the controller, the safety limits, the
-state) is timed for ``--ticks`` ticks: p50, p99 and max [us]. A plugin's tick also builds the
-``Proprioception`` arrays it is handed and checks its command (shape, finite); that and the
-plugin's own numpy arithmetic are the difference. The figures are the best of ``--repeat`` runs
-(the least disturbed by other load on the machine).
+state) is timed for ``--ticks`` ticks: p50, p99 and max [us]. A plugin's tick also checks its
+command (shape, finite); that and the plugin's own numpy arithmetic are the difference. The
+figures are the best of ``--repeat`` runs (the least disturbed by other load on the machine).
 
     .venv/bin/python benchmarks/plugin_tick.py [--ticks 3000] [--repeat 5]
 """
@@ -23,7 +22,8 @@ import time
 import numpy as np
 
 from seagrip.controllers.registry import default_registry
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.shell import run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import GraspRequest, Phase
 from seagrip.drivers.mujoco.driver import SimDriver
 from seagrip.drivers.mujoco.scene import SceneSpec
@@ -39,24 +39,20 @@ def one_run(controller: str, ticks: int) -> np.ndarray:
         sup = Supervisor(
             driver.params, low, high, driver.control_period, open_pose=driver.open_pose_motor()
         )
-        now = 0.0
-        sup.start(driver.read(), now)
-        reply = sup.apply(GraspRequest(controller=controller, distal_angle=0.5), now)
+        start_from_driver(sup, driver, 0.0)
+        reply = sup.apply(GraspRequest(controller=controller, distal_angle=0.5), 0.0)
         assert reply.ok, reply
-        for _ in range(int(5 * RATE_HZ)):  # to the hold
-            now += driver.control_period
-            run_tick(sup, driver, now)
-            if sup.phase is Phase.HOLD:
-                break
+        holding = run_for(sup, driver, 5.0, until=lambda out, now: out.state.phase == Phase.HOLD)
+        now = holding.now
         assert sup.phase is Phase.HOLD, f"{controller}: not holding ({sup.phase})"
         times = np.empty(ticks)
         for k in range(ticks):
             now += driver.control_period
-            reading = driver.read_floats()
+            reading = driver.read()
             t0 = time.perf_counter()
             out = sup.step(reading, now)
             times[k] = time.perf_counter() - t0
-            driver.write_floats(out.command.tolist())
+            driver.write(out.command)
         return times * 1e6
 
 
