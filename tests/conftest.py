@@ -5,8 +5,16 @@ from __future__ import annotations
 import os
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# hypothesis profiles, chosen with HYPOTHESIS_PROFILE (default ci): ci runs every fuzzer's full
+# example count on a fixed seed (a red run repeats); dev a few dozen random examples, for a
+# quick local loop. The fuzzers leave max_examples to the profile (helpers.FUZZ).
+settings.register_profile("ci", max_examples=200, derandomize=True, print_blob=True)
+settings.register_profile("dev", max_examples=25)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 class SimLoop:

@@ -116,9 +116,8 @@ def acl_config(tmp_path: Path) -> Path:
 
 # --- the file fuzzers' strategies -------------------------------------------------------------
 REPO = Path(__file__).resolve().parents[1]
-FUZZ = settings(
-    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+# the example count comes from the hypothesis profile (tests/conftest.py: ci 200, dev 25)
+FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 # what tomllib can produce
 toml_scalars = (

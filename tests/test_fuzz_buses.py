@@ -35,7 +35,7 @@ from seagrip.drivers.encoders import (
     unpack_frame,
 )
 
-FUZZ = settings(max_examples=200, deadline=None)
+FUZZ = settings(deadline=None)  # max_examples: the profile's (tests/conftest.py)
 SLOW_FUZZ = settings(
     max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )

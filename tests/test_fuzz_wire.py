@@ -24,7 +24,8 @@ from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.errors import RequestRejected
 from seagrip.controllers.vocabulary import REQUESTS, Code, SeaMode, Verb
 
-FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# max_examples: the profile's (tests/conftest.py)
+FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 CODES = {str(c) for c in Code}
 VERBS = [str(v) for v in Verb]
 FIELDS = sorted({f for cls in REQUESTS.values() for f in cls.fields})
