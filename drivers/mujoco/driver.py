@@ -39,7 +39,7 @@ from seagrip.controllers.vocabulary import JOINT_NAMES, ResetRequest
 from ..base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
 from ..errors import DriverConfigError
 from .evaluator import SimEvaluator
-from .model_cache import scene_model
+from .model_cache import scene_model_and_data
 from .objects import parse_object
 from .scene import (
     MAX_TIMESTEP,
@@ -263,9 +263,8 @@ class SimDriver(Driver):
 
     # --- backend hooks ------------------------------------------------------------------------
     def _open(self) -> None:
-        self._model = scene_model(self.params, self.scene)
+        self._model, self._data = scene_model_and_data(self.params, self.scene)
         self._model.opt.timestep = self.physics_timestep
-        self._data = mujoco.MjData(self._model)
         m, d = self._model, self._data
         self._motor_qpos = [m.joint(f"motor_{n}").qposadr[0].item() for n in JOINT_NAMES]
         self._joint_qpos = [m.joint(n).qposadr[0].item() for n in JOINT_NAMES]

@@ -40,6 +40,14 @@ _lock = threading.Lock()  # the daemon's loop and the emulators' plant may both 
 def scene_model(params: GripperParams, scene: SceneSpec) -> mujoco.MjModel:
     """A new compiled model of ``scene`` (the caller owns it). The same scene gives the same
     model whatever was built before it (the template is compiled from a canonical scene)."""
+    return scene_model_and_data(params, scene)[0]
+
+
+def scene_model_and_data(
+    params: GripperParams, scene: SceneSpec
+) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """:func:`scene_model` and a new ``MjData`` of it, reset (the one its constants were
+    computed with: one allocation fewer per scene)."""
     canonical = _canonical(scene)
     key = (params, canonical)
     with _lock:
@@ -50,8 +58,10 @@ def scene_model(params: GripperParams, scene: SceneSpec) -> mujoco.MjModel:
             template = _templates[key] = build_model(params, canonical)
         model = copy.copy(template)
     _write_numbers(model, params, scene)
-    mujoco.mj_setConst(model, mujoco.MjData(model))
-    return model
+    data = mujoco.MjData(model)
+    mujoco.mj_setConst(model, data)
+    mujoco.mj_resetData(model, data)
+    return model, data
 
 
 def _canonical(scene: SceneSpec) -> SceneSpec:
