@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,18 @@ from seagrip.controllers.sea import SeaModel, nominal_open_pose
 from seagrip.controllers.sensing import ProprioceptionFilter
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
+
+
+def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:
+    """Poll ``predicate()`` every ``step`` [s] until it is true or ``timeout`` [s] passes; its
+    last value (for a condition with no event to wait on)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
+
 
 DT = 0.002  # [s] control period
 

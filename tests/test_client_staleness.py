@@ -18,19 +18,11 @@ import time
 import msgpack
 import pytest
 import zenoh
+from helpers import wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestRejected, RequestTimeout, State
 from seagrip.clients.launch import DaemonProcess, free_port
 from seagrip.clients.transport import LEASE_MS, zenoh_config
-
-
-def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(step)
-    return predicate()
 
 
 def present(g: Gripper, timeout: float = 3.0) -> None:

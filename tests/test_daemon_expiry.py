@@ -22,20 +22,12 @@ import time
 
 import msgpack
 import pytest
+from helpers import wait_until
 
 from seagrip.clients import NotConnected, RequestRejected, RequestTimeout
 from seagrip.clients.launch import DaemonProcess, free_port
 
 FROZEN_S = 2.5  # [s] under the 3 s zenoh lease: the link (and the queued query) survives
-
-
-def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(step)
-    return predicate()
 
 
 @pytest.fixture(scope="module")

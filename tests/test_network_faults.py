@@ -27,6 +27,7 @@ import threading
 import time
 
 import pytest
+from helpers import wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestTimeout
 from seagrip.clients.launch import DaemonProcess, free_port
@@ -42,15 +43,6 @@ signal.signal(signal.SIGTERM, lambda *_: stop.set())
 stop.wait()
 session.close()
 """
-
-
-def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(step)
-    return predicate()
 
 
 class Router:
