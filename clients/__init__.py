@@ -1,6 +1,6 @@
 """Thin clients of seagripd: wire protocol, Python client API and CLI.
 
-    from seagrip.clients import Gripper, NotConnected, RequestRejected
+    from seagrip.clients import AsyncGripper, Gripper, NotConnected, RequestRejected, Result
 
 Importing this package pulls in nothing; ``Gripper`` and the typed ``State`` and ``Event`` are
 loaded (with zenoh and msgpack) on first use, so ``seagrip.clients.errors`` (imported by every
@@ -22,9 +22,27 @@ from .errors import (
 
 if TYPE_CHECKING:
     from .aio import AsyncGripper
-    from .client import Event, GraspHandle, Gripper, PoseHandle, RequestHandle, State
+    from .client import (
+        Event,
+        GraspHandle,
+        Gripper,
+        PoseHandle,
+        RequestHandle,
+        ResetHandle,
+        Result,
+        State,
+    )
 
-_CLIENT = ("Event", "GraspHandle", "Gripper", "PoseHandle", "RequestHandle", "State")
+_CLIENT = (
+    "Event",
+    "GraspHandle",
+    "Gripper",
+    "PoseHandle",
+    "RequestHandle",
+    "ResetHandle",
+    "Result",
+    "State",
+)
 
 __all__ = [
     "AsyncGripper",
@@ -38,9 +56,16 @@ __all__ = [
     "RequestHandle",
     "RequestRejected",
     "RequestTimeout",
+    "ResetHandle",
+    "Result",
     "SeagripError",
     "State",
 ]
+
+
+def __dir__() -> list[str]:
+    """The exports too, although the client's are loaded on first use."""
+    return sorted({*globals(), *__all__})
 
 
 def __getattr__(name: str) -> Any:

@@ -8,7 +8,7 @@ live with their code and are imported only when called, so the client stays thin
 * ``demo`` -> :mod:`seagrip.clients.demo` (starts seagripd as a subprocess; imports no daemon code)
 * ``record``, ``dump`` -> :mod:`seagrip.clients.record_cli` (MCAP recordings; needs mcap)
 * ``foxglove`` -> :mod:`seagrip.clients.foxglove_bridge` (live view; the foxglove extra)
-* ``plot`` -> :mod:`seagrip.sim.recording_plot` (a figure of a recording; matplotlib)
+* ``plot`` -> :mod:`seagrip.clients.recording_plot` (a figure of a recording; matplotlib)
 
 Each of those modules exposes ``main(argv: list[str]) -> int`` with its own argparse.
 """
@@ -31,7 +31,7 @@ LAZY_COMMANDS: dict[str, str] = {
     "record": "seagrip.clients.record_cli",
     "dump": "seagrip.clients.record_cli",
     "foxglove": "seagrip.clients.foxglove_bridge",
-    "plot": "seagrip.sim.recording_plot",
+    "plot": "seagrip.clients.recording_plot",
 }
 
 # one line per lazy command for the main help (which must not import them)
@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:  # `seagrip` alone: the command list
+        argv = ["--help"]
     if argv and argv[0] in LAZY_COMMANDS:
         module = importlib.import_module(LAZY_COMMANDS[argv[0]])
         try:

@@ -6,10 +6,14 @@
         g.on_event(lambda e: print(e.kind, e.details))
         g.move(aperture=0.08).wait(timeout=5.0)        # pre-shape: 80 mm between the pads
         handle = g.grasp(type="fingertip", controller="mimo", distal_angle=0.0)
-        print(handle.wait(timeout=10.0))              # "holding", "failed", "timeout", "aborted"
-        print(g.state().grip_force, g.state().grasped)
+        result = handle.wait(timeout=10.0)            # a Result: "holding", "failed", ...
+        print(result, result.ok, g.state().grip_force, g.state().grasped)
         g.transition(ratio=0.5).wait(timeout=10.0)
         g.release().wait(timeout=10.0)                # returns once the hand is open
+
+Every handle's ``wait()`` returns a :class:`Result`: its ``outcome`` (``holding``, ``reached``,
+``stalled``, ...), ``ok``, and ``code`` when not ok (``not_holding``; ``stalled`` for a move or
+release an object stopped short, with the ``joints`` named).
 
 Imports only zenoh, msgpack and the domain's stdlib vocabulary. Requests are checked here by the
 vocabulary's typed requests (the daemon's own validators); an ``ok: false`` reply raises
@@ -48,14 +52,17 @@ from seagrip.controllers.vocabulary import (
 
 from . import protocol
 from .errors import ConfigError, NotConnected, RequestRejected, RequestTimeout, SeagripError
-from .protocol import Code, EventKind, F, Key, Verb
+from .protocol import Code, EventKind, F, Key, Outcome, Verb
 from .transport import zenoh_config
 
 __all__ = [
     "Event",
     "GraspHandle",
     "Gripper",
+    "PoseHandle",
     "RequestHandle",
+    "ResetHandle",
+    "Result",
     "State",
     "client_config",
     "find_grippers",
@@ -220,6 +227,80 @@ class Event(_WireMap):
         )
 
 
+# --- requests in progress -----------------------------------------------------------------------
+REACHED = "reached"  # a move or release got to its pose
+ALREADY_OPEN = "already_open"  # a release in idle: nothing to do
+DONE = "done"  # a reset set the scene up
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What a request came to: every handle's ``wait()`` returns one.
+
+    verb: ``grasp``, ``transition``, ``move``, ``release`` or ``reset``; request: its id (a
+    transition carries its grasp's); outcome: ``holding``, ``failed``, ``timeout`` or ``aborted``
+    for a grasp or transition, ``reached``, ``stalled`` or ``already_open`` for a move or
+    release, ``done`` for a reset; ok: it did what was asked; code: None when ok, else
+    ``not_holding`` or ``stalled`` (the code the CLI prints); reason: why a grasp did not hold;
+    joints: the joints a ``stalled`` pose left short of it; aperture [m]: the aperture the pose
+    reached (None: not known); event: the event that finished the request (None: nothing had to
+    happen).
+
+    It prints as its outcome and compares equal to it: ``handle.wait() == "holding"``.
+    """
+
+    verb: str
+    request: int | None
+    outcome: str
+    ok: bool
+    code: str | None = None
+    reason: str | None = None
+    joints: tuple[str, ...] = ()
+    aperture: float | None = None
+    event: Event | None = None
+
+    def __str__(self) -> str:
+        return self.outcome
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, str):
+            return self.outcome == other
+        if isinstance(other, Result):
+            return (self.verb, self.request, self.outcome) == (
+                other.verb,
+                other.request,
+                other.outcome,
+            )
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.outcome)
+
+    @property
+    def message(self) -> str:
+        """One line for people: the outcome and what explains it (mm, the joints named)."""
+        what = self.outcome
+        if self.reason:
+            what += f" ({self.reason})"
+        if self.joints:
+            what += f": {', '.join(self.joints)} short of the pose"
+        if self.aperture is not None:
+            what += f", aperture {self.aperture * 1e3:.1f} mm"
+        return what
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON fields of the result (SI units)."""
+        out: dict[str, Any] = {"request": self.request, "outcome": self.outcome}
+        if self.reason is not None:
+            out["reason"] = self.reason
+        if self.joints:
+            out["joints"] = list(self.joints)
+        if self.aperture is not None:
+            out["aperture"] = self.aperture
+        out["event"] = None if self.event is None else self.event.to_dict()
+        return out
+
+
 MAX_HANDLES = 64  # requests whose events the client keeps collecting
 ZENOH_TIMEOUT = "Timeout"  # the payload of the error reply zenoh gives a query that timed out
 StateCallback = Callable[[State], None]
@@ -227,17 +308,17 @@ EventCallback = Callable[[Event], None]
 StatsCallback = Callable[[dict[str, Any]], None]
 
 
-# --- requests in progress -----------------------------------------------------------------------
 class RequestHandle:
-    """An accepted request whose effect arrives later as an event: ``wait()`` blocks until it.
+    """An accepted request whose effect arrives later as an event: ``wait()`` blocks until it
+    and returns its :class:`Result`.
 
     request: the id the events carry (None: the reply named none); reply: the daemon's reply
     map; events: every event of this request seen so far; event: the one that finished it.
-    Finished by an event of kind ``done_kind``; a phase change to ``stopped`` or ``fault`` (or,
-    for a pose, to a grasp) before that ends the wait with :class:`RequestRejected`.
+    Finished by an event of a kind in ``done_kinds``; a phase change to ``stopped`` or ``fault``
+    (or, for a pose, to a grasp) before that ends the wait with :class:`RequestRejected`.
     """
 
-    done_kind: str = ""
+    done_kinds: tuple[str, ...] = ()
     verb: str = ""
 
     def __init__(self, request: int | None, reply: dict[str, Any], *, finished: bool = False):
@@ -274,7 +355,7 @@ class RequestHandle:
         return None
 
     def _finishes(self, event: Event) -> bool:
-        return event.kind == self.done_kind
+        return event.kind in self.done_kinds
 
     def _feed(self, event: Event) -> None:
         with self._feed_lock:
@@ -315,43 +396,73 @@ class RequestHandle:
                 self.error = error
                 self._done.set()
 
-    def _wait(self, timeout: float | None) -> Event | None:
-        if not self._done.wait(timeout):
-            raise RequestTimeout(f"{self._what}: no {self.done_kind} event within {timeout} s")
-        if self.error is not None:
-            raise self.error
-        return self.event
+    def _result(self) -> Result:
+        """The result once done (the finishing event is there)."""
+        return Result(self.verb, self.request, DONE, True, event=self.event)
 
-    def wait(self, timeout: float | None = None) -> Event | None:
-        """Block until the request's effect is done (at most ``timeout`` [s]); returns the event
-        that says so (None when nothing had to happen). Raises :class:`RequestTimeout`,
-        :class:`RequestRejected` if a fault or an e-stop interrupted it, or
-        :class:`NotConnected` if the daemon's liveliness token went away first."""
-        return self._wait(timeout)
+    @property
+    def result(self) -> Result | None:
+        """The :class:`Result` once the request is done (None before, or when it was
+        interrupted)."""
+        if not self._done.is_set() or (self.error is not None and self.event is None):
+            return None
+        return self._result()
+
+    @property
+    def outcome(self) -> str | None:
+        """The result's outcome (None while in progress)."""
+        result = self.result
+        return None if result is None else result.outcome
+
+    def wait(self, timeout: float | None = None) -> Result:
+        """Block until the request is done (at most ``timeout`` [s]); returns its
+        :class:`Result` (``ok`` False for a grasp that does not hold or a pose that stalled).
+        Raises :class:`RequestTimeout`, :class:`RequestRejected` if a fault or an e-stop
+        interrupted it, or :class:`NotConnected` if the daemon's liveliness token went away
+        first."""
+        if not self._done.wait(timeout):
+            waited = "" if timeout is None else f" within {timeout:g} s"
+            raise RequestTimeout(f"{self._what}: not done{waited}")
+        result = self.result
+        if result is None:
+            raise self.error  # type: ignore[misc]
+        return result
 
 
 class PoseHandle(RequestHandle):
     """A ``release`` or ``move``: done at the ``pose_reached`` event (the open controller reached
-    its pose), or at ``stalled`` (something stopped the fingers short of it: :attr:`stalled`).
-    ``already_open``: a release that had nothing to do (``wait()`` returns None at once).
-    ``aperture`` [m]: the target a move actually uses (after clamping)."""
+    its pose: outcome ``reached``), or at ``stalled`` (something stopped the fingers short of
+    it: outcome ``stalled``, ``ok`` False, the joints named). ``already_open``: a release that
+    had nothing to do (``wait()`` returns at once, outcome ``already_open``). ``aperture``
+    [m]: the target a move actually uses (after clamping)."""
 
-    done_kind = EventKind.POSE_REACHED
+    done_kinds = (EventKind.POSE_REACHED, EventKind.STALLED)
 
     def __init__(self, verb: str, reply: dict[str, Any]):
-        self.verb = verb
+        self.verb = str(verb)
         self.already_open = bool(reply.get(F.ALREADY_OPEN))
         self.aperture: float | None = reply.get(F.APERTURE)
         super().__init__(reply.get(F.REQUEST), reply, finished=self.already_open)
 
-    def _finishes(self, event: Event) -> bool:
-        return event.kind in (EventKind.POSE_REACHED, EventKind.STALLED)
-
     @property
     def stalled(self) -> bool:
-        """The fingers stopped short of the pose (an object in the way): ``wait()`` returned the
-        ``stalled`` event, whose ``joints`` name them."""
+        """The fingers stopped short of the pose (an object in the way)."""
         return self.event is not None and self.event.kind == EventKind.STALLED
+
+    def _result(self) -> Result:
+        if self.already_open:
+            return Result(self.verb, self.request, ALREADY_OPEN, True)
+        event = self.event
+        assert event is not None
+        if event.kind == EventKind.STALLED:
+            joints = tuple(str(j) for j in event.get(F.JOINTS) or ())
+            return Result(
+                self.verb, self.request, Code.STALLED.value, False, Code.STALLED.value,
+                joints=joints, event=event,
+            )  # fmt: skip
+        return Result(
+            self.verb, self.request, REACHED, True, aperture=event.get(F.APERTURE), event=event
+        )
 
     def _interrupts(self, event: Event) -> RequestRejected | None:
         error = super()._interrupts(event)
@@ -365,23 +476,24 @@ class PoseHandle(RequestHandle):
 
 
 class ResetHandle(RequestHandle):
-    """A ``reset`` of the simulated scene: done at the ``reset`` event."""
+    """A ``reset`` of the simulated scene: done at the ``reset`` event (outcome ``done``)."""
 
-    done_kind = EventKind.RESET
-    verb = Verb.RESET
+    done_kinds = (EventKind.RESET,)
+    verb = Verb.RESET.value
 
     def __init__(self, reply: dict[str, Any]):
         super().__init__(reply.get(F.REQUEST), reply)
 
 
 class GraspHandle(RequestHandle):
-    """A grasp (or a transition of it) in progress: done at its ``grasp_done`` event.
+    """A grasp (or a transition of it) in progress: done at its ``grasp_done`` event, whose
+    ``outcome`` (``holding``, ``failed``, ``timeout``, ``aborted``) is the result's.
 
     ``skip``: how many ``grasp_done`` events of this request to pass over (a transition waits for
-    the one after the grasp's own). ``wait()`` returns the outcome string.
+    the one after the grasp's own).
     """
 
-    done_kind = EventKind.GRASP_DONE
+    done_kinds = (EventKind.GRASP_DONE,)
 
     def __init__(self, request: int, reply: dict[str, Any], skip: int = 0, verb: str = "grasp"):
         super().__init__(request, reply)
@@ -400,24 +512,18 @@ class GraspHandle(RequestHandle):
         return True
 
     @property
-    def outcome(self) -> str | None:
-        return None if self.event is None else self.event.get(F.OUTCOME)
-
-    @property
     def reason(self) -> str | None:
         return None if self.event is None else self.event.get(F.REASON)
 
-    def wait(self, timeout: float | None = None) -> str:  # type: ignore[override]
-        """Block until the outcome (``holding``, ``failed``, ``timeout``, ``aborted``) arrives.
-
-        Raises :class:`RequestTimeout` if it has not arrived within ``timeout`` [s], and
-        :class:`NotConnected` if the daemon's liveliness token went away first.
-        """
-        if not self._done.wait(timeout):
-            raise RequestTimeout(f"{self._what}: no outcome within {timeout} s")
-        if self.event is None and self.error is not None:
-            raise self.error
-        return self.outcome  # type: ignore[return-value]
+    def _result(self) -> Result:
+        event = self.event
+        assert event is not None
+        outcome = str(event.get(F.OUTCOME))
+        holding = outcome == Outcome.HOLDING
+        return Result(
+            self.verb, self.request, outcome, holding,
+            None if holding else Code.NOT_HOLDING.value, reason=self.reason, event=event,
+        )  # fmt: skip
 
 
 # --- the client ---------------------------------------------------------------------------------
@@ -796,6 +902,19 @@ class Gripper:
     def info(self, timeout: float | None = None) -> dict[str, Any]:
         """Version, driver, rate, joint names, limits, gains, calibration summary."""
         return self._query(protocol.key(self.id, Key.INFO), None, timeout)
+
+    def recorder(self, last_s: float | None = None, timeout: float | None = None) -> dict[str, Any]:
+        """The daemon's flight recorder: the reply of ``seagrip/<id>/recorder``, whose ``data``
+        is an MCAP recording of every state and event of the last ``last_s`` [s] (None: all it
+        keeps). Raises :class:`RequestRejected` when the daemon refuses (recorder off)."""
+        fields = {} if last_s is None else {"last_s": last_s}
+        reply = self._query(protocol.key(self.id, Key.RECORDER), protocol.encode(fields), timeout)
+        if not reply.get(F.OK):
+            error = reply.get(F.ERROR) or {}
+            raise RequestRejected(
+                error.get(F.CODE, Code.MALFORMED), error.get(F.MESSAGE, "reply without an error")
+            )
+        return reply
 
     def alive(self, timeout: float = 1.0) -> bool:
         """Whether the daemon's liveliness token is present."""

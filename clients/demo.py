@@ -12,9 +12,11 @@ import argparse
 import contextlib
 import math
 import sys
+import threading
 import time
 
 from seagrip.clients import Gripper
+from seagrip.clients.cli_format import format_event
 from seagrip.clients.errors import SeagripError
 from seagrip.clients.launch import DaemonProcess
 
@@ -30,12 +32,29 @@ def _torques(values) -> str:
 
 
 class _Printer:
-    """Prints the daemon's events as they arrive, with the time since the demo started."""
+    """Prints the daemon's events as they arrive, with the time since the demo started;
+    :meth:`until_phase` waits until the phase event of a step is printed, so that each event
+    is shown under its own heading."""
 
     def __init__(self, t0: float):
         self.t0 = t0
+        self._phases: list[str] = []
+        self._seen = threading.Condition()
+
+    def until_phase(self, phase: str, timeout: float = 2.0) -> None:
+        """Return once a ``phase`` event into ``phase`` was printed (at most ``timeout`` [s])."""
+        with self._seen:
+            self._seen.wait_for(lambda: phase in self._phases, timeout)
+            self._phases.clear()
 
     def __call__(self, event: dict) -> None:
+        self._print(event)
+        if event.get("kind") == "phase":
+            with self._seen:
+                self._phases.append(str(event.get("phase")))
+                self._seen.notify_all()
+
+    def _print(self, event: dict) -> None:
         kind = event.get("kind")
         t = time.monotonic() - self.t0
         if kind == "phase":
@@ -48,7 +67,7 @@ class _Printer:
         elif kind == "pose_reached":
             print(f"  {t:6.2f} s  open: aperture {event['aperture'] * 1e3:.1f} mm")
         elif kind in ("object_lost", "stalled", "fault", "estop", "lease_expired"):
-            print(f"  {t:6.2f} s  {kind}: {event}")
+            print(f"  {t:6.2f} s  {format_event(event)}")
 
 
 def _report(g: Gripper, what: str) -> None:
@@ -92,21 +111,26 @@ def _demo(g: Gripper, daemon: DaemonProcess) -> int:
     _report(g, "before")
     printer = _Printer(time.monotonic())
     print("\ngrasp: fingertip, MIMO controller, distal angle 0 deg")
-    handle = g.grasp(type="fingertip", controller="mimo", distal_angle=0.0)
     g.on_event(printer)
-    outcome = handle.wait(timeout=30.0)
-    _report(g, f"grasp outcome {outcome!r}")
-    if outcome != "holding":
+    handle = g.grasp(type="fingertip", controller="mimo", distal_angle=0.0)
+    result = handle.wait(timeout=30.0)
+    printer.until_phase("hold" if result.ok else "idle")
+    _report(g, f"grasp outcome {result.outcome!r}")
+    if not result.ok:
         print("the grasp did not hold; releasing")
         _release(g)
         return 1
     print("\ntransition: fingertip -> enveloping, distal/proximal torque ratio 0.5")
-    trans = g.transition(ratio=0.5)
-    outcome = trans.wait(timeout=30.0)
-    _report(g, f"transition outcome {outcome!r}")
+    result = g.transition(ratio=0.5).wait(timeout=30.0)
+    printer.until_phase("hold" if result.ok else "idle")
+    _report(g, f"transition outcome {result.outcome!r}")
+    outcome = result.outcome
     print("\nrelease")
-    g.release().wait(timeout=15.0)  # returns once the hand is open
+    released = g.release().wait(timeout=15.0)  # returns once the hand is open
+    printer.until_phase("idle")
     _report(g, "after")
+    if not released.ok:
+        print(f"release: {released.message}")
     stats = g.info()  # still answering
     print(
         f"\ndone: grasp held, transition {outcome}, released; seagripd "

@@ -15,23 +15,32 @@ from __future__ import annotations
 
 import argparse
 import signal
-import sys
 import threading
 import time
 
 import zenoh
 
 from . import protocol
+from .cli_run import (
+    Failure,
+    Output,
+    Parser,
+    check_id,
+    common_options,
+    gripper,
+    parse,
+    result_line,
+    run,
+)
 from .errors import RequestRejected
-from .protocol import F
-from .record_cli import common_options, open_session, query_info
+from .protocol import Code, F
 from .recording import SCHEMAS, epoch_offset, topic
 
 DEFAULT_PORT = 8765
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def _parser() -> Parser:
+    parser = Parser(
         prog="seagrip foxglove", parents=[common_options()], description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("command", choices=["foxglove"], help=argparse.SUPPRESS)
@@ -101,13 +110,21 @@ class FoxgloveBridge:
 
 
 def main(argv: list[str]) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parse(parser, argv)
+    if isinstance(args, int):
+        return args
+    return run("foxglove", args, lambda out: serve(args, out), parser)
+
+
+def serve(args: argparse.Namespace, out: Output) -> int:
+    """Serve until ``--seconds`` pass or SIGINT/SIGTERM; the result line at the end."""
     try:
         import foxglove  # noqa: F401
     except ImportError:
-        print("seagrip foxglove: needs the Foxglove SDK: pip install 'seagrip[foxglove]'",
-              file=sys.stderr)  # fmt: skip
-        return 2
+        raise Failure(
+            Code.ERROR, "needs the Foxglove SDK: pip install 'seagrip[foxglove]'"
+        ) from None
     stop = threading.Event()
     previous = {}
     if threading.current_thread() is threading.main_thread():
@@ -115,28 +132,30 @@ def main(argv: list[str]) -> int:
             previous[sig] = signal.signal(sig, lambda *_: stop.set())
     bridge = FoxgloveBridge(args.id, args.state_rate)
     try:
-        with open_session(args) as session:
-            if query_info(session, args.id, args.timeout) is None:
-                print(f"seagrip foxglove: no reply from seagripd {args.id!r} (is it running?)",
-                      file=sys.stderr)  # fmt: skip
-                return 2
-            port = bridge.serve(args.host, args.port)
-            bridge.subscribe(session)
-            print(f"seagrip foxglove: ws://{args.host}:{port} (gripper {args.id})", flush=True)
+        with gripper(args) as g:
+            check_id(args, g)
+            g.info(timeout=args.timeout)
+            try:
+                port = bridge.serve(args.host, args.port)
+            except RuntimeError as exc:  # the SDK could not bind the port
+                raise Failure(
+                    Code.ERROR, f"cannot serve on {args.host}:{args.port}: {exc}"
+                ) from None
+            bridge.subscribe(g.session)
+            url = f"ws://{args.host}:{port}"
+            if not out.json:
+                print(f"foxglove: serving {url} (gripper {args.id}); Ctrl-C ends", flush=True)
             deadline = time.monotonic() + args.seconds if args.seconds > 0 else None
             while not stop.wait(0.2):
                 if deadline is not None and time.monotonic() >= deadline:
                     break
-    except zenoh.ZError as exc:
-        print(f"seagrip foxglove: zenoh: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError as exc:  # the SDK could not bind the port
-        print(f"seagrip foxglove: {exc}", file=sys.stderr)
-        return 1
     finally:
         bridge.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    counts = ", ".join(f"{n} {kind}" for kind, n in bridge.forwarded.items())
+    out.ok(result_line("foxglove", "stopped", f"{url}: forwarded {counts}"), url=url,
+           forwarded=bridge.forwarded)  # fmt: skip
     return 0
 
 

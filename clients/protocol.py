@@ -73,6 +73,7 @@ class Key(StrEnum):
     ALIVE = "alive"
     INFO = "info"
     CMD = "cmd"
+    RECORDER = "recorder"  # the flight recorder (queryable)
 
 
 def valid_id(gripper_id: str) -> bool:
@@ -113,6 +114,7 @@ class F(StrEnum):
     MOTOR = "motor"
     PULLEY = "pulley"
     CMD = "cmd"
+    RECORDER = "recorder"  # the flight recorder (queryable)
     LIMITED = "limited"
     LEASE = "lease"
     FAULT = "fault"

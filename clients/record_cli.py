@@ -4,7 +4,8 @@
     seagrip dump --last S --out F.mcap                       # the daemon's flight recorder
 
 Both take the client options of every command (``--connect EP``, ``--id ID``, ``--user``,
-``--password``, ``--zenoh-config``, ``--timeout``). The recording format is
+``--password-file``, ``--zenoh-config``, ``--timeout``, ``--json``) and end like every command:
+one result line, or one line on stderr naming the endpoint (exit 1). The recording format is
 :mod:`seagrip.clients.recording`'s. Imports zenoh, msgpack and mcap only.
 """
 
@@ -12,10 +13,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import queue
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -24,39 +23,23 @@ from typing import Any
 import zenoh
 
 from . import protocol
-from .client import client_config
-from .client_cli import USER_ENV, common_options, password
+from .cli_run import Output, Parser, check_id, common_options, gripper, parse, result_line, run
 from .errors import ConfigError, RequestRejected
-from .protocol import F, Key
+from .protocol import F
 
 RECORDER = "recorder"  # seagrip/<id>/recorder
 
 
 def open_session(args: argparse.Namespace) -> zenoh.Session:
-    """A zenoh client session from the client options (:func:`client_cli.common_options`:
-    the password comes from ``$SEAGRIP_PASSWORD`` or ``--password-file``, never the command
-    line)."""
-    return zenoh.open(
-        client_config(
-            args.connect or [protocol.DEFAULT_ENDPOINT],
-            config_file=args.zenoh_config,
-            user=args.user or os.environ.get(USER_ENV),
-            password=password(args),
-        )
-    )
+    """A zenoh client session from the client options (:func:`cli_run.common_options`: the
+    password comes from ``$SEAGRIP_PASSWORD`` or ``--password-file``, never the command line).
+    Raises :class:`NotConnected` naming the endpoint when nothing answers there."""
+    return gripper(args).open().session
 
 
-def query_info(session: zenoh.Session, gripper_id: str, timeout: float) -> dict[str, Any] | None:
-    """The daemon's info map, or None when no daemon answers within ``timeout`` [s]."""
-    for reply in session.get(protocol.key(gripper_id, Key.INFO), timeout=timeout):
-        if reply.ok is not None:
-            return protocol.decode(reply.ok.payload.to_bytes())
-    return None
-
-
-def _parser() -> argparse.ArgumentParser:
+def _parser() -> Parser:
     common = common_options()
-    parser = argparse.ArgumentParser(prog="seagrip", description="MCAP recordings of a gripper")
+    parser = Parser(prog="seagrip", description="MCAP recordings of a gripper")
     sub = parser.add_subparsers(dest="command", required=True)
     record = sub.add_parser(
         "record",
@@ -67,7 +50,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     record.add_argument("--out", required=True, metavar="F.mcap", help="the recording")
     record.add_argument(
-        "--seconds", type=float, default=0.0, help="stop after this long [s] (0: at Ctrl-C)"
+        "--seconds",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="stop after this long [s] (0: at Ctrl-C)",
     )
     record.add_argument("--no-stats", action="store_true", help="leave out the stats channel")
     dump = sub.add_parser(
@@ -84,21 +71,19 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def record(args: argparse.Namespace) -> int:
+def record(args: argparse.Namespace, out: Output) -> int:
     """Subscribe and write until ``--seconds`` pass (or SIGINT/SIGTERM); print a summary."""
     from .recording import RecordingWriter
 
     if args.seconds < 0:
-        raise ConfigError("seconds", f"{args.seconds} must be >= 0")
+        raise ConfigError("--seconds", f"{args.seconds:g} must be >= 0")
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     stop = threading.Event()
     with contextlib.ExitStack() as stack:
-        session = stack.enter_context(open_session(args))
-        info = query_info(session, args.id, args.timeout)
-        if info is None:
-            print(f"seagrip record: no reply from seagripd {args.id!r} (is it running?)",
-                  file=sys.stderr)  # fmt: skip
-            return 2
+        g = stack.enter_context(gripper(args))
+        check_id(args, g)
+        info = g.info(timeout=args.timeout)
+        session = g.session
         kinds = ["state", "event"] + ([] if args.no_stats else ["stats"])
         for kind in kinds:
             session.declare_subscriber(
@@ -110,7 +95,7 @@ def record(args: argparse.Namespace) -> int:
                 previous = signal.signal(sig, lambda *_: stop.set())
                 stack.callback(signal.signal, sig, previous)
         metadata = {"driver": str(info.get("driver")), "rate_hz": repr(info.get(F.RATE_HZ.value))}
-        writer = RecordingWriter(args.out, args.id, reason="record", metadata=metadata)
+        writer = RecordingWriter(args.out, args.id, reason="record", metadata=metadata, kinds=kinds)
         started = time.monotonic()
         deadline = started + args.seconds if args.seconds > 0 else None
         seqs = _SeqCounter()
@@ -124,7 +109,7 @@ def record(args: argparse.Namespace) -> int:
                     continue
                 _write(writer, kind, payload, seqs)
         finally:
-            session.close()  # no more samples
+            g.close()  # no more samples
             while True:
                 try:
                     kind, payload = inbox.get_nowait()
@@ -135,10 +120,17 @@ def record(args: argparse.Namespace) -> int:
     elapsed = time.monotonic() - started
     counts = writer.counts
     states = counts.get("state", 0)
-    print(
-        f"{args.out}: {states} states ({states / elapsed if elapsed > 0 else 0:.0f}/s, "
-        f"{seqs.gaps} ticks missed), {counts.get('event', 0)} events, "
-        f"{counts.get('stats', 0)} stats in {elapsed:.1f} s"
+    rate = states / elapsed if elapsed > 0 else 0.0
+    details = (
+        f"{states} states ({rate:.0f}/s, {seqs.gaps} ticks missed), {counts.get('event', 0)} "
+        f"events, {counts.get('stats', 0)} stats in {elapsed:.1f} s"
+    )
+    out.ok(
+        result_line("record", "written", f"{args.out}: {details}"),
+        out=str(args.out),
+        counts=counts,
+        seconds=elapsed,
+        missed_ticks=seqs.gaps,
     )
     return 0
 
@@ -165,55 +157,32 @@ def _write(writer, kind: str, payload: bytes, seqs: _SeqCounter) -> None:
     writer.write(kind, message)
 
 
-def dump(args: argparse.Namespace) -> int:
+def dump(args: argparse.Namespace, out: Output) -> int:
     """Query ``seagrip/<id>/recorder`` and save the recording."""
-    request: dict[str, Any] = {}
-    if args.last is not None:
-        if args.last <= 0:
-            raise ConfigError("last", f"{args.last} must be > 0")
-        request["last_s"] = args.last
-    with open_session(args) as session:
-        replies = session.get(
-            protocol.key(args.id, RECORDER),
-            payload=protocol.encode(request),
-            timeout=max(args.timeout, 10.0),
-        )
-        reply = next((r for r in replies if r.ok is not None), None)
-    if reply is None:
-        print(f"seagrip dump: no reply from seagripd {args.id!r} (is it running, with its "
-              "flight recorder on?)", file=sys.stderr)  # fmt: skip
-        return 2
-    message = protocol.decode(reply.ok.payload.to_bytes())
-    if not message.get(F.OK.value):
-        error = message.get(F.ERROR.value) or {}
-        print(f"seagrip dump: rejected: {error.get(F.MESSAGE.value)}", file=sys.stderr)
-        return 1
+    if args.last is not None and not args.last > 0:
+        raise ConfigError("--last", f"{args.last:g} must be > 0")
+    with gripper(args) as g:
+        check_id(args, g)
+        message = g.recorder(args.last, timeout=max(args.timeout, 10.0))
     Path(args.out).write_bytes(message["data"])
-    print(
+    details = (
         f"{args.out}: {message.get('states')} states (seq {message.get('first_seq')}.."
         f"{message.get('last_seq')}), {message.get('events')} events, "
         f"{message.get('seconds', 0.0):.1f} s"
     )
+    fields = {k: v for k, v in message.items() if k not in ("data", F.V.value, F.OK.value)}
+    out.ok(result_line("dump", "written", details), out=str(args.out), **fields)
     return 0
 
 
-_FLAGS = {"seconds": "--seconds", "last": "--last", "connect": "--connect"}
-
-
 def main(argv: list[str]) -> int:
-    args = _parser().parse_args(argv)
-    try:
-        return record(args) if args.command == "record" else dump(args)
-    except ConfigError as exc:
-        flag = _FLAGS.get(exc.field, f"--{exc.field.replace('_', '-')}")
-        print(f"seagrip {args.command}: error: argument {flag}: {exc.reason}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"seagrip {args.command}: {exc}", file=sys.stderr)
-        return 1
-    except zenoh.ZError as exc:
-        print(f"seagrip {args.command}: zenoh: {exc}", file=sys.stderr)
-        return 2
+    parser = _parser()
+    args = parse(parser, argv)
+    if isinstance(args, int):
+        return args
+    sub = parser._subparsers._group_actions[0].choices[args.command]  # type: ignore[union-attr]
+    body = record if args.command == "record" else dump
+    return run(args.command, args, lambda out: body(args, out), sub)
 
 
-__all__ = ["common_options", "main", "open_session", "query_info"]
+__all__ = ["main", "open_session"]

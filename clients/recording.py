@@ -2,20 +2,21 @@
 record`` and ``seagrip dump``.
 
 A recording holds, per gripper id, the channels ``/seagrip/<id>/state`` and ``/seagrip/<id>/event``
-(and ``/seagrip/<id>/stats`` when recorded live): every message is the wire map of
+(both always, messages or not) and ``/seagrip/<id>/stats`` when recorded live (``seagrip
+record``; the flight recorder keeps no stats): every message is the wire map of
 ``docs/protocol.md`` as JSON (message encoding ``json``, schema encoding ``jsonschema``), so
 Foxglove, the ``mcap`` CLI and any MCAP reader open it without seagrip's code. The log time of a
 message is its ``t`` converted to the UNIX epoch [ns]; a ``seagrip`` metadata record names the
 gripper, the reason (``fault``, ``dump``, ``record``) and the clock offset used.
 
-Imports the standard library and ``mcap`` only (``pip install 'seagrip[record]'``).
+Imports the standard library and ``mcap`` (a dependency of seagrip) only.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
@@ -100,7 +101,9 @@ class RecordingWriter:
     """Writes one MCAP recording (zstd-compressed chunks). Not thread-safe; ``close()`` ends it.
 
     output: a path or a binary file. gripper_id: the ``<id>`` of the channels. reason: stored in
-    the ``seagrip`` metadata. offset: seconds from ``t`` (monotonic) to the epoch.
+    the ``seagrip`` metadata. offset: seconds from ``t`` (monotonic) to the epoch. kinds: the
+    channels registered at once (a recording has them even when no message came: an event
+    channel without events); others are registered at their first message.
     """
 
     def __init__(
@@ -111,6 +114,7 @@ class RecordingWriter:
         reason: str,
         offset: float | None = None,
         metadata: Mapping[str, str] | None = None,
+        kinds: Iterable[str] = ("state", "event"),
     ):
         self._own = isinstance(output, str)
         self._file: IO[bytes] = open(output, "wb") if isinstance(output, str) else output  # noqa: SIM115
@@ -125,6 +129,8 @@ class RecordingWriter:
         info = {"id": gripper_id, "reason": reason, "epoch_offset_s": repr(self.offset)}
         self._writer.add_metadata("seagrip", {**info, **(metadata or {})})
         self._closed = False
+        for kind in kinds:  # every documented channel is there, messages or not
+            self._channel(kind)
 
     def _channel(self, kind: str) -> int:
         channel = self._channels.get(kind)

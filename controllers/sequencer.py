@@ -281,7 +281,7 @@ class GraspSequencer(HandController):
         """From ``hold``: joint torque control ending at distal = ``ratio`` x proximal, after a
         pull-in stage (module docstring) that brings the object onto the proximal links."""
         ratio = RATIO.check(ratio)
-        self._require("request_transition", (Phase.HOLD,))
+        self._require("transition", (Phase.HOLD,))
         if not self.uses_joint_angles:
             raise InvalidPhase("request_transition (underactuated gripper)", self.phase, ())
         cfg = self.config
@@ -299,7 +299,7 @@ class GraspSequencer(HandController):
     def request_release(self) -> None:
         """Open the hand. An unfinished grasp ends ``aborted``."""
         allowed = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.STOPPED)
-        self._require("request_release", allowed)
+        self._require("release", allowed)
         if self.phase in (Phase.APPROACH, Phase.SQUEEZE, Phase.TRANSITION):
             self._finish(Outcome.ABORTED, "released on request")
         self._begin_release()

@@ -136,6 +136,7 @@ class Code(StrEnum):
     TIMEOUT = "timeout"  # no reply, state or outcome in time
     USAGE = "usage"  # the command line is wrong
     NOT_HOLDING = "not_holding"  # a grasp or transition ended without holding
+    STALLED = "stalled"  # a move or release stopped short of its pose (an object in the way)
     ERROR = "error"  # any other failure of a command
 
 

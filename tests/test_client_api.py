@@ -17,6 +17,7 @@ from seagrip.clients import (
     NotConnected,
     RequestRejected,
     RequestTimeout,
+    Result,
     SeagripError,
     State,
 )
@@ -88,7 +89,7 @@ def test_on_event_and_release_in_idle_changes_nothing(g):
     unsubscribe = g.on_event(seen.append)
     start = time.monotonic()
     handle = g.release()
-    assert handle.already_open and handle.wait(timeout=0.1) is None
+    assert handle.already_open and handle.wait(timeout=0.1) == "already_open"
     assert time.monotonic() - start < 1.0
     g.stop()
     g.clear_fault()
@@ -107,8 +108,9 @@ def test_grasp_then_release_wait_returns_when_the_hand_is_open(g):
     held = g.wait_state(lambda s: s.phase == "hold", timeout=2.0)  # the state after the event
     assert held.grasped is True and held.grip_force > 0.1
     release = g.release()
-    event = release.wait(timeout=15.0)
-    assert event.kind == "pose_reached" and event.request == handle.request
+    result = release.wait(timeout=15.0)
+    assert isinstance(result, Result) and result.ok and result.outcome == "reached"
+    assert result.event.kind == "pose_reached" and result.request == handle.request
     assert g.state().phase == "idle"
 
 
@@ -117,15 +119,15 @@ def test_move_pre_shapes_and_is_checked_before_sending(g):
         g.move(aperture=1.0)
     assert err.value.code == "out_of_range" and err.value.field == "aperture"
     handle = g.move(aperture=0.12, speed=0.2)
-    event = handle.wait(timeout=10.0)
-    assert event.kind == "pose_reached" and event.request == handle.request
+    result = handle.wait(timeout=10.0)
+    assert result == "reached" and result.event.request == handle.request
     target = handle.aperture  # the target the daemon uses
     g.wait_state(lambda s: abs(s.aperture - target) < 0.005, timeout=2.0)
 
 
 def test_reset_sets_the_scene_up(g):
-    event = g.reset(object="small_box", location=0.1).wait(timeout=10.0)
-    assert event.kind == "reset"
+    result = g.reset(object="small_box", location=0.1).wait(timeout=10.0)
+    assert result.ok and result.outcome == "done" and result.event.kind == "reset"
     with pytest.raises(RequestRejected) as err:
         g.reset(object={"shape": "box", "colour": "red"})
     assert err.value.code == "unknown_field"
@@ -139,4 +141,18 @@ def test_the_asyncio_face(daemon):
             handle = await g.release()
             return state.phase, await handle.wait(timeout=5.0)
 
-    assert asyncio.run(main()) == ("idle", None)
+    phase, result = asyncio.run(main())
+    assert phase == "idle" and isinstance(result, Result) and result.outcome == "already_open"
+
+
+def test_every_wait_returns_a_result_and_a_blocked_move_is_stalled(g):
+    """The big cylinder sits between the fingers: a 20 mm pre-shape cannot be reached."""
+    stalled = g.move(aperture=0.02, speed=0.3).wait(timeout=10.0)
+    assert isinstance(stalled, Result) and stalled.ok is False
+    assert stalled.outcome == "stalled" and stalled.code == "stalled"
+    assert set(stalled.joints) >= {"p1", "p2"} and stalled.event.kind == "stalled"
+    assert "short of the pose" in stalled.message
+    g.release().wait(timeout=10.0)
+    grasp = g.grasp(type="fingertip").wait(timeout=20.0)
+    assert isinstance(grasp, Result) and grasp.ok and grasp == "holding" and str(grasp) == "holding"
+    assert grasp.code is None and grasp.event.kind == "grasp_done"

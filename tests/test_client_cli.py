@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -171,12 +172,107 @@ def test_reset_the_sim_scene(daemon):
 def test_move_pre_shapes_the_opening(daemon):
     c = common(daemon)
     out = one_object(run("move", "--json", "--aperture", "0.15", "--speed", "0.2", *c))
-    assert out["event"]["kind"] == "pose_reached"
-    assert out["aperture"] == pytest.approx(0.15, abs=0.02)
+    assert out["event"]["kind"] == "pose_reached" and out["outcome"] == "reached"
+    assert out["aperture"] == pytest.approx(0.15, abs=0.02)  # measured, SI
+    assert out["target_aperture"] == pytest.approx(0.15) and out["phase"] == "idle"
+    human = run("move", "--aperture", "0.16", "--speed", "0.2", *c)
+    assert human.returncode == 0 and RESULT_LINE.match(human.stdout.strip()), human.stdout
+    assert human.stdout.startswith("move: reached, aperture 1") and " mm (request " in human.stdout
     assert one_object(run("move", "--json", "--aperture", "2", *c))["error"]["code"] == (
         "out_of_range"
     )
     assert one_object(run("release", "--json", *c))["ok"]
+
+
+RESULT_LINE = re.compile(r"^[a-z-]+: [a-z ]+(, [^()]+)?( \((grasp )?request \d+\))?$")
+
+
+def test_a_move_the_object_blocks_is_stalled(daemon):
+    """The big cylinder (67 mm) sits between the fingers: a 20 mm aperture cannot be reached."""
+    c = common(daemon)
+    data = one_object(run("move", "--json", "--aperture", "0.02", "--speed", "0.3", *c))
+    assert data["ok"] is False and data["error"]["code"] == "stalled"
+    assert data["outcome"] == "stalled" and set(data["joints"]) >= {"p1", "p2"}
+    assert data["aperture"] > 0.05  # where the fingers stopped, on the object
+    assert "p1" in data["error"]["message"] and "short of the pose" in data["error"]["message"]
+    one_object(run("release", "--json", *c))
+    human = run("move", "--aperture", "0.02", "--speed", "0.3", *c)
+    assert human.returncode == 1 and human.stdout == ""
+    assert human.stderr.startswith("seagrip move: stalled, p1") and " mm (request " in human.stderr
+    released = one_object(run("release", "--json", *c))
+    assert released["outcome"] == "reached" and released["phase"] == "idle"  # once open
+
+
+def test_every_result_line_has_one_shape(daemon):
+    c = common(daemon)
+    lines = [
+        run("release", *c).stdout,  # already open
+        run("grasp", *c).stdout,
+        run("transition", *c).stdout,
+        run("release", *c).stdout,
+        run("stop", *c).stdout,
+        run("clear-fault", *c).stdout,
+    ]
+    for line in lines:
+        assert RESULT_LINE.match(line.strip()), lines
+    assert lines[0].startswith("release: already open")
+    assert lines[1].startswith("grasp: holding, grip force ") and " N, aperture " in lines[1]
+    assert "(grasp request " in lines[2]
+    assert lines[4].startswith("stop: stopped, tick ")
+    wrong = run("transition", *c)
+    assert wrong.returncode == 1 and "request_transition" not in wrong.stderr
+    one_object(run("release", "--json", *c))
+
+
+def test_messages_speak_the_cli_and_degrees(daemon):
+    c = common(daemon)
+    angle = one_object(run("grasp", "--json", "--distal-angle-deg", "200", *c))
+    assert angle["error"]["message"].endswith("--distal-angle-deg: 200 outside [0, 90] deg")
+    assert "[0, 90] deg" in " ".join(run("grasp", "--help").stdout.split())
+    typo = run("grasp", "--type", "foo", *c)
+    assert typo.returncode == 2 and "<" not in typo.stderr and "fingertip, envelop" in typo.stderr
+    data = one_object(run("grasp", "--json", "--type", "foo", *c))
+    assert "GraspType" not in data["error"]["message"]
+    assert run("stop", *c).returncode == 0
+    refused = run("grasp", *c)
+    assert "seagrip clear-fault first" in refused.stderr and "clear_fault" not in refused.stderr
+    assert run("clear-fault", *c).returncode == 0
+
+
+def test_did_you_mean_and_the_command_list(capsys):
+    from seagrip.clients.cli import main
+
+    assert main(["stauts"]) == 2
+    assert "did you mean 'status'" in capsys.readouterr().err
+    assert main(["move", "--aperature", "0.1"]) == 2
+    assert "did you mean '--aperture'" in capsys.readouterr().err
+    assert main([]) == 0  # seagrip alone: the commands
+    text = capsys.readouterr().out
+    assert "status" in text and "clear-fault" in text
+
+
+@pytest.mark.parametrize(
+    "command", [("record", "--out", "x.mcap"), ("dump", "--out", "x.mcap"), ("foxglove",)]
+)
+def test_the_lazy_commands_speak_like_status_without_a_daemon(tmp_path, command):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    args = [a.replace("x.mcap", str(tmp_path / "x.mcap")) for a in command]
+    out = run(*args, "--connect", endpoint, "--timeout", "1")
+    assert out.returncode == 1, out.stderr
+    assert out.stderr.startswith(f"seagrip {command[0]}: no seagripd answers at {endpoint}")
+    assert ".rs" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    data = one_object(run(*args, "--json", "--connect", endpoint, "--timeout", "1"))
+    assert data["error"]["code"] == "not_connected"
+
+
+def test_a_plot_of_something_else_is_one_line(tmp_path):
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("not a recording\n")
+    out = run("plot", str(bad), "--out", str(tmp_path / "x.png"))
+    assert out.returncode == 1 and out.stderr.count("\n") == 1, out.stderr
+    assert out.stderr.startswith(f"seagrip plot: {bad}: not an MCAP recording")
+    data = one_object(run("plot", str(bad), "--out", str(tmp_path / "x.png"), "--json"))
+    assert data["error"]["code"] == "error"
 
 
 def test_password_is_never_an_argument(tmp_path, daemon):

@@ -11,11 +11,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
+import struct
 from pathlib import Path
 from typing import Any
 
+from mcap.exceptions import McapError
+
+from .cli_run import Failure, Output, Parser, parse, result_line, run
+from .protocol import Code
+
 JOINTS = ("p1", "d1", "p2", "d2")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 PHASE_COLOURS = {
     "approach": "#fff2cc",
     "squeeze": "#fde0c5",
@@ -34,12 +40,19 @@ def read_recording(path: str | Path) -> dict[str, dict[str, list[dict[str, Any]]
 
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
     with open(path, "rb") as f:
-        reader = make_reader(f)
-        for _, channel, message in reader.iter_messages(log_time_order=True):
-            parts = channel.topic.strip("/").split("/")
-            if len(parts) != 3 or parts[0] != "seagrip" or channel.message_encoding != "json":
-                continue
-            out.setdefault(parts[1], {}).setdefault(parts[2], []).append(json.loads(message.data))
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise ValueError(f"{path}: not an MCAP recording (it does not start with MCAP's magic)")
+        f.seek(0)
+        try:
+            reader = make_reader(f)
+            for _, channel, message in reader.iter_messages(log_time_order=True):
+                parts = channel.topic.strip("/").split("/")
+                if len(parts) != 3 or parts[0] != "seagrip" or channel.message_encoding != "json":
+                    continue
+                kinds = out.setdefault(parts[1], {})
+                kinds.setdefault(parts[2], []).append(json.loads(message.data))
+        except (McapError, struct.error, EOFError, ValueError) as exc:
+            raise ValueError(f"{path}: a damaged MCAP recording ({exc})") from None
     return out
 
 
@@ -111,21 +124,42 @@ def _shade_phases(ax, states: list[dict[str, Any]], t: list[float]) -> None:
             start = i
 
 
-def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="seagrip plot", description=__doc__.split("\n\n")[0])
+def _parser() -> Parser:
+    parser = Parser(
+        prog="seagrip plot",
+        description="A figure of a recording (seagrip record, seagrip dump, or a fault "
+        "recording of the flight recorder): joint angles, torques and motor commands over time, "
+        "the phases shaded and the events marked.",
+    )
     parser.add_argument("command", choices=["plot"], help=argparse.SUPPRESS)
-    parser.add_argument("recording", metavar="F.mcap")
-    parser.add_argument("--out", required=True, metavar="F.png", help="the figure")
+    parser.add_argument("recording", metavar="F.mcap", help="the recording")
+    parser.add_argument(
+        "--out", required=True, metavar="F.png", help="the figure (.png, .pdf or .svg)"
+    )
     parser.add_argument("--id", default=None, help="gripper id (default: the first recorded)")
-    args = parser.parse_args(argv)
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    return parser
+
+
+def _plot(args: argparse.Namespace, out: Output) -> int:
     try:
         summary = plot(args.recording, args.out, args.id)
-    except (OSError, ValueError) as exc:
-        print(f"seagrip plot: {exc}", file=sys.stderr)
-        return 1
-    print(f"{args.out}: {summary['states']} states, {summary['events']} events, "
-          f"{summary['seconds']:.1f} s of {summary['id']}")  # fmt: skip
+    except ValueError as exc:
+        raise Failure(Code.ERROR, str(exc)) from None
+    details = (
+        f"{args.out}: {summary['states']} states, {summary['events']} events, "
+        f"{summary['seconds']:.1f} s of {summary['id']}"
+    )
+    out.ok(result_line("plot", "written", details), out=str(args.out), **summary)
     return 0
+
+
+def main(argv: list[str]) -> int:
+    parser = _parser()
+    args = parse(parser, argv)
+    if isinstance(args, int):
+        return args
+    return run("plot", args, lambda out: _plot(args, out), parser)
 
 
 __all__ = ["main", "plot", "read_recording"]
