@@ -32,6 +32,7 @@ LAZY_COMMANDS: dict[str, str] = {
     "dump": "seagrip.clients.record_cli",
     "foxglove": "seagrip.clients.foxglove_bridge",
     "plot": "seagrip.clients.recording_plot",
+    "doctor": "seagrip.clients.doctor",
 }
 
 # one line per lazy command for the main help (which must not import them)
@@ -48,6 +49,7 @@ COMMAND_HELP: dict[str, str] = {
     "dump": "save the daemon's flight recorder to an MCAP file",
     "plot": "a figure of a recording",
     "foxglove": "live view in Foxglove",
+    "doctor": "check what a first run needs, one line per check with its fix",
 }
 
 SIGPIPE_STATUS = 141  # 128 + SIGPIPE, what a shell shows for a command ended by SIGPIPE

@@ -248,7 +248,7 @@ def test_did_you_mean_and_the_command_list(capsys):
     assert "did you mean '--aperture'" in capsys.readouterr().err
     assert main([]) == 0  # seagrip alone: the commands
     text = capsys.readouterr().out
-    assert "status" in text and "clear-fault" in text
+    assert "status" in text and "doctor" in text and "clear-fault" in text
 
 
 @pytest.mark.parametrize(
