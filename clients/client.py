@@ -593,6 +593,7 @@ class Gripper:
         self.events: deque[Event] = deque(maxlen=1024)  # recent events
         self._present: bool | None = None  # the daemon's liveliness token (None: not seen)
         self._gone_at = -math.inf  # [s] monotonic: states received before this are void
+        self._id_checked = False  # liveliness showed this id once (see _check_id)
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> Gripper:
@@ -605,7 +606,7 @@ class Gripper:
         except zenoh.ZError:
             refused = " (or it refused these credentials)" if self._credentials else ""
             raise NotConnected(
-                f"nothing answers at {_describe(self.endpoints)}{refused}: start seagripd "
+                f"no seagripd answers at {_describe(self.endpoints)}{refused}: start seagripd "
                 "there, or connect to the endpoint it listens on"
             ) from None
         s = self._session
@@ -723,6 +724,24 @@ class Gripper:
         """No usable state and the token is gone (call with the lock)."""
         return self._present is False and self._usable() is None
 
+    def _check_id(self) -> None:
+        """Before the first wait: when this gripper's liveliness token has not been seen and
+        other grippers are there, :class:`NotConnected` at once, naming them (not after the
+        whole timeout)."""
+        if self._present is not None or self._id_checked:
+            return
+        try:
+            ids = self.grippers(timeout=min(self.timeout, 1.0))
+        except zenoh.ZError:
+            return
+        self._id_checked = True
+        if ids and self.id not in ids:
+            self._id_checked = False  # it may come up later: ask again next time
+            raise NotConnected(
+                f"no gripper {self.id!r} at {_describe(self.endpoints)}; grippers there: "
+                f"{', '.join(ids)}"
+            )
+
     def state(self, timeout: float | None = None, max_age: float | None = None) -> State:
         """The latest state; waits up to ``timeout`` [s] for the first one, or, with
         ``max_age`` [s], for one that arrived at most that long ago.
@@ -731,6 +750,7 @@ class Gripper:
         since), and :class:`RequestTimeout` when no state (young enough) came in time; the
         message says how old the newest one is."""
         self.session  # noqa: B018 - NotConnected at once when not open
+        self._check_id()
         timeout = self.timeout if timeout is None else timeout
 
         def ready() -> bool:
@@ -769,6 +789,7 @@ class Gripper:
         """Block until a state satisfies ``predicate``; returns that state. Raises
         :class:`RequestTimeout`, or :class:`NotConnected` once the daemon's token goes."""
         self.session  # noqa: B018
+        self._check_id()
         timeout = self.timeout if timeout is None else timeout
 
         def ready() -> bool:
@@ -851,7 +872,8 @@ class Gripper:
                 f"no gripper {self.id!r} at {where}; grippers there: {', '.join(ids)}"
             )
         return NotConnected(
-            f"no seagripd answers at {where}: start seagripd, or connect to its endpoint"
+            f"no seagripd answers at {where}: start seagripd there, or connect to the endpoint "
+            "it listens on"
         )
 
     def _query(self, key: str, payload: bytes | None, timeout: float | None) -> dict[str, Any]:
@@ -859,6 +881,8 @@ class Gripper:
         happened: no reply within ``timeout`` (zenoh ends the query with its timeout error), a
         query that ended at once without any reply (nothing answers that key: no daemon, or
         access control denies it), or an error reply from zenoh (``transport``)."""
+        self.session  # noqa: B018 - NotConnected at once when not open
+        self._check_id()
         timeout = self.timeout if timeout is None else timeout
         start = time.monotonic()
         try:

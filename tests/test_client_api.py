@@ -65,6 +65,20 @@ def test_a_wrong_id_lists_the_ids_there(daemon):
         assert g.grippers() == ["api"]
         with pytest.raises(NotConnected, match="grippers there: api"):
             g.info()
+    for call in (lambda g: g.state(), lambda g: g.info(), lambda g: g.stop()):
+        with Gripper("nosuch", connect=daemon.endpoint, timeout=2.0) as g:
+            start = time.monotonic()
+            with pytest.raises(NotConnected, match="no gripper 'nosuch' .*grippers there: api"):
+                call(g)
+            assert time.monotonic() - start < 1.0  # not the 2 s timeout: as fast as the CLI
+
+
+def test_the_exports_are_visible():
+    import seagrip.clients
+
+    names = set(dir(seagrip.clients))
+    assert {"Gripper", "State", "Event", "AsyncGripper", "Result", "PoseHandle"} <= names
+    assert all(getattr(seagrip.clients, name) for name in seagrip.clients.__all__)
 
 
 def test_state_is_typed_and_still_reads_by_wire_key(g):
