@@ -940,6 +940,20 @@ class Gripper:
             )
         return reply
 
+    def scene(self, timeout: float | None = None) -> dict[str, Any] | None:
+        """The simulated scene (sim driver only): ``{"mjcf", "qpos", "time"}``, the MuJoCo
+        model's XML, every joint position and the simulated time [s]; None from another driver.
+        The simulator's ground truth, which the gripper does not sense."""
+        reply = self._query(protocol.key(self.id, Key.SCENE), None, timeout)
+        if not reply.get(F.OK):
+            error = reply.get(F.ERROR) or {}
+            if error.get(F.CODE) == Code.UNSUPPORTED:
+                return None
+            raise RequestRejected(
+                error.get(F.CODE, Code.MALFORMED), error.get(F.MESSAGE, "reply without an error")
+            )
+        return reply.get("scene")
+
     def alive(self, timeout: float = 1.0) -> bool:
         """Whether the daemon's liveliness token is present."""
         replies = self.session.liveliness().get(protocol.key(self.id, Key.ALIVE), timeout=timeout)

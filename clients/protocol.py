@@ -74,6 +74,7 @@ class Key(StrEnum):
     INFO = "info"
     CMD = "cmd"
     RECORDER = "recorder"  # the flight recorder (queryable)
+    SCENE = "scene"  # the simulated scene (queryable, sim driver only)
 
 
 def valid_id(gripper_id: str) -> bool:
@@ -114,7 +115,6 @@ class F(StrEnum):
     MOTOR = "motor"
     PULLEY = "pulley"
     CMD = "cmd"
-    RECORDER = "recorder"  # the flight recorder (queryable)
     LIMITED = "limited"
     LEASE = "lease"
     FAULT = "fault"

@@ -38,41 +38,124 @@ def _object_schema(
     return schema
 
 
+_POINT = {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+_PERCENTILES = {
+    "type": "object",
+    "properties": {k: {"type": "number"} for k in ("p50", "p99", "max")},
+    "additionalProperties": True,
+}
+
+
+def _number(description: str) -> dict[str, Any]:
+    return {"type": "number", "description": description}
+
+
+def _integer(description: str) -> dict[str, Any]:
+    return {"type": "integer", "description": description}
+
+
 STATE_SCHEMA: dict[str, Any] = {
     "title": "seagrip.State",
     "description": "One control tick of seagripd (docs/protocol.md, State); SI units, vectors "
     "[p1, d1, p2, d2]",
     "type": "object",
     "properties": {
-        "seq": {"type": "integer", "description": "tick counter"},
-        "t": {"type": "number", "description": "monotonic time of the tick [s]"},
-        "phase": {"type": "string"},
-        "controller": {"type": "string"},
-        "sea_modes": {"type": "array", "items": {"type": "string"}},
+        "v": _integer("protocol version (1)"),
+        "seq": _integer("tick counter"),
+        "t": _number("monotonic time of the tick [s]"),
+        "phase": {
+            "type": "string",
+            "description": "idle, approach, squeeze, hold, transition, release, stopped, fault",
+        },
+        "controller": {"type": "string", "description": "who computes the motor commands"},
+        "sea_modes": {"type": "array", "items": {"type": "string"}, "description": "per SEA"},
         "q": {**_VEC4, "description": "joint angles [rad]"},
         "qd": {**_VEC4, "description": "joint velocities [rad/s]"},
         "tau": {**_VEC4, "description": "joint torques [N*m]"},
         "motor": {**_VEC4, "description": "motor angles [rad]"},
         "pulley": {**_VEC4, "description": "pulley angles [rad]"},
         "cmd": {**_VEC4, "description": "motor commands [rad]"},
-        "limited": {"type": "array", "items": {"type": "boolean"}},
-        "lease": {**_NULLABLE_NUMBER, "description": "lease left [s]"},
-        "request": {"type": ["integer", "null"]},
-        "fault": {"type": ["object", "null"]},
+        "limited": {
+            "type": "array",
+            "items": {"type": "boolean"},
+            "description": "a safety limit changed this actuator's command",
+        },
+        "lease": {**_NULLABLE_NUMBER, "description": "lease left on streamed setpoints [s]"},
+        "request": {"type": ["integer", "null"], "description": "the grasp in progress"},
+        "fault": {
+            "type": ["object", "null"],
+            "properties": {"code": {"type": "string"}, "message": {"type": "string"}},
+            "description": "{code, message} in fault",
+        },
+        "grasped": {"type": "boolean", "description": "a grasp holds an object"},
+        "aperture": _number("distance between the fingertip pads [m]"),
+        "fingertips": {
+            "type": "array",
+            "items": _POINT,
+            "minItems": 2,
+            "maxItems": 2,
+            "description": "[[x, y], [x, y]] of the pads in the palm frame [m]",
+        },
+        "grip_force": _number("estimated squeeze force between the pads [N]"),
     },
+    "required": ["seq", "t", "phase", "q", "tau"],
     "additionalProperties": True,
 }
 EVENT_SCHEMA = _object_schema(
     "seagrip.Event",
-    "A seagripd event (docs/protocol.md, Events): kind and its details",
+    "A seagripd event (docs/protocol.md, Events): kind and its details as further fields",
     {
-        "t": {"type": "number"},
-        "seq": {"type": "integer"},
-        "kind": {"type": "string"},
-        "request": {"type": ["integer", "null"]},
+        "v": _integer("protocol version (1)"),
+        "t": _number("monotonic time of the tick it happened in [s]"),
+        "seq": _integer("that tick"),
+        "kind": {
+            "type": "string",
+            "description": "started, request, phase, touch, grasp_done, estop, fault, "
+            "fault_cleared, lease_expired, limit, object_lost, pose_reached, stalled, "
+            "slow_loop, reset",
+        },
+        "request": {"type": ["integer", "null"], "description": "the request it belongs to"},
+        "phase": {"type": "string", "description": "phase: the new phase"},
+        "previous": {"type": "string", "description": "phase: the one before"},
+        "outcome": {"type": "string", "description": "grasp_done: holding, failed, ..."},
+        "reason": {"type": ["string", "null"], "description": "grasp_done, object_lost: why"},
+        "stage": {"type": "string", "description": "grasp_done: grasp, transition or hold"},
+        "q": {**_VEC4, "description": "touch: joint angles [rad]"},
+        "tau": {**_VEC4, "description": "touch: joint torques [N*m]"},
+        "aperture": _number("pose_reached: the aperture reached [m]"),
+        "joints": {
+            "type": "array",
+            "items": {"type": "string"},
+            "description": "stalled: the joints short of the pose",
+        },
     },
 )
-STATS_SCHEMA = _object_schema("seagrip.Stats", "seagripd loop statistics (docs/protocol.md, Stats)")
+EVENT_SCHEMA["required"] = ["kind", "t", "seq"]
+STATS_SCHEMA = _object_schema(
+    "seagrip.Stats",
+    "seagripd loop statistics over the last window (docs/protocol.md, Stats)",
+    {
+        "v": _integer("protocol version (1)"),
+        "t": _number("monotonic time [s]"),
+        "rate_hz": _number("configured control rate [Hz]"),
+        "measured_rate_hz": _number("1 / mean tick period over the window [Hz]"),
+        "period_us": {**_PERCENTILES, "description": "tick-to-tick period [us]"},
+        "exec_us": {**_PERCENTILES, "description": "tick start to driver write [us]"},
+        "lateness_us": {**_PERCENTILES, "description": "start after the deadline [us]"},
+        "overruns": _integer("ticks started after their deadline (since start)"),
+        "missed": _integer("deadlines skipped (since start)"),
+        "ticks": _integer("ticks run (since start)"),
+        "window_s": _number("window length [s]"),
+        "requests": _integer("requests applied (since start)"),
+        "rejected": _integer("requests refused before the loop (since start)"),
+        "dropped": _integer("telemetry messages dropped (since start)"),
+        "stale_ticks": _integer("ticks run on the last good reading (since start)"),
+        "bus": {"type": ["object", "null"], "description": "hardware bus counters"},
+        "uptime_s": _number("time since the loop started [s]"),
+        "phase": {"type": "string"},
+    },
+)
+STATS_SCHEMA["required"] = ["rate_hz", "measured_rate_hz", "ticks"]
 SCHEMAS = {"state": STATE_SCHEMA, "event": EVENT_SCHEMA, "stats": STATS_SCHEMA}
 
 

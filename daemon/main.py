@@ -115,6 +115,7 @@ def build_info(cfg: DaemonConfig, driver: Driver, supervisor: Supervisor) -> dic
             "max_lease_s": cfg.safety.max_lease_s,
         },
         "requests": describe_requests(),
+        "geometry": asdict(p.geometry),  # [m, kg] the link geometry (clients draw the hand)
         "gains": asdict(gains),
         "calibration": {
             "spring_stiffness": [p.spring_stiffness(i) for i in range(4)],
