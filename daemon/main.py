@@ -387,7 +387,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         dest="driver",
         help="use the MuJoCo sim driver (the default)",
     )
-    group.add_argument("--driver", choices=configuration.DRIVER_NAMES)
+    group.add_argument(
+        "--driver",
+        choices=configuration.DRIVER_NAMES,
+        help="sim: the MuJoCo simulation; hardware: the servo bus and the CAN encoder board; "
+        "hil: the real drivers against the byte-level emulators (seagrip emulate)",
+    )
     parser.add_argument("--id", dest="gripper_id", help="gripper id: keys are seagrip/<id>/...")
     parser.add_argument(
         "--listen",

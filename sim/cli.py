@@ -100,8 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw the scene of the sim daemon at this zenoh endpoint instead of a new one",
     )  # fmt: skip
     snap.add_argument("--id", default="gripper", help="with --connect: the gripper id")
-    snap.add_argument("--width", type=int, default=960)
-    snap.add_argument("--height", type=int, default=720)
+    snap.add_argument("--width", type=int, default=960, metavar="PX", help="picture width [px]")
+    snap.add_argument("--height", type=int, default=720, metavar="PX", help="picture height [px]")
     snap.set_defaults(run=_snapshot)
     return parser
 

@@ -46,12 +46,17 @@ def test_every_command_has_a_help_with_a_description(capsys, command):
 
 
 def _parsers() -> list[argparse.ArgumentParser]:
+    from seagrip.clients import doctor, foxglove_bridge, record_cli, recording_plot
     from seagrip.clients.client_cli import _parser
     from seagrip.drivers import cli as drivers_cli
 
     out = []
     todo = [
         _parser(),
+        record_cli._parser(),
+        foxglove_bridge._parser(),
+        doctor._parser(),
+        recording_plot._parser(),
         drivers_cli._emulate_parser(),
         drivers_cli._calibrate_parser(),
         drivers_cli._scan_parser(),
@@ -82,3 +87,9 @@ def test_options_show_their_defaults():
             if f"default: {default}" not in " ".join(text.split()):
                 missing.append(f"{parser.prog} {action.option_strings[0]}")
     assert missing == []
+
+
+@pytest.mark.parametrize("command", ["foxglove", "record", "dump", "plot", "doctor", "grasp"])
+def test_no_markup_in_the_help(capsys, command):
+    text = help_text(capsys, command)
+    assert "``" not in text and ":mod:" not in text and ":class:" not in text, text
