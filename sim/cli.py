@@ -180,7 +180,9 @@ def _experiment_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(format_summary(summary))
+        from .report import format_summary, paper_values
+
+        print(format_summary(summary, paper_values(results, labels)))
         print(f"outputs in {args.out}")
     return 0
 
@@ -237,46 +239,6 @@ def _tune(args: argparse.Namespace) -> int:
         outcome = study.run(executor, progress=bar)
     print(format_outcome(outcome))
     return 0
-
-
-def format_summary(summary: dict) -> str:
-    """The summary as a human-readable table (percent, degrees and N*m), then the paired
-    comparisons."""
-
-    def fmt(v, spec):
-        return format(v, spec) if v is not None else "-"
-
-    rows = [
-        f"{'controller':<16}{'trials':>7}{'success':>9}{'95% CI':>14}{'held':>8}{'fingertip':>10}"
-        f"{'envelop':>9}{'limit':>7}{'caged':>7}{'pose chg mean/median':>22}{'|tau| 0':>9}"
-        f"{'|tau| 1':>9}"
-    ]
-    for label, c in summary["controllers"].items():
-        o = c["outcomes"]
-        lo, hi = c.get("success_ci95") or (None, None)
-        ci = f"{fmt(lo and lo * 100, '.1f')}-{fmt(hi and hi * 100, '.1f')}%"
-        pose = (
-            f"{fmt(c['pose_change_deg_mean'], '.2f')}/{fmt(c.get('pose_change_deg_median'), '.2f')}"
-        )
-        rows.append(
-            f"{label:<16}{c['trials']:>7}{c['success_rate'] * 100:>8.1f}%{ci:>14}"
-            f"{c.get('held_rate', c['success_rate']) * 100:>7.1f}%"
-            f"{o['fingertip'] * 100:>9.1f}%{o['enveloping'] * 100:>8.1f}%"
-            f"{o['joint_limit'] * 100:>6.1f}%{o.get('caged', 0.0) * 100:>6.1f}%"
-            f"{pose:>18} deg"
-            f"{fmt(c['torque_initial_mean'], '>9.3f'):>9}{fmt(c['torque_final_mean'], '>9.3f'):>9}"
-        )
-    for comp in summary.get("comparisons", []):
-        rows.append(
-            f"{comp['a']} vs {comp['b']}: {comp['pairs']} pairs, {comp['a_only']} "
-            f"{comp['a']}-only, {comp['b_only']} {comp['b']}-only, "
-            f"exact McNemar p = {comp['p_value']:.3g}"
-        )
-    rows.append(
-        f"wall {summary['wall_s']:.1f} s for {summary['sim_s']:.1f} s simulated "
-        f"({summary['trials']} trials, {summary['jobs']} jobs)"
-    )
-    return "\n".join(rows)
 
 
 def build_experiment_parser() -> argparse.ArgumentParser:

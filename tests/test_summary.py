@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+import struct
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import pytest
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.statistics import mcnemar_exact, wilson_interval
-from seagrip.sim.report import paper_values, write_figures
+from seagrip.sim.report import format_summary, paper_values, write_figures
 from seagrip.sim.scenario import resolve_scenario
 from seagrip.sim.summary import comparisons, summarize
 
@@ -191,10 +192,43 @@ def test_write_figures_on_the_paper_sweep(tmp_path: Path):
     names = [p.name for p in paths]
     assert names == [
         "success.png", "pose_change.png", "vs_fixed_ratio.png", "vs_underactuated.png",
-        "torque.png",
+        "torque.png", "README.md",
     ]  # fmt: skip
-    for p in paths:
-        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+    for p in paths[:-1]:
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+        width, height = struct.unpack(">II", data[16:24])
+        assert width >= 1000 and height >= 600  # 200 dpi, not 90
+        assert p.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"
+    captions = paths[-1].read_text()
+    for name in names[:-1]:
+        assert f"## {name}" in captions
+    for label in labels:  # every label explained, ftr-0.3 and ua-0.3 included
+        assert f"(`{label}`)" in captions
+    assert "fixed torque ratio controller" in captions and "underactuated" in captions
+    assert "Wilson" in captions and "paper" in captions
+
+
+def test_the_console_summary_fits_100_columns_with_units_and_the_papers_values():
+    rows = _paper_rows(4)
+    labels = list(dict.fromkeys(r.controller for r in rows))
+    summary = {
+        "controllers": summarize(rows, labels),
+        "comparisons": [
+            {"a": "mimo", "b": "ftr-0.3", "pairs": 216, "a_only": 40, "b_only": 9, "p_value": 1e-5}
+        ],
+        "wall_s": 1.0,
+        "sim_s": 2.0,
+        "trials": len(rows),
+        "jobs": 2,
+    }
+    text = format_summary(summary, paper_values(rows, labels))
+    assert max(len(line) for line in text.splitlines()) <= 100, text
+    assert "[%]" in text and "[deg]" in text and "[N*m]" in text
+    mimo = next(line for line in text.splitlines() if line.startswith("MIMO "))
+    assert "91.7" in mimo  # the paper's rate beside the result
+    pose = [line for line in text.splitlines() if line.startswith("MIMO ")][1]
+    assert "9.96" in pose
 
 
 def test_the_per_cell_pairing_does_not_favour_either_side_when_both_are_equal():
