@@ -163,8 +163,9 @@ def password(args: argparse.Namespace) -> str | None:
     return os.environ.get(PASSWORD_ENV)
 
 
-def gripper(args: argparse.Namespace):  # -> Gripper (imported here: zenoh loads on use)
-    """A :class:`~seagrip.clients.client.Gripper` from the common options (not yet open)."""
+def gripper(args: argparse.Namespace, telemetry: bool = True):  # -> Gripper
+    """A :class:`~seagrip.clients.client.Gripper` from the common options (not yet open; the
+    client is imported here, so zenoh loads on use). telemetry: as the Gripper's."""
     from .client import Gripper
 
     return Gripper(
@@ -174,6 +175,7 @@ def gripper(args: argparse.Namespace):  # -> Gripper (imported here: zenoh loads
         config_file=args.zenoh_config,
         user=args.user or os.environ.get(USER_ENV),
         password=password(args),
+        telemetry=telemetry,
     )
 
 

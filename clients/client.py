@@ -547,7 +547,9 @@ class Gripper:
 
     id: the gripper id; connect: endpoint(s) of the daemon (or of a zenoh router); timeout [s]:
     default reply timeout; config: a ready zenoh config (replaces connect and the credentials);
-    user, password, config_file: zenoh authentication and a JSON5 client config (TLS, ...).
+    user, password, config_file: zenoh authentication and a JSON5 client config (TLS, ...);
+    telemetry: subscribe to the state, events and stats (False: queries and commands only, for
+    a tool that subscribes by itself, such as a recorder; then no state and no handle waits).
     Nothing is sent before :meth:`open`; every call on an unopened Gripper raises
     :class:`NotConnected` at once.
 
@@ -568,6 +570,7 @@ class Gripper:
         user: str | None = None,
         password: str | None = None,
         config_file: str | None = None,
+        telemetry: bool = True,
     ):
         if not protocol.valid_id(id):
             raise ConfigError("id", f"invalid gripper id {id!r} (letters, digits, - and _)")
@@ -594,6 +597,7 @@ class Gripper:
         self._present: bool | None = None  # the daemon's liveliness token (None: not seen)
         self._gone_at = -math.inf  # [s] monotonic: states received before this are void
         self._id_checked = False  # liveliness showed this id once (see _check_id)
+        self._telemetry = telemetry
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> Gripper:
@@ -611,13 +615,16 @@ class Gripper:
             ) from None
         s = self._session
         self._subs = [
-            s.declare_subscriber(protocol.key(self.id, Key.STATE), self._on_state),
-            s.declare_subscriber(protocol.key(self.id, Key.EVENT), self._on_event),
-            s.declare_subscriber(protocol.key(self.id, Key.STATS), self._on_stats),
             s.liveliness().declare_subscriber(
                 protocol.key(self.id, Key.ALIVE), self._on_alive, history=True
-            ),
+            )
         ]
+        if self._telemetry:
+            self._subs += [
+                s.declare_subscriber(protocol.key(self.id, Key.STATE), self._on_state),
+                s.declare_subscriber(protocol.key(self.id, Key.EVENT), self._on_event),
+                s.declare_subscriber(protocol.key(self.id, Key.STATS), self._on_stats),
+            ]
         return self
 
     def close(self) -> None:

@@ -80,7 +80,7 @@ def record(args: argparse.Namespace, out: Output) -> int:
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     stop = threading.Event()
     with contextlib.ExitStack() as stack:
-        g = stack.enter_context(gripper(args))
+        g = stack.enter_context(gripper(args, telemetry=False))  # the raw maps, below
         check_id(args, g)
         info = g.info(timeout=args.timeout)
         session = g.session
@@ -161,7 +161,7 @@ def dump(args: argparse.Namespace, out: Output) -> int:
     """Query ``seagrip/<id>/recorder`` and save the recording."""
     if args.last is not None and not args.last > 0:
         raise ConfigError("--last", f"{args.last:g} must be > 0")
-    with gripper(args) as g:
+    with gripper(args, telemetry=False) as g:
         check_id(args, g)
         message = g.recorder(args.last, timeout=max(args.timeout, 10.0))
     Path(args.out).write_bytes(message["data"])
