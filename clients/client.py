@@ -30,12 +30,9 @@ a query that ended at once without a reply, one that timed out, one that zenoh r
 
 from __future__ import annotations
 
-import math
-import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import zenoh
@@ -44,16 +41,17 @@ from seagrip.controllers.vocabulary import (
     SPEED,
     GraspRequest,
     MoveRequest,
-    Phase,
     ResetRequest,
     SeaRequest,
     TransitionRequest,
 )
 
 from . import protocol
-from .errors import ConfigError, NotConnected, RequestRejected, RequestTimeout, SeagripError
-from .protocol import Code, EventKind, F, Key, Outcome, Verb
-from .transport import zenoh_config
+from .errors import NotConnected, RequestRejected, RequestTimeout, SeagripError
+from .handles import GraspHandle, PoseHandle, RequestHandle, ResetHandle, Result
+from .link import GripperLink, client_config, find_grippers
+from .messages import Event, State
+from .protocol import EventKind, F, Key, Verb
 
 __all__ = [
     "Event",
@@ -69,480 +67,13 @@ __all__ = [
     "wait_for_daemon",
 ]
 
-
-def client_config(
-    connect: str | Sequence[str] = protocol.DEFAULT_ENDPOINT,
-    *,
-    config_file: str | None = None,
-    user: str | None = None,
-    password: str | None = None,
-    shared_memory: bool = False,
-) -> zenoh.Config:
-    """zenoh client config: explicit endpoints, no multicast scouting, optional credentials
-    (:func:`seagrip.clients.transport.zenoh_config` in client mode)."""
-    return zenoh_config(
-        mode="client",
-        connect=connect,
-        config_file=config_file,
-        shared_memory=shared_memory,
-        user=user,
-        password=password,
-    )
-
-
-# --- typed wire maps ----------------------------------------------------------------------------
-class _WireMap(Mapping[str, Any]):
-    """Read access by wire key (``state["q"]``) on top of the typed attributes: ``raw`` is the
-    map as it came off the wire (``v`` included)."""
-
-    raw: dict[str, Any]
-
-    def __getitem__(self, key: str) -> Any:
-        return self.raw[key]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.raw)
-
-    def __len__(self) -> int:
-        return len(self.raw)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The wire map without ``v`` (what ``--json`` prints)."""
-        return {k: v for k, v in self.raw.items() if k != F.V}
-
-
-def _vector(value: Any) -> tuple[float, ...]:
-    return tuple(value) if isinstance(value, list | tuple) else ()
-
-
-@dataclass(frozen=True, eq=False)
-class State(_WireMap):
-    """One state sample of ``seagrip/<id>/state`` (one control tick).
-
-    Vectors are ``[p1, d1, p2, d2]``. seq: tick counter; t [s]: daemon monotonic time of the
-    tick; phase, controller: see :class:`~seagrip.controllers.vocabulary.Phase` and
-    ``Controller``; sea_modes: what drives each actuator; q [rad]: joint angles; qd [rad/s]:
-    joint velocities; tau [N*m]: joint torques; motor, pulley [rad]: measured motor and pulley
-    angles; cmd [rad]: motor commands of the tick; limited: a safety limit changed that command;
-    lease [s]: time left on streamed SEA setpoints (None: none); request: the grasp in progress;
-    fault: ``{"code", "message"}`` in fault.
-
-    Gripper level (None from a daemon that does not send them): aperture [m]: distance between
-    the fingertip pads; fingertips [m]: ``((x, y), (x, y))`` of fingers 1 and 2 in the palm frame;
-    grip_force [N]: estimate of the squeeze force; grasped: the supervisor holds an object.
-
-    received_at [s]: ``time.monotonic()`` of this process when the sample arrived; ``age_s``
-    [s]: how old it is now (``t`` is the daemon's clock, which another host does not share).
-    """
-
-    seq: int
-    t: float
-    phase: str
-    controller: str
-    sea_modes: tuple[str, ...]
-    q: tuple[float, ...]
-    qd: tuple[float, ...]
-    tau: tuple[float, ...]
-    motor: tuple[float, ...]
-    pulley: tuple[float, ...]
-    cmd: tuple[float, ...]
-    limited: tuple[bool, ...]
-    lease: float | None
-    request: int | None
-    fault: dict[str, Any] | None
-    aperture: float | None = None
-    fingertips: tuple[tuple[float, float], ...] | None = None
-    grip_force: float | None = None
-    grasped: bool | None = None
-    received_at: float = 0.0
-    raw: dict[str, Any] = field(default_factory=dict, repr=False)
-
-    @property
-    def age_s(self) -> float:
-        """[s] how long ago this state arrived here (``time.monotonic() - received_at``)."""
-        return time.monotonic() - self.received_at
-
-    @classmethod
-    def from_wire(cls, message: Mapping[str, Any], received_at: float | None = None) -> State:
-        """The typed state of a decoded wire map (missing fields: None or empty).
-
-        received_at [s]: this process's ``time.monotonic()`` when it arrived (default: now)."""
-        m = dict(message)
-        tips = m.get(F.FINGERTIPS)
-        return cls(
-            seq=m.get(F.SEQ, -1),
-            t=m.get(F.T, 0.0),
-            phase=m.get(F.PHASE, ""),
-            controller=m.get(F.CONTROLLER, ""),
-            sea_modes=tuple(m.get(F.SEA_MODES) or ()),
-            q=_vector(m.get(F.Q)),
-            qd=_vector(m.get(F.QD)),
-            tau=_vector(m.get(F.TAU)),
-            motor=_vector(m.get(F.MOTOR)),
-            pulley=_vector(m.get(F.PULLEY)),
-            cmd=_vector(m.get(F.CMD)),
-            limited=tuple(bool(x) for x in m.get(F.LIMITED) or ()),
-            lease=m.get(F.LEASE),
-            request=m.get(F.REQUEST),
-            fault=m.get(F.FAULT),
-            aperture=m.get(F.APERTURE),
-            fingertips=None if tips is None else tuple(tuple(p) for p in tips),
-            grip_force=m.get(F.GRIP_FORCE),
-            grasped=m.get(F.GRASPED),
-            received_at=time.monotonic() if received_at is None else received_at,
-            raw=m,
-        )
-
-
-@dataclass(frozen=True, eq=False)
-class Event(_WireMap):
-    """One event of ``seagrip/<id>/event``.
-
-    kind: an :class:`~seagrip.controllers.vocabulary.EventKind` value (``phase``, ``touch``,
-    ``grasp_done``, ``object_lost``, ``stalled``, ``pose_reached``, ``reset``, ``fault``, ...);
-    t [s]: daemon monotonic time of the tick it happened in; seq: that tick; request: the id of
-    the request it belongs to (None: none); details: the kind's fields (e.g. ``outcome`` and
-    ``reason`` of ``grasp_done``, ``aperture`` [m] of ``pose_reached``, ``joints`` of
-    ``stalled``), also readable as ``event["outcome"]``.
-    """
-
-    kind: str
-    t: float
-    seq: int
-    request: int | None
-    details: dict[str, Any]
-    raw: dict[str, Any] = field(default_factory=dict, repr=False)
-
-    @classmethod
-    def from_wire(cls, message: Mapping[str, Any]) -> Event:
-        m = dict(message)
-        own = (F.V, F.KIND, F.T, F.SEQ, F.REQUEST)
-        return cls(
-            kind=m.get(F.KIND, ""),
-            t=m.get(F.T, 0.0),
-            seq=m.get(F.SEQ, -1),
-            request=m.get(F.REQUEST),
-            details={k: v for k, v in m.items() if k not in own},
-            raw=m,
-        )
-
-
-# --- requests in progress -----------------------------------------------------------------------
-REACHED = "reached"  # a move or release got to its pose
-ALREADY_OPEN = "already_open"  # a release in idle: nothing to do
-DONE = "done"  # a reset set the scene up
-
-
-@dataclass(frozen=True, eq=False)
-class Result:
-    """What a request came to: every handle's ``wait()`` returns one.
-
-    verb: ``grasp``, ``transition``, ``move``, ``release`` or ``reset``; request: its id (a
-    transition carries its grasp's); outcome: ``holding``, ``failed``, ``timeout`` or ``aborted``
-    for a grasp or transition, ``reached``, ``stalled`` or ``already_open`` for a move or
-    release, ``done`` for a reset; ok: it did what was asked; code: None when ok, else
-    ``not_holding`` or ``stalled`` (the code the CLI prints); reason: why a grasp did not hold;
-    joints: the joints a ``stalled`` pose left short of it; aperture [m]: the aperture the pose
-    reached (None: not known); event: the event that finished the request (None: nothing had to
-    happen).
-
-    It prints as its outcome and compares equal to it: ``handle.wait() == "holding"``.
-    """
-
-    verb: str
-    request: int | None
-    outcome: str
-    ok: bool
-    code: str | None = None
-    reason: str | None = None
-    joints: tuple[str, ...] = ()
-    aperture: float | None = None
-    event: Event | None = None
-
-    def __str__(self) -> str:
-        return self.outcome
-
-    def __eq__(self, other: object) -> bool:
-        if isinstance(other, str):
-            return self.outcome == other
-        if isinstance(other, Result):
-            return (self.verb, self.request, self.outcome) == (
-                other.verb,
-                other.request,
-                other.outcome,
-            )
-        return NotImplemented
-
-    def __hash__(self) -> int:
-        return hash(self.outcome)
-
-    @property
-    def message(self) -> str:
-        """One line for people: the outcome and what explains it (mm, the joints named)."""
-        what = self.outcome
-        if self.reason:
-            what += f" ({self.reason})"
-        if self.joints:
-            what += f": {', '.join(self.joints)} short of the pose"
-        if self.aperture is not None:
-            what += f", aperture {self.aperture * 1e3:.1f} mm"
-        return what
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON fields of the result (SI units)."""
-        out: dict[str, Any] = {"request": self.request, "outcome": self.outcome}
-        if self.reason is not None:
-            out["reason"] = self.reason
-        if self.joints:
-            out["joints"] = list(self.joints)
-        if self.aperture is not None:
-            out["aperture"] = self.aperture
-        out["event"] = None if self.event is None else self.event.to_dict()
-        return out
-
-
 MAX_HANDLES = 64  # requests whose events the client keeps collecting
-ZENOH_TIMEOUT = "Timeout"  # the payload of the error reply zenoh gives a query that timed out
 StateCallback = Callable[[State], None]
 EventCallback = Callable[[Event], None]
 StatsCallback = Callable[[dict[str, Any]], None]
 
 
-class RequestHandle:
-    """An accepted request whose effect arrives later as an event: ``wait()`` blocks until it
-    and returns its :class:`Result`.
-
-    request: the id the events carry (None: the reply named none); reply: the daemon's reply
-    map; events: every event of this request seen so far; event: the one that finished it.
-    Finished by an event of a kind in ``done_kinds``; a phase change to ``stopped`` or ``fault``
-    (or, for a pose, to a grasp) before that ends the wait with :class:`RequestRejected`.
-    """
-
-    done_kinds: tuple[str, ...] = ()
-    verb: str = ""
-
-    def __init__(self, request: int | None, reply: dict[str, Any], *, finished: bool = False):
-        self.request = request
-        self.reply = reply
-        self.applied_seq: int = reply.get(F.APPLIED_SEQ, -1)
-        self.event: Event | None = None
-        self.events: list[Event] = []
-        self.error: SeagripError | None = None
-        self._done = threading.Event()
-        if finished:
-            self._done.set()
-        self._listeners: list[EventCallback] = []
-        self._feed_lock = threading.RLock()
-
-    # --- delivery (zenoh thread) ---------------------------------------------------------------
-    def _after(self, event: Event) -> bool:
-        """Whether ``event`` came after the request was applied (events a request emits when
-        it is applied carry the tick before ``applied_seq``)."""
-        return event.seq >= self.applied_seq - 1
-
-    def _mine(self, event: Event) -> bool:
-        if self.request is not None:
-            return event.request == self.request
-        return self._after(event)
-
-    def _interrupts(self, event: Event) -> RequestRejected | None:
-        if event.kind == EventKind.PHASE and self._after(event):
-            phase = event.get(F.PHASE)
-            if phase == Phase.FAULT:
-                return RequestRejected(Code.FAULT, f"{self._what}: interrupted by a fault")
-            if phase == Phase.STOPPED:
-                return RequestRejected(Code.WRONG_PHASE, f"{self._what}: interrupted by an e-stop")
-        return None
-
-    def _finishes(self, event: Event) -> bool:
-        return event.kind in self.done_kinds
-
-    def _feed(self, event: Event) -> None:
-        with self._feed_lock:
-            if not self._done.is_set():
-                error = self._interrupts(event)
-                if error is not None:
-                    self.error = error
-                    self._done.set()
-            if not self._mine(event):
-                return
-            self.events.append(event)  # also after it is done (e.g. the phase that follows)
-            for callback in list(self._listeners):
-                callback(event)
-            if not self._done.is_set() and self._finishes(event):
-                self.event = event
-                self._done.set()
-
-    # --- user side -----------------------------------------------------------------------------
-    @property
-    def _what(self) -> str:
-        return f"{self.verb} (request {self.request})"
-
-    def listen(self, callback: EventCallback) -> None:
-        """Call ``callback(event)`` for each event of this request (past ones first)."""
-        with self._feed_lock:
-            for event in list(self.events):
-                callback(event)
-            self._listeners.append(callback)
-
-    @property
-    def done(self) -> bool:
-        return self._done.is_set()
-
-    def _fail(self, error: SeagripError) -> None:
-        """End the wait with ``error`` (the daemon went away) unless it is done already."""
-        with self._feed_lock:
-            if not self._done.is_set():
-                self.error = error
-                self._done.set()
-
-    def _result(self) -> Result:
-        """The result once done (the finishing event is there)."""
-        return Result(self.verb, self.request, DONE, True, event=self.event)
-
-    @property
-    def result(self) -> Result | None:
-        """The :class:`Result` once the request is done (None before, or when it was
-        interrupted)."""
-        if not self._done.is_set() or (self.error is not None and self.event is None):
-            return None
-        return self._result()
-
-    @property
-    def outcome(self) -> str | None:
-        """The result's outcome (None while in progress)."""
-        result = self.result
-        return None if result is None else result.outcome
-
-    def wait(self, timeout: float | None = None) -> Result:
-        """Block until the request is done (at most ``timeout`` [s]); returns its
-        :class:`Result` (``ok`` False for a grasp that does not hold or a pose that stalled).
-        Raises :class:`RequestTimeout`, :class:`RequestRejected` if a fault or an e-stop
-        interrupted it, or :class:`NotConnected` if the daemon's liveliness token went away
-        first."""
-        if not self._done.wait(timeout):
-            waited = "" if timeout is None else f" within {timeout:g} s"
-            raise RequestTimeout(f"{self._what}: not done{waited}")
-        result = self.result
-        if result is None:
-            raise self.error  # type: ignore[misc]
-        return result
-
-
-class PoseHandle(RequestHandle):
-    """A ``release`` or ``move``: done at the ``pose_reached`` event (the open controller reached
-    its pose: outcome ``reached``), or at ``stalled`` (something stopped the fingers short of
-    it: outcome ``stalled``, ``ok`` False, the joints named). ``already_open``: a release that
-    had nothing to do (``wait()`` returns at once, outcome ``already_open``). ``aperture``
-    [m]: the target a move actually uses (after clamping)."""
-
-    done_kinds = (EventKind.POSE_REACHED, EventKind.STALLED)
-
-    def __init__(self, verb: str, reply: dict[str, Any]):
-        self.verb = str(verb)
-        self.already_open = bool(reply.get(F.ALREADY_OPEN))
-        self.aperture: float | None = reply.get(F.APERTURE)
-        super().__init__(reply.get(F.REQUEST), reply, finished=self.already_open)
-
-    @property
-    def stalled(self) -> bool:
-        """The fingers stopped short of the pose (an object in the way)."""
-        return self.event is not None and self.event.kind == EventKind.STALLED
-
-    def _result(self) -> Result:
-        if self.already_open:
-            return Result(self.verb, self.request, ALREADY_OPEN, True)
-        event = self.event
-        assert event is not None
-        if event.kind == EventKind.STALLED:
-            joints = tuple(str(j) for j in event.get(F.JOINTS) or ())
-            return Result(
-                self.verb, self.request, Code.STALLED.value, False, Code.STALLED.value,
-                joints=joints, event=event,
-            )  # fmt: skip
-        return Result(
-            self.verb, self.request, REACHED, True, aperture=event.get(F.APERTURE), event=event
-        )
-
-    def _interrupts(self, event: Event) -> RequestRejected | None:
-        error = super()._interrupts(event)
-        if error is None and event.kind == EventKind.PHASE and self._after(event):
-            phase = event.get(F.PHASE)
-            if phase not in (Phase.IDLE, Phase.RELEASE):
-                error = RequestRejected(
-                    Code.WRONG_PHASE, f"{self._what}: interrupted, phase is now {phase}"
-                )
-        return error
-
-
-class ResetHandle(RequestHandle):
-    """A ``reset`` of the simulated scene: done at the ``reset`` event (outcome ``done``)."""
-
-    done_kinds = (EventKind.RESET,)
-    verb = Verb.RESET.value
-
-    def __init__(self, reply: dict[str, Any]):
-        super().__init__(reply.get(F.REQUEST), reply)
-
-
-class GraspHandle(RequestHandle):
-    """A grasp (or a transition of it) in progress: done at its ``grasp_done`` event, whose
-    ``outcome`` (``holding``, ``failed``, ``timeout``, ``aborted``) is the result's.
-
-    ``skip``: how many ``grasp_done`` events of this request to pass over (a transition waits for
-    the one after the grasp's own).
-    """
-
-    done_kinds = (EventKind.GRASP_DONE,)
-
-    def __init__(self, request: int, reply: dict[str, Any], skip: int = 0, verb: str = "grasp"):
-        super().__init__(request, reply)
-        self.verb = verb
-        self._skip = skip
-
-    def _interrupts(self, event: Event) -> RequestRejected | None:
-        return None  # a grasp ends with its own grasp_done (aborted by an e-stop)
-
-    def _finishes(self, event: Event) -> bool:
-        if event.kind != EventKind.GRASP_DONE:
-            return False
-        if self._skip > 0:
-            self._skip -= 1
-            return False
-        return True
-
-    @property
-    def reason(self) -> str | None:
-        return None if self.event is None else self.event.get(F.REASON)
-
-    def _result(self) -> Result:
-        event = self.event
-        assert event is not None
-        outcome = str(event.get(F.OUTCOME))
-        holding = outcome == Outcome.HOLDING
-        return Result(
-            self.verb, self.request, outcome, holding,
-            None if holding else Code.NOT_HOLDING.value, reason=self.reason, event=event,
-        )  # fmt: skip
-
-
-# --- the client ---------------------------------------------------------------------------------
-def find_grippers(session: zenoh.Session, timeout: float = 1.0) -> list[str]:
-    """Ids of the grippers whose liveliness token ``seagrip/<id>/alive`` the session sees."""
-    ids = set()
-    for reply in session.liveliness().get(f"seagrip/*/{Key.ALIVE}", timeout=timeout):
-        if reply.ok is not None:
-            parts = str(reply.ok.key_expr).split("/")
-            if len(parts) == 3:
-                ids.add(parts[1])
-    return sorted(ids)
-
-
-def _describe(endpoints: Sequence[str]) -> str:
-    return ", ".join(endpoints) if endpoints else "the endpoints of the zenoh config"
-
-
-class Gripper:
+class Gripper(GripperLink):
     """A connection to one seagripd (keys ``seagrip/<id>/...``). Use as a context manager.
 
     id: the gripper id; connect: endpoint(s) of the daemon (or of a zenoh router); timeout [s]:
@@ -572,89 +103,38 @@ class Gripper:
         config_file: str | None = None,
         telemetry: bool = True,
     ):
-        if not protocol.valid_id(id):
-            raise ConfigError("id", f"invalid gripper id {id!r} (letters, digits, - and _)")
-        self.id = id
-        self.timeout = timeout
-        self.endpoints: list[str] = []  # for messages; unknown with a ready config
-        if config is None:
-            self.endpoints = [connect] if isinstance(connect, str) else list(connect)
-        self._config = config or client_config(
-            connect, config_file=config_file, user=user, password=password
-        )
-        self._credentials = user is not None or password is not None
-        self._session: zenoh.Session | None = None
-        self._lock = threading.Lock()
+        super().__init__(
+            id, connect, timeout=timeout, config=config, user=user, password=password,
+            config_file=config_file,
+        )  # fmt: skip
         self._state: State | None = None
         self._stats: dict[str, Any] | None = None
-        self._state_cond = threading.Condition(self._lock)
         self._state_callbacks: list[StateCallback] = []
         self._event_callbacks: list[EventCallback] = []
         self._stats_callbacks: list[StatsCallback] = []
         self._handles: list[RequestHandle] = []
         self._request_events: dict[int, list[Event]] = {}  # per request id, bounded
         self.events: deque[Event] = deque(maxlen=1024)  # recent events
-        self._present: bool | None = None  # the daemon's liveliness token (None: not seen)
-        self._gone_at = -math.inf  # [s] monotonic: states received before this are void
-        self._id_checked = False  # liveliness showed this id once (see _check_id)
         self._telemetry = telemetry
 
-    # --- lifecycle ----------------------------------------------------------------------------
-    def open(self) -> Gripper:
-        """Open the zenoh session and subscribe; :class:`NotConnected` names the endpoint when
-        nothing listens there."""
-        if self._session is not None:
-            return self
-        try:
-            self._session = zenoh.open(self._config)
-        except zenoh.ZError:
-            refused = " (or it refused these credentials)" if self._credentials else ""
-            raise NotConnected(
-                f"no seagripd answers at {_describe(self.endpoints)}{refused}: start seagripd "
-                "there, or connect to the endpoint it listens on"
-            ) from None
-        s = self._session
-        self._subs = [
-            s.liveliness().declare_subscriber(
-                protocol.key(self.id, Key.ALIVE), self._on_alive, history=True
-            )
-        ]
-        if self._telemetry:
-            self._subs += [
-                s.declare_subscriber(protocol.key(self.id, Key.STATE), self._on_state),
-                s.declare_subscriber(protocol.key(self.id, Key.EVENT), self._on_event),
-                s.declare_subscriber(protocol.key(self.id, Key.STATS), self._on_stats),
-            ]
+    def __enter__(self) -> Gripper:
+        self.open()
         return self
 
-    def close(self) -> None:
-        if self._session is not None:
-            self._session.close()
-            self._session = None
+    def _declare(self, session: zenoh.Session) -> list:
+        if not self._telemetry:
+            return []
+        return [
+            session.declare_subscriber(protocol.key(self.id, Key.STATE), self._on_state),
+            session.declare_subscriber(protocol.key(self.id, Key.EVENT), self._on_event),
+            session.declare_subscriber(protocol.key(self.id, Key.STATS), self._on_stats),
+        ]
 
-    def __enter__(self) -> Gripper:
-        return self.open()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    @property
-    def is_open(self) -> bool:
-        return self._session is not None
-
-    @property
-    def daemon_present(self) -> bool | None:
-        """Whether the daemon's liveliness token is there: True, False once it went away (the
-        daemon stopped or the link to it is down), None before this session saw it at all."""
-        return self._present
-
-    @property
-    def session(self) -> zenoh.Session:
-        if self._session is None:
-            raise NotConnected(
-                f"Gripper {self.id!r} is not open: use `with Gripper(...) as g:` or call open()"
-            )
-        return self._session
+    def _daemon_gone(self, error: NotConnected) -> None:
+        with self._lock:
+            handles = list(self._handles)
+        for handle in handles:
+            handle._fail(error)
 
     # --- subscriptions ------------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -701,27 +181,6 @@ class Gripper:
         for handle in handles:
             handle._feed(event)
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        if str(sample.key_expr) != protocol.key(self.id, Key.ALIVE):
-            return
-        present = sample.kind == zenoh.SampleKind.PUT
-        with self._state_cond:
-            self._present = present
-            if not present:
-                self._gone_at = time.monotonic()
-            self._state_cond.notify_all()
-            handles = [] if present else list(self._handles)
-        if handles:
-            error = NotConnected(self._gone_message("while the request was in progress"))
-            for handle in handles:
-                handle._fail(error)
-
-    def _gone_message(self, what: str) -> str:
-        return (
-            f"seagrip/{self.id}: the daemon's liveliness token went away {what} (seagripd "
-            "stopped, or the network to it has been down for longer than the zenoh lease)"
-        )
-
     def _usable(self) -> State | None:
         """The newest state if it came after the token last went away (call with the lock)."""
         state = self._state
@@ -730,24 +189,6 @@ class Gripper:
     def _gone(self) -> bool:
         """No usable state and the token is gone (call with the lock)."""
         return self._present is False and self._usable() is None
-
-    def _check_id(self) -> None:
-        """Before the first wait: when this gripper's liveliness token has not been seen and
-        other grippers are there, :class:`NotConnected` at once, naming them (not after the
-        whole timeout)."""
-        if self._present is not None or self._id_checked:
-            return
-        try:
-            ids = self.grippers(timeout=min(self.timeout, 1.0))
-        except zenoh.ZError:
-            return
-        self._id_checked = True
-        if ids and self.id not in ids:
-            self._id_checked = False  # it may come up later: ask again next time
-            raise NotConnected(
-                f"no gripper {self.id!r} at {_describe(self.endpoints)}; grippers there: "
-                f"{', '.join(ids)}"
-            )
 
     def state(self, timeout: float | None = None, max_age: float | None = None) -> State:
         """The latest state; waits up to ``timeout`` [s] for the first one, or, with
@@ -846,125 +287,6 @@ class Gripper:
     def on_stats(self, callback: StatsCallback) -> Callable[[], None]:
         """Call ``callback(stats)`` for every loop statistics map; returns the unsubscriber."""
         return self._subscribe(self._stats_callbacks, callback)
-
-    # --- queries ------------------------------------------------------------------------------
-    def grippers(self, timeout: float = 1.0) -> list[str]:
-        """Ids of the grippers seen through liveliness (``seagrip/*/alive``)."""
-        return find_grippers(self.session, timeout)
-
-    def _silence(self, message: str, at_once: bool = False) -> SeagripError:
-        """The error for "nothing came": :class:`NotConnected` (with the ids that are there) when
-        this gripper's liveliness token is absent, else :class:`RequestTimeout`.
-
-        at_once: the query ended without a reply before its timeout."""
-        denied = (
-            " although its liveliness token is there: access control may deny this user that key"
-            if at_once
-            else ""
-        )
-        if self._present:  # the token is there: no need to ask the network again
-            return RequestTimeout(message + denied)
-        if self._present is False:
-            ago = f"{time.monotonic() - self._gone_at:.2f} s ago"
-            return NotConnected(f"{message}: {self._gone_message(ago)}")
-        try:
-            ids = self.grippers(timeout=min(self.timeout, 1.0))
-        except zenoh.ZError:
-            ids = []
-        if self.id in ids:
-            return RequestTimeout(message + denied)
-        where = _describe(self.endpoints)
-        if ids:
-            return NotConnected(
-                f"no gripper {self.id!r} at {where}; grippers there: {', '.join(ids)}"
-            )
-        return NotConnected(
-            f"no seagripd answers at {where}: start seagripd there, or connect to the endpoint "
-            "it listens on"
-        )
-
-    def _query(self, key: str, payload: bytes | None, timeout: float | None) -> dict[str, Any]:
-        """The decoded first reply to ``get(key, payload)``. Errors say which of three things
-        happened: no reply within ``timeout`` (zenoh ends the query with its timeout error), a
-        query that ended at once without any reply (nothing answers that key: no daemon, or
-        access control denies it), or an error reply from zenoh (``transport``)."""
-        self.session  # noqa: B018 - NotConnected at once when not open
-        self._check_id()
-        timeout = self.timeout if timeout is None else timeout
-        start = time.monotonic()
-        try:
-            for reply in self.session.get(key, payload=payload, timeout=timeout):
-                if reply.ok is not None:  # the first reply (only the daemon may answer)
-                    return protocol.decode(reply.ok.payload.to_bytes())
-                text = reply.err.payload.to_bytes().decode("utf-8", "replace")  # any bytes
-                if text == ZENOH_TIMEOUT or time.monotonic() - start >= timeout:
-                    raise self._silence(f"no reply from {key} within {timeout:g} s")
-                raise RequestRejected(
-                    Code.TRANSPORT, f"{key}: zenoh answered an error: {text[:200]}"
-                )
-        except zenoh.ZError as exc:
-            raise NotConnected(f"{key}: the query failed: {exc}") from None
-        took = time.monotonic() - start
-        if took >= timeout:
-            raise self._silence(f"no reply from {key} within {timeout:g} s")
-        raise self._silence(
-            f"no reply from {key}: the query ended after {took * 1e3:.0f} ms without one",
-            at_once=True,
-        )
-
-    def request(
-        self, verb: str, fields: dict[str, Any] | None = None, timeout: float | None = None
-    ) -> dict[str, Any]:
-        """Send ``verb`` with ``fields``; return the ok reply or raise :class:`RequestRejected`."""
-        reply = self._query(protocol.cmd_key(self.id, verb), protocol.encode(fields or {}), timeout)
-        if not reply.get(F.OK):
-            error = reply.get(F.ERROR) or {}
-            raise RequestRejected(
-                error.get(F.CODE, Code.MALFORMED), error.get(F.MESSAGE, "reply without an error")
-            )
-        return reply
-
-    def request_raw(
-        self, verb: str, payload: bytes | None, timeout: float | None = None
-    ) -> dict[str, Any]:
-        """Send raw bytes to ``cmd/<verb>`` and return the decoded reply map, ok or not."""
-        return self._query(protocol.cmd_key(self.id, verb), payload, timeout)
-
-    def info(self, timeout: float | None = None) -> dict[str, Any]:
-        """Version, driver, rate, joint names, limits, gains, calibration summary."""
-        return self._query(protocol.key(self.id, Key.INFO), None, timeout)
-
-    def recorder(self, last_s: float | None = None, timeout: float | None = None) -> dict[str, Any]:
-        """The daemon's flight recorder: the reply of ``seagrip/<id>/recorder``, whose ``data``
-        is an MCAP recording of every state and event of the last ``last_s`` [s] (None: all it
-        keeps). Raises :class:`RequestRejected` when the daemon refuses (recorder off)."""
-        fields = {} if last_s is None else {"last_s": last_s}
-        reply = self._query(protocol.key(self.id, Key.RECORDER), protocol.encode(fields), timeout)
-        if not reply.get(F.OK):
-            error = reply.get(F.ERROR) or {}
-            raise RequestRejected(
-                error.get(F.CODE, Code.MALFORMED), error.get(F.MESSAGE, "reply without an error")
-            )
-        return reply
-
-    def scene(self, timeout: float | None = None) -> dict[str, Any] | None:
-        """The simulated scene (sim driver only): ``{"mjcf", "qpos", "time"}``, the MuJoCo
-        model's XML, every joint position and the simulated time [s]; None from another driver.
-        The simulator's ground truth, which the gripper does not sense."""
-        reply = self._query(protocol.key(self.id, Key.SCENE), None, timeout)
-        if not reply.get(F.OK):
-            error = reply.get(F.ERROR) or {}
-            if error.get(F.CODE) == Code.UNSUPPORTED:
-                return None
-            raise RequestRejected(
-                error.get(F.CODE, Code.MALFORMED), error.get(F.MESSAGE, "reply without an error")
-            )
-        return reply.get("scene")
-
-    def alive(self, timeout: float = 1.0) -> bool:
-        """Whether the daemon's liveliness token is present."""
-        replies = self.session.liveliness().get(protocol.key(self.id, Key.ALIVE), timeout=timeout)
-        return any(reply.ok is not None for reply in replies)
 
     # --- commands -----------------------------------------------------------------------------
     def _track(self, handle: RequestHandle) -> RequestHandle:

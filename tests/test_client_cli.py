@@ -125,7 +125,7 @@ def test_watch_json_lines_state_events_and_stats(daemon):
     assert all(line["ok"] for line in lines)
     assert lines[0]["state"]["seq"] < lines[-1]["state"]["seq"]
     proc = subprocess.Popen(
-        [*SEAGRIP, "watch", "--json", "--duration", "2.2", "--rate", "5", *c],
+        [*SEAGRIP, "watch", "--json", "--duration", "6", "--rate", "5", *c],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
