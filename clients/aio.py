@@ -3,7 +3,7 @@
 
     async with AsyncGripper("gripper", connect="tcp/127.0.0.1:7447") as g:
         handle = await g.grasp(type="fingertip")
-        print(await handle.wait(timeout=10.0))
+        print(await handle.wait(timeout=10.0))     # a Result: holding, failed, ...
         async for event in g.events():              # every event, as it arrives
             print(event.kind)
             if event.kind == "grasp_done":
@@ -21,7 +21,7 @@ import functools
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
-from .client import Event, Gripper, RequestHandle, State
+from .client import Event, Gripper, RequestHandle, Result, State
 
 __all__ = ["AsyncGripper", "AsyncHandle"]
 
@@ -39,8 +39,9 @@ class AsyncHandle:
     def done(self) -> bool:
         return self.sync.done
 
-    async def wait(self, timeout: float | None = None) -> Any:
-        """What the handle's ``wait`` returns (an outcome, an event or None); same errors."""
+    async def wait(self, timeout: float | None = None) -> Result:
+        """The request's :class:`~seagrip.clients.handles.Result`, as the handle's ``wait``;
+        the same errors."""
         return await asyncio.to_thread(self.sync.wait, timeout)
 
 

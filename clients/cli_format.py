@@ -54,6 +54,20 @@ def mm(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e3:.1f} mm"
 
 
+CLOSED_APERTURE = 0.0005  # [m] an aperture this small means the pads touch (it stops at 0)
+
+
+def aperture_text(aperture: float | None, grasped: bool | None = None) -> str:
+    """The aperture for people: ``77.2 mm``, and at 0 what it means (the aperture is the gap
+    between the pads, 0 once they touch or cross, as the fingertips of an enveloping grasp may
+    around the object)."""
+    if aperture is None or aperture > CLOSED_APERTURE:
+        return mm(aperture)
+    if grasped:
+        return f"{mm(aperture)} (the fingertips meet around the object: enveloping)"
+    return f"{mm(aperture)} (the fingertips touch)"
+
+
 def newtons(value: float | None) -> str:
     return "-" if value is None else f"{value:.2f} N"
 
@@ -71,7 +85,8 @@ def format_state(state: Any) -> str:
     ]
     if state.aperture is not None or state.grasped is not None:
         lines.append(
-            f"aperture {mm(state.aperture)}  grip force {newtons(state.grip_force)}  "
+            f"aperture {aperture_text(state.aperture, state.grasped)}  "
+            f"grip force {newtons(state.grip_force)}  "
             f"grasped {'yes' if state.grasped else 'no'}"
         )
     lines += [
@@ -164,6 +179,7 @@ def format_info(info: dict[str, Any]) -> str:
 
 __all__ = [
     "DEG",
+    "aperture_text",
     "format_event",
     "format_info",
     "format_state",

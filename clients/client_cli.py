@@ -24,7 +24,14 @@ from typing import Any
 from seagrip.controllers.vocabulary import DISTAL_ANGLE
 
 from . import protocol
-from .cli_format import format_event, format_info, format_state, format_stats, mm, newtons
+from .cli_format import (
+    aperture_text,
+    format_event,
+    format_info,
+    format_state,
+    format_stats,
+    newtons,
+)
 from .cli_parsers import CLIENT_COMMANDS, add_client_commands, interval_deg
 from .cli_run import (
     Failure,
@@ -196,7 +203,7 @@ def _details(result: Result, state: State | None) -> str:
         parts.append(f"grip force {newtons(state.grip_force)}")
     aperture = result.aperture if result.aperture is not None else getattr(state, "aperture", None)
     if result.verb != "reset" and aperture is not None:
-        parts.append(f"aperture {mm(aperture)}")
+        parts.append(f"aperture {aperture_text(aperture, getattr(state, 'grasped', None))}")
     if result.verb == "reset" and result.event is not None:
         parts.append(f"hand {result.event.get('hand', '-')}")
     return ", ".join(parts)

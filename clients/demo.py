@@ -16,7 +16,7 @@ import threading
 import time
 
 from seagrip.clients import Gripper
-from seagrip.clients.cli_format import format_event
+from seagrip.clients.cli_format import aperture_text, format_event
 from seagrip.clients.errors import SeagripError
 from seagrip.clients.launch import DaemonProcess
 
@@ -78,7 +78,7 @@ def _report(g: Gripper, what: str) -> None:
     if s.aperture is not None:
         force = "-" if s.grip_force is None else f"{s.grip_force:.2f} N"
         held = "holding an object" if s.grasped else "empty"
-        print(f"    aperture {s.aperture * 1e3:.1f} mm, grip force {force}, {held}")
+        print(f"    aperture {aperture_text(s.aperture, s.grasped)}, grip force {force}, {held}")
 
 
 def run(args: argparse.Namespace) -> int:

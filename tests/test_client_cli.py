@@ -184,7 +184,7 @@ def test_move_pre_shapes_the_opening(daemon):
     assert one_object(run("release", "--json", *c))["ok"]
 
 
-RESULT_LINE = re.compile(r"^[a-z-]+: [a-z ]+(, [^()]+)?( \((grasp )?request \d+\))?$")
+RESULT_LINE = re.compile(r"^[a-z-]+: [a-z ]+(, .+?)?( \((grasp )?request \d+\))?$")
 
 
 def test_a_move_the_object_blocks_is_stalled(daemon):
