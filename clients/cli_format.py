@@ -174,6 +174,9 @@ def format_info(info: dict[str, Any]) -> str:
         f"lease {limits.get('lease_s')} s (max {limits.get('max_lease_s')} s)",
         f"verbs {' '.join(info.get('verbs', []))}",
     ]
+    for c in info.get("controllers", []):
+        broken = "" if c.get("ok", True) else f"  BROKEN: {c.get('error')}"
+        lines.append(f"controller {c.get('name')} ({c.get('origin')}){broken}")
     return "\n".join(lines)
 
 

@@ -23,6 +23,7 @@ from seagrip.controllers.vocabulary import (
     GraspType,
     Number,
     SeaMode,
+    plugin_name_problem,
 )
 
 from .cli_format import DEG
@@ -69,8 +70,10 @@ def add_grasp(grasp: argparse.ArgumentParser) -> None:
     grasp.add_argument(
         "--controller",
         default=Controller.MIMO.value,
-        choices=[c.value for c in GRASP_CONTROLLERS],
-        help="squeeze controller",
+        type=_controller_name,
+        metavar="NAME",
+        help=f"squeeze controller: {' | '.join(map(str, GRASP_CONTROLLERS))} or a plugin "
+        "controller the daemon has installed (seagrip info lists them; default mimo)",
     )
     _add_ratio(grasp)
     grasp.add_argument(
@@ -87,6 +90,16 @@ def add_grasp(grasp: argparse.ArgumentParser) -> None:
         help=f"distal joint angle at touch, {interval_deg(DISTAL_ANGLE)} (the paper: 0, 30, 60)",
     )
     _add_wait(grasp, "the outcome", 20.0)
+
+
+def _controller_name(text: str) -> str:
+    """A built-in or plugin controller's name (the daemon says whether it is installed)."""
+    if text in map(str, GRASP_CONTROLLERS) or plugin_name_problem(text) is None:
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not {' or '.join(map(str, GRASP_CONTROLLERS))} or a plugin controller's "
+        "name ([a-z][a-z0-9_]*)"
+    )
 
 
 def _add_ratio(p: argparse.ArgumentParser) -> None:

@@ -263,8 +263,8 @@ def not_connected(args: argparse.Namespace, exc: NotConnected) -> str:
     text = str(exc)
     if "no gripper" in text:
         return text if "--id" in text else text + " (pass --id)"
-    if "liveliness token went away" in text or "is not open" in text:
-        return text
+    if any(w in text for w in ("liveliness token went away", "is not open", "accepts TCP")):
+        return text  # the endpoint is right: the message says what else is wrong
     refused = " (or it refused these credentials)" if "credentials" in text else ""
     return (
         f"no seagripd answers at {', '.join(endpoints(args))}{refused}: start seagripd, or "

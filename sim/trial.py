@@ -20,10 +20,11 @@ from .scoring import ScoringConfig
 @dataclass(frozen=True)
 class ControllerLabel:
     """A controller of the sweep, by its summary label (``mimo``, ``ftr-0.4``, ``ua-0.3``,
-    ``mimo-then-0.5``, ``torque-0.8`` for joint torque control with a ratio)."""
+    ``mimo-then-0.5``, ``torque-0.8`` for joint torque control with a ratio, or a plugin
+    controller's name)."""
 
     label: str
-    kind: str  # "mimo" | "ftr" | "ua" | "transition" | "torque"
+    kind: str  # "mimo" | "ftr" | "ua" | "transition" | "torque" | "plugin"
     ratio: float | None = None
 
     @property
@@ -91,6 +92,7 @@ class TrialResult:
     sim_s: float
     wall_s: float
     nuisance: dict[str, float | int] | None = None
+    error: str = ""  # "<fault code>: <message>" when the trial ended in a fault (never a success)
 
     def row(self) -> dict[str, Any]:
         """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns."""
