@@ -337,6 +337,29 @@ def run(
     return EXIT_FAILED
 
 
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The subparser of ``command`` (the parser itself when it has no subcommands)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            return action.choices[command]
+    return parser
+
+
+def run_main(
+    parser: argparse.ArgumentParser,
+    argv: list[str],
+    body: Callable[[argparse.Namespace, Output], int],
+) -> int:
+    """The one ``main`` of every command: parse ``argv`` (a usage error, ``--help``: their exit
+    status), then :func:`run` ``body(args, out)`` with the command's own (sub)parser for usage
+    errors found later."""
+    args = parse(parser, argv)
+    if isinstance(args, int):
+        return args
+    command = getattr(args, "command", None) or parser.prog.split()[-1]
+    return run(command, args, lambda out: body(args, out), _subparser(parser, command))
+
+
 __all__ = [
     "EXIT_FAILED",
     "EXIT_OK",
@@ -357,5 +380,6 @@ __all__ = [
     "password",
     "result_line",
     "run",
+    "run_main",
     "usage",
 ]

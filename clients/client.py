@@ -91,22 +91,8 @@ class Gripper(GripperLink):
     :mod:`seagrip.clients.transport`); the session reconnects by itself.
     """
 
-    def __init__(
-        self,
-        id: str = protocol.DEFAULT_ID,  # noqa: A002 - the gripper id is called id on the wire
-        connect: str | Sequence[str] = protocol.DEFAULT_ENDPOINT,
-        *,
-        timeout: float = 2.0,
-        config: zenoh.Config | None = None,
-        user: str | None = None,
-        password: str | None = None,
-        config_file: str | None = None,
-        telemetry: bool = True,
-    ):
-        super().__init__(
-            id, connect, timeout=timeout, config=config, user=user, password=password,
-            config_file=config_file,
-        )  # fmt: skip
+    def __init__(self, *args: Any, telemetry: bool = True, **kwargs: Any):
+        super().__init__(*args, **kwargs)  # id, connect, timeout, config, user, password, ...
         self._state: State | None = None
         self._stats: dict[str, Any] | None = None
         self._state_callbacks: list[StateCallback] = []

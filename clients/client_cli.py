@@ -40,10 +40,9 @@ from .cli_run import (
     check_id,
     common_options,
     gripper,
-    parse,
     password,
     result_line,
-    run,
+    run_main,
 )
 from .client import Event, Gripper, RequestHandle, Result, State
 from .errors import ConfigError, RequestRejected, SeagripError
@@ -324,19 +323,15 @@ def main(argv: list[str] | None = None, lazy_help: Mapping[str, str] | None = No
     """Run one client command; the exit status (0 ok, 1 failed, 2 usage error). Usage errors
     name the argument; no error shows a traceback. ``lazy_help``: see :func:`_parser`."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = _parser(lazy_help)
-    args = parse(parser, argv)
-    if isinstance(args, int):
-        return args
-    sub = parser._subparsers._group_actions[0].choices[args.command]  # type: ignore[union-attr]
+    return run_main(_parser(lazy_help), argv, _connected)
 
-    def body(out: Any) -> int:
-        _check(args)
-        with gripper(args) as g:
-            check_id(args, g)
-            return _run(args, g, out)
 
-    return run(args.command, args, body, sub)
+def _connected(args: argparse.Namespace, out: Any) -> int:
+    """The command, once checked, against the daemon the options name."""
+    _check(args)
+    with gripper(args) as g:
+        check_id(args, g)
+        return _run(args, g, out)
 
 
 __all__ = ["CLIENT_COMMANDS", "main"]

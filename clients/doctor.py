@@ -22,8 +22,16 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .cli_run import Failure, Output, Parser, check_id, common_options, endpoints, gripper, parse
-from .cli_run import run as run_command
+from .cli_run import (
+    Failure,
+    Output,
+    Parser,
+    check_id,
+    common_options,
+    endpoints,
+    gripper,
+    run_main,
+)
 from .errors import SeagripError
 from .protocol import Code
 
@@ -301,11 +309,7 @@ def _doctor(args: argparse.Namespace, out: Output) -> int:
 
 
 def main(argv: list[str]) -> int:
-    parser = _parser()
-    args = parse(parser, argv)
-    if isinstance(args, int):
-        return args
-    return run_command("doctor", args, lambda out: _doctor(args, out), parser)
+    return run_main(_parser(), argv, _doctor)
 
 
 __all__ = ["Check", "check_serial", "latency_timer_file", "main", "run_checks", "serial_ports"]

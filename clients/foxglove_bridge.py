@@ -33,8 +33,16 @@ from typing import Any
 from seagrip.controllers.vocabulary import DISTAL_ANGLE, RATIO, TORQUE
 
 from .cli_format import format_event
-from .cli_run import Failure, Output, Parser, check_id, common_options, gripper, parse, result_line
-from .cli_run import run as run_command
+from .cli_run import (
+    Failure,
+    Output,
+    Parser,
+    check_id,
+    common_options,
+    gripper,
+    result_line,
+    run_main,
+)
 from .client import Event, Gripper, State
 from .errors import SeagripError
 from .foxglove_scene import (
@@ -339,11 +347,7 @@ def serve(args: argparse.Namespace, out: Output) -> int:
 
 
 def main(argv: list[str]) -> int:
-    parser = _parser()
-    args = parse(parser, argv)
-    if isinstance(args, int):
-        return args
-    return run_command("foxglove", args, lambda out: serve(args, out), parser)
+    return run_main(_parser(), argv, serve)
 
 
 __all__ = ["COMMANDS", "DEFAULT_STATE_RATE_HZ", "FoxgloveBridge", "main", "services"]

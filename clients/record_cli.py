@@ -23,11 +23,9 @@ from typing import Any
 import zenoh
 
 from . import protocol
-from .cli_run import Output, Parser, check_id, common_options, gripper, parse, result_line, run
+from .cli_run import Output, Parser, check_id, common_options, gripper, result_line, run_main
 from .errors import ConfigError, RequestRejected
 from .protocol import F
-
-RECORDER = "recorder"  # seagrip/<id>/recorder
 
 
 def open_session(args: argparse.Namespace) -> zenoh.Session:
@@ -176,13 +174,11 @@ def dump(args: argparse.Namespace, out: Output) -> int:
 
 
 def main(argv: list[str]) -> int:
-    parser = _parser()
-    args = parse(parser, argv)
-    if isinstance(args, int):
-        return args
-    sub = parser._subparsers._group_actions[0].choices[args.command]  # type: ignore[union-attr]
-    body = record if args.command == "record" else dump
-    return run(args.command, args, lambda out: body(args, out), sub)
+    return run_main(_parser(), argv, _record_or_dump)
+
+
+def _record_or_dump(args: argparse.Namespace, out: Output) -> int:
+    return record(args, out) if args.command == "record" else dump(args, out)
 
 
 __all__ = ["main", "open_session"]

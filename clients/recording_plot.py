@@ -19,7 +19,7 @@ from typing import Any
 
 from mcap.exceptions import McapError
 
-from .cli_run import Failure, Output, Parser, parse, result_line, run
+from .cli_run import Failure, Output, Parser, result_line, run_main
 from .protocol import Code
 
 JOINTS = ("p1", "d1", "p2", "d2")
@@ -213,11 +213,7 @@ def _plot(args: argparse.Namespace, out: Output) -> int:
 
 
 def main(argv: list[str]) -> int:
-    parser = _parser()
-    args = parse(parser, argv)
-    if isinstance(args, int):
-        return args
-    return run("plot", args, lambda out: _plot(args, out), parser)
+    return run_main(_parser(), argv, _plot)
 
 
 __all__ = ["figure", "main", "plot", "read_recording"]

@@ -303,14 +303,7 @@ def success_figure(results, labels: Sequence[str], out: Path, title: str | None 
     ax.set_xticks(range(len(labels)), ticks, fontsize=8)
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate [%]")
-    handles = [
-        plt.Rectangle((0, 0), 1, 1, facecolor="grey", alpha=s["alpha"], hatch=s["hatch"],
-                      edgecolor="black", label=kind.replace("_", " "))
-        for kind, s in KIND_STYLE.items()
-        if kind in _success_kinds(results)
-    ]  # fmt: skip
-    handles.append(plt.Rectangle((0, 0), 1, 1, edgecolor="grey", label="held, not a success",
-                                 **HELD_STYLE))  # fmt: skip
+    handles = _kind_handles(plt, results)
     if paper:
         handles.append(plt.Line2D([], [], label="paper", **PAPER_STYLE))
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
