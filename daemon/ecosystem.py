@@ -10,7 +10,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from seagrip.controllers.errors import ConfigError
-from seagrip.controllers.supervisor import GripperState, Supervisor
+from seagrip.controllers.outputs import GripperState
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.drivers.base import Driver
 
 from .config import DaemonConfig
@@ -62,7 +63,7 @@ class Ecosystem:
                         "ros2.enabled", f"needs the ros2 extra (pip install 'seagrip[ros2]'): {exc}"
                     ) from None
                 out.ros2 = Ros2Node(
-                    service, cfg.ros2, cfg.id, supervisor.params, supervisor.open_pose.tolist()
+                    service, cfg.ros2, cfg.id, supervisor.params, list(supervisor.open_pose)
                 )
                 out.ros2.start()
         except BaseException:

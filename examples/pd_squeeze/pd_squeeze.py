@@ -19,7 +19,7 @@ optional): ``torque`` [N*m], ``ratio`` [-], ``stiffness`` [N*m/rad], ``damping``
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -56,26 +56,28 @@ class PdSqueeze(HandController):
         self._integral = np.zeros(4)  # [rad] of motor command
         self._elapsed = 0.0  # [s] since the touch
 
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
-        self._q_touch = sense.q.copy()
+    def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
+        # the tick's vectors are lists of four floats; this controller computes on arrays
+        self._q_touch = np.array(sense.q)
         self._tau_start = np.clip(sense.tau, 0.0, None)
         self._elapsed = 0.0
         # bumpless: the first command is the one last sent
-        self._integral = motor_cmd - (sense.pulley + self._tau_start / self._k)
+        self._integral = np.array(motor_cmd) - (np.array(sense.pulley) + self._tau_start / self._k)
 
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        q, qd, tau, pulley = (np.array(v) for v in (sense.q, sense.qd, sense.tau, sense.pulley))
         s = self.settings
         self._elapsed += dt
         ramp = min(self._elapsed / s["ramp_time"], 1.0)
         law = np.empty(4)
         law[PROXIMAL] = s["torque"]
-        pd = s["stiffness"] * (self._q_touch[DISTAL] - sense.q[DISTAL])
-        pd -= s["damping"] * sense.qd[DISTAL]
+        pd = s["stiffness"] * (self._q_touch[DISTAL] - q[DISTAL])
+        pd -= s["damping"] * qd[DISTAL]
         law[DISTAL] = s["ratio"] * s["torque"] + pd
         target = self._tau_start + ramp * (law - self._tau_start)
         target = np.clip(target, 0.0, self._tau_max)  # a tendon only pulls
-        self._integral += s["ki"] * (target - sense.tau) / self._k * dt
-        return sense.pulley + target / self._k + self._integral
+        self._integral += s["ki"] * (target - tau) / self._k * dt
+        return (pulley + target / self._k + self._integral).tolist()
 
 
 def make_controller(params: GripperParams, config: Mapping[str, Any]) -> PdSqueeze:
