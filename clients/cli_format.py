@@ -166,6 +166,8 @@ def format_info(info: dict[str, Any]) -> str:
         "joints             " + " ".join(f"{n:>7}" for n in info.get("joint_names", [])),
         f"joint lower [deg]  {_deg(limits.get('joint_lower'))}",
         f"joint upper [deg]  {_deg(limits.get('joint_upper'))}",
+        "  (the joints' stops; q is inferred from the pulley encoders through the cable, so at a",
+        "  stop it can read past it by the cable's stretch: 0.4 deg at rest in the default sim)",
     ]
     if limits.get("open_q"):
         lines.append(f"open pose   [deg]  {_deg(limits.get('open_q'))}")
