@@ -9,9 +9,19 @@ malformed payload); a third session connects, subscribes and disconnects once a 
 files are read, and its stats window gives the ticks and missed deadlines of that period
 (``loopstats.MeasuredDaemon``). The RSS slope is the least-squares fit over the samples after
 the first minute (start-up, and the flight recorder filling its 30 s ring, excluded; after half
-the run in runs under two minutes).
+the run in runs under two minutes); the slope of the last half is printed beside it, to show
+whether the growth levels off.
 
-    .venv/bin/python benchmarks/soak.py [--minutes 10] [--sample 10] [--json]
+``--ros2`` turns the daemon's ROS 2 face on. ``--tracemalloc`` traces the daemon's Python
+allocations (``$SEAGRIP_TRACEMALLOC``, :mod:`seagrip.daemon.memtrace`): a snapshot every
+``--snapshot`` seconds; at the end the traced Python heap's slope is printed beside the RSS
+slope (what the Python heap does not explain is native: zenoh, MuJoCo, the C allocator), and
+the allocation sites that grew most between the first snapshot after the warm-up and the last.
+Tracing slows every allocation and each snapshot stalls the loop for a moment, so the deadline
+figures of such a run are not the daemon's own.
+
+    .venv/bin/python benchmarks/soak.py [--minutes 10] [--sample 10] [--ros2]
+        [--tracemalloc [--snapshot 300]] [--json]
 """
 
 from __future__ import annotations
@@ -21,8 +31,10 @@ import collections
 import json
 import os
 import queue
+import tempfile
 import threading
 import time
+import tracemalloc
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +70,35 @@ def slope_per_hour(samples: list[tuple[float, float]]) -> float:
     var = sum((t - mt) ** 2 for t, _ in samples)
     cov = sum((t - mt) * (v - mv) for t, v in samples)
     return 3600.0 * cov / var if var else 0.0
+
+
+def heap_growth(directory: Path, warm_up_s: float, period_s: float, top: int = 12) -> dict:
+    """From the daemon's tracemalloc snapshots (one every ``period_s``):
+    the traced Python heap [MiB] per snapshot, its slope after ``warm_up_s`` [MiB/h], and the
+    ``top`` allocation sites that grew most from the first snapshot after the warm-up to the
+    last (``file:line``, KiB, blocks)."""
+    paths = sorted(directory.glob("snapshot-*.tracemalloc"))
+    if len(paths) < 2:
+        return {"snapshots": len(paths)}
+    snapshots = [tracemalloc.Snapshot.load(str(p)) for p in paths]
+    totals = [sum(s.size for s in snap.statistics("filename")) / 2**20 for snap in snapshots]
+    times = [period_s * (k + 1) for k in range(len(snapshots))]
+    first = next((k for k, t in enumerate(times) if t >= warm_up_s), 0)
+    first = min(first, len(snapshots) - 2)
+    diff = snapshots[-1].compare_to(snapshots[first], "lineno")
+    return {
+        "snapshots": len(paths),
+        "heap_mib": [round(t, 3) for t in totals],
+        "heap_slope_mib_per_hour": slope_per_hour(list(zip(times, totals, strict=True))[first:]),
+        "grew_most": [
+            {
+                "site": f"{d.traceback[0].filename}:{d.traceback[0].lineno}",
+                "kib": round(d.size_diff / 1024, 1),
+                "blocks": d.count_diff,
+            }
+            for d in diff[:top]
+        ],
+    }
 
 
 class Workload:
@@ -147,6 +188,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="how long (default 10)")
     parser.add_argument("--sample", type=float, default=10.0, help="sample period [s], 2-60")
+    parser.add_argument("--ros2", action="store_true", help="the daemon's ROS 2 face on")
+    parser.add_argument(
+        "--tracemalloc", action="store_true", help="trace the daemon's Python heap (slower)"
+    )
+    parser.add_argument(
+        "--snapshot", type=float, default=300.0, help="tracemalloc snapshot period [s]"
+    )
     add_deployed_options(parser)
     args = parser.parse_args()
     if not 2.0 <= args.sample <= 60.0 or args.minutes * 60 < 3 * args.sample:
@@ -155,7 +203,11 @@ def main() -> int:
     priority = DeployedPriority(not args.same_priority)
     windows: queue.SimpleQueue = queue.SimpleQueue()
     rows: list[dict[str, Any]] = []
-    with deployed(MeasuredDaemon(args.rate, args.sample), priority) as run:
+    traces = tempfile.TemporaryDirectory(prefix="seagrip-soak-trace-")
+    if args.tracemalloc:  # read by the daemon (seagrip.daemon.memtrace)
+        os.environ["SEAGRIP_TRACEMALLOC"] = f"{traces.name}:{args.snapshot:g}"
+    extra = ("--ros2",) if args.ros2 else ()
+    with deployed(MeasuredDaemon(args.rate, args.sample, *extra), priority) as run:
         pid = run.daemon.proc.pid
         run.session.declare_subscriber(
             f"seagrip/{run.daemon.gripper_id}/stats",
@@ -188,6 +240,9 @@ def main() -> int:
         workload.stop()
     fit_from = min(WARM_UP_S, rows[-1]["t_s"] / 2)
     fit = [(r["t_s"], r["rss_mib"]) for r in rows if r["t_s"] >= fit_from]
+    half = [(r["t_s"], r["rss_mib"]) for r in rows if r["t_s"] >= rows[-1]["t_s"] / 2]
+    heap = heap_growth(Path(traces.name), WARM_UP_S, args.snapshot) if args.tracemalloc else {}
+    traces.cleanup()
     ticks = sum(r["ticks"] for r in rows)
     missed = sum(r["missed"] for r in rows)
     summary = {
@@ -195,6 +250,10 @@ def main() -> int:
         "rss_first_mib": rows[0]["rss_mib"],
         "rss_last_mib": rows[-1]["rss_mib"],
         "rss_slope_mib_per_hour": slope_per_hour(fit),
+        "rss_slope_last_half_mib_per_hour": slope_per_hour(half),
+        "rate_hz": args.rate,
+        "ros2": args.ros2,
+        "python_heap": heap,
         "threads": (rows[0]["threads"], rows[-1]["threads"]),
         "fds": (rows[0]["fds"], rows[-1]["fds"]),
         "ticks": ticks,
@@ -210,7 +269,8 @@ def main() -> int:
         return 0
     print(
         f"RSS {summary['rss_first_mib']:.1f} -> {summary['rss_last_mib']:.1f} MiB, slope "
-        f"{summary['rss_slope_mib_per_hour']:+.2f} MiB/h (fit after {fit_from:.0f} s); threads "
+        f"{summary['rss_slope_mib_per_hour']:+.2f} MiB/h (fit after {fit_from:.0f} s; last half "
+        f"{summary['rss_slope_last_half_mib_per_hour']:+.2f} MiB/h); threads "
         f"{summary['threads'][0]} -> {summary['threads'][1]}, fds {summary['fds'][0]} -> "
         f"{summary['fds'][1]}"
     )
@@ -219,6 +279,14 @@ def main() -> int:
         f"{args.sample:g} s window {summary['worst_window_missed']}"
     )
     print(f"workload: {summary['workload']}")
+    if heap.get("heap_mib"):
+        print(
+            f"traced Python heap: {heap['heap_mib'][0]:.2f} -> {heap['heap_mib'][-1]:.2f} MiB over "
+            f"{heap['snapshots']} snapshots, slope {heap['heap_slope_mib_per_hour']:+.2f} MiB/h "
+            "after the warm-up; grew most:"
+        )
+        for site in heap["grew_most"]:
+            print(f"  {site['kib']:+9.1f} KiB {site['blocks']:+7d} blocks  {site['site']}")
     for kind, message in workload.errors.items():
         print(f"  first {kind}: {message}")
     print(f"{summary['priority']}; load average after: {os.getloadavg()}")

@@ -27,6 +27,7 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import F
+from seagrip.clients.transport import first_line
 from seagrip.controllers.errors import ConfigError, DriverError, SeagripError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sequencer import GraspConfig
@@ -46,6 +47,7 @@ from . import journal, wire
 from .config import DaemonConfig
 from .ecosystem import Ecosystem
 from .logsink import LogSink
+from .memtrace import MemoryTrace
 from .notify import SystemdNotifier
 from .preflight import preflight
 from .service import ZenohService, expiry_refusal
@@ -548,8 +550,11 @@ def _run(args: argparse.Namespace, log_sink: LogSink | None = None) -> int:
     sys.setswitchinterval(SWITCH_INTERVAL)
     np.seterr(all="ignore")  # non-finite values are caught by the safety limits
     daemon = Daemon(cfg, log_sink=log_sink)
+    trace = MemoryTrace.from_environment()  # a soak's diagnostic, off by default
     daemon.install_signal_handlers()
     try:
+        if trace is not None:
+            trace.start()
         return daemon.run()
     except ConfigError as exc:
         print(f"seagripd: config error: {exc}", file=sys.stderr)
@@ -558,8 +563,11 @@ def _run(args: argparse.Namespace, log_sink: LogSink | None = None) -> int:
         print(f"seagripd: {exc}", file=sys.stderr)
         return 1
     except zenoh.ZError as exc:
-        print(f"seagripd: zenoh: {exc}", file=sys.stderr)
+        print(f"seagripd: zenoh: {first_line(exc)}", file=sys.stderr)
         return 1
+    finally:
+        if trace is not None:
+            trace.stop()
 
 
 if __name__ == "__main__":
