@@ -18,7 +18,7 @@ import queue
 import sys
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, NoReturn
 
 from seagrip.controllers.vocabulary import (
@@ -34,6 +34,7 @@ from seagrip.controllers.vocabulary import (
     GraspType,
     Outcome,
     SeaMode,
+    plugin_name_problem,
 )
 
 from . import protocol
@@ -177,7 +178,20 @@ def format_info(info: dict[str, Any]) -> str:
         f"lease {limits.get('lease_s')} s (max {limits.get('max_lease_s')} s)",
         f"verbs {' '.join(info.get('verbs', []))}",
     ]
+    for c in info.get("controllers", []):
+        broken = "" if c.get("ok", True) else f"  BROKEN: {c.get('error')}"
+        lines.append(f"controller {c.get('name')} ({c.get('origin')}){broken}")
     return "\n".join(lines)
+
+
+def _controller_name(text: str) -> str:
+    """A built-in or plugin controller's name (the daemon says whether it is installed)."""
+    if text in map(str, GRASP_CONTROLLERS) or plugin_name_problem(text) is None:
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not {' or '.join(map(str, GRASP_CONTROLLERS))} or a plugin controller's "
+        "name ([a-z][a-z0-9_]*)"
+    )
 
 
 # --- the parser --------------------------------------------------------------------------------
@@ -264,8 +278,10 @@ def add_client_commands(sub: Any, common: argparse.ArgumentParser) -> None:
     grasp.add_argument(
         "--controller",
         default=Controller.MIMO,
-        choices=[str(c) for c in GRASP_CONTROLLERS],
-        help="squeeze controller",
+        type=_controller_name,
+        metavar="NAME",
+        help=f"squeeze controller: {' | '.join(map(str, GRASP_CONTROLLERS))} or a plugin "
+        "controller the daemon has installed (`seagrip info` lists them; default mimo)",
     )
     grasp.add_argument(
         "--ratio",
@@ -391,9 +407,9 @@ CLIENT_COMMANDS = (
 )
 
 
-def _parser() -> Parser:
-    from .cli import COMMAND_HELP, LAZY_COMMANDS
-
+def _parser(lazy_help: Mapping[str, str] | None = None) -> Parser:
+    """The main parser: the client commands, then ``lazy_help`` (name -> one-line help), the
+    commands that :mod:`seagrip.clients.cli` runs from their own modules, listed only."""
     parser = Parser(
         prog="seagrip",
         formatter_class=lambda prog: HelpFormatter(prog, max_help_position=16),
@@ -405,8 +421,8 @@ def _parser() -> Parser:
     parser.add_argument("--version", action="version", version=f"seagrip {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_client_commands(sub, common_options())
-    for name in LAZY_COMMANDS:  # listed here, run by their own modules (seagrip NAME --help)
-        sub.add_parser(name, help=COMMAND_HELP.get(name, f"see seagrip {name} --help"))
+    for name, line in (lazy_help or {}).items():  # run by their own modules (seagrip NAME --help)
+        sub.add_parser(name, help=line)
     return parser
 
 
@@ -676,12 +692,12 @@ def _usage(parser: argparse.ArgumentParser, message: str, json_mode: bool) -> in
     return 2
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, lazy_help: Mapping[str, str] | None = None) -> int:
     """Run one client command; the exit status (0 ok, 1 failed, 2 usage error). Usage errors
-    name the argument; no error shows a traceback."""
+    name the argument; no error shows a traceback. ``lazy_help``: see :func:`_parser`."""
     argv = list(sys.argv[1:] if argv is None else argv)
     json_mode = "--json" in argv
-    parser = _parser()
+    parser = _parser(lazy_help)
     try:
         args = parser.parse_args(argv)
     except _UsageError as exc:

@@ -19,17 +19,16 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from seagrip.controllers.errors import ConfigError
-from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.supervisor import Supervisor, run_tick
 from seagrip.controllers.vocabulary import (
+    Code,
     Controller,
     EventKind,
     GraspRequest,
@@ -37,99 +36,12 @@ from seagrip.controllers.vocabulary import (
     Phase,
     TransitionRequest,
 )
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.scene import SceneSpec
 
-from .nuisance import COLUMNS as NUISANCE_COLUMNS
 from .nuisance import Nuisance
-from .objects import ObjectSpec
-from .scoring import LimitWatch, ScoringConfig, score_grasp, smallest_width, torque_magnitude
-
-
-@dataclass(frozen=True)
-class ControllerLabel:
-    """A controller of the sweep, by its summary label (``mimo``, ``ftr-0.4``, ``ua-0.3``,
-    ``mimo-then-0.5``, ``torque-0.8`` for joint torque control with a ratio)."""
-
-    label: str
-    kind: str  # "mimo" | "ftr" | "ua" | "transition" | "torque"
-    ratio: float | None = None
-
-    @property
-    def uses_touch_angle(self) -> bool:
-        return self.kind != "ua"
-
-
-@dataclass(frozen=True)
-class TrialSpec:
-    """Everything that defines one trial: the condition, its replicate, the sensor-noise seed
-    and the drawn nuisances (None: the ideal bench)."""
-
-    index: int
-    experiment: str  # fingertip | envelop | transition
-    controller: ControllerLabel
-    obj: ObjectSpec
-    location: float  # [m] nominal (the drawn placement offsets are in ``nuisance``)
-    distal_angle: float | None  # [rad]; None for the underactuated variant
-    friction: float  # nominal pad friction (the drawn spread is in ``nuisance``)
-    seed: int  # sensor noise
-    replicate: int = 0
-    nuisance: Nuisance | None = None
-
-
-@dataclass(frozen=True)
-class RunnerConfig:
-    """Timing of a trial (simulated seconds) and the controller configuration."""
-
-    control_period: float = 0.004  # [s] one tick (250 Hz; 2 physics steps per tick): results
-    # match 500 Hz (docs/experiments.md) at half the Python work per simulated second
-    hold_time: float = 0.3  # [s] hold after the sequencer reports holding, before scoring
-    max_time: float = 8.0  # [s] hard cap of one trial
-    noise: bool = True  # sensor noise on top of quantisation (seeded per trial)
-    grasp: GraspConfig = field(default_factory=GraspConfig)
-    scoring: ScoringConfig = field(default_factory=ScoringConfig)
-    squeeze_torque: float | None = None  # [N*m] override of the request torque
-    envelop_mimo_ratio: float = 0.3  # distal/proximal reference torques of enveloping MIMO
-    params: GripperParams = DEFAULT_PARAMS  # the gripper (what-if studies change it here)
-
-
-@dataclass
-class TrialResult:
-    """One row of ``trials.csv`` (:meth:`row`): the condition, the outcome, the score and the
-    drawn nuisances (``nuisance``: the ``nz_*`` columns, None on the ideal bench)."""
-
-    index: int
-    experiment: str
-    controller: str
-    object: str
-    location_mm: float  # nominal
-    distal_angle_deg: float | None
-    friction: float  # nominal
-    replicate: int
-    seed: int
-    outcome: str  # sequencer outcome
-    reason: str
-    success: bool  # as the experiment defines it (scoring)
-    held: bool  # the object is in the hand at the end
-    kind: str  # fingertip | enveloping | joint_limit | caged | failed
-    score_reason: str
-    pose_change_deg: float | None
-    torque_initial: float | None  # [N*m] at touch
-    torque_final: float | None  # [N*m] at the end
-    touch_time_s: float | None
-    sim_s: float
-    wall_s: float
-    nuisance: dict[str, float | int] | None = None
-
-    def row(self) -> dict[str, Any]:
-        """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns."""
-        out = asdict(self)
-        drawn = out.pop("nuisance") or {}
-        out.update({name: drawn.get(name) for name in NUISANCE_COLUMNS})
-        return out
-
-
-CSV_FIELDS = [f for f in TrialResult.__dataclass_fields__ if f != "nuisance"] + list(
-    NUISANCE_COLUMNS
-)
+from .scoring import LimitWatch, score_grasp, smallest_width, torque_magnitude
+from .trial import CSV_FIELDS, ControllerLabel, RunnerConfig, TrialResult, TrialSpec
 
 
 def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResult:
@@ -139,10 +51,6 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
     through :func:`~seagrip.controllers.supervisor.run_tick`, with the grasp and the transition
     submitted as requests (the path the wire's requests take). Ground truth only scores.
     """
-    from seagrip.drivers.sim import SimDriver
-
-    from .scene import SceneSpec
-
     cfg = config or RunnerConfig()
     params = cfg.params
     ctrl = spec.controller
@@ -178,13 +86,18 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         now = 0.0
         supervisor.start(driver.read(), now)
         reply = supervisor.apply(_request(spec, cfg), now)
-        if not reply.ok:
-            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
         trial = _TrialLog(ctrl)
+        if reply.ok:
+            ticks = int(round(cfg.max_time / dt))
+        elif reply.code == Code.CONTROLLER_ERROR:  # a plugin that fails to build: an error row
+            trial.fault, ticks = {"code": reply.code, "message": reply.message}, 0
+        else:
+            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
         limits = LimitWatch(params, cfg.scoring)
         holding_since: float | None = None
         transition_done = ctrl.kind != "transition"
-        for _ in range(int(round(cfg.max_time / dt))):
+        state = supervisor.snapshot(now)
+        for _ in range(ticks):
             now += dt
             out = run_tick(supervisor, driver, now)
             state = out.state
@@ -232,7 +145,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         seed=spec.seed,
         outcome=trial.outcome or "none",
         reason=trial.reason or "",
-        success=score.success,
+        success=score.success and trial.fault is None,
         held=score.held,
         kind=score.kind,
         score_reason=score.reason,
@@ -243,6 +156,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
+        error="" if trial.fault is None else f"{trial.fault['code']}: {trial.fault['message']}",
     )
 
 
@@ -264,6 +178,7 @@ class _TrialLog:
         self.touch_t: float | None = None  # [s]
         self.outcome: str | None = None
         self.reason: str | None = None
+        self.fault: dict[str, str] | None = None  # the supervisor's fault: code, message
 
     def record(self, events, state) -> bool:
         """Take this tick's events; True on the tick of the touch."""
@@ -276,6 +191,8 @@ class _TrialLog:
             elif event.kind == EventKind.GRASP_DONE:
                 self.outcome = event.details.get("outcome")
                 self.reason = event.details.get("reason")
+            elif event.kind == EventKind.FAULT and self.fault is None:
+                self.fault = {k: str(event.details.get(k, "")) for k in ("code", "message")}
         return touched
 
     def measured_torques(self, tau) -> np.ndarray:
@@ -291,6 +208,8 @@ def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     ctrl = spec.controller
     grasp_type = GraspType.ENVELOP if spec.experiment == "envelop" else GraspType.FINGERTIP
     distal = spec.distal_angle or 0.0
+    if ctrl.kind == "plugin":
+        return GraspRequest(grasp_type, ctrl.label, 0.5, None, distal)
     if ctrl.kind in ("mimo", "transition"):
         ratio = cfg.envelop_mimo_ratio if grasp_type is GraspType.ENVELOP else 0.5
         return GraspRequest(grasp_type, Controller.MIMO, ratio, None, distal)

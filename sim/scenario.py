@@ -31,7 +31,9 @@
 
 Controller labels: ``mimo``; ``ftr-R`` fixed torque ratio R; ``ua-R`` the physically
 underactuated variant with pulley ratio R; ``mimo-then-R`` (transition experiments) a MIMO
-fingertip grasp, then joint torque control with ratio R. Every problem is reported as one
+fingertip grasp, then joint torque control with ratio R; or the name of an installed plugin
+controller (``seagrip.controllers.registry``; fingertip and envelop experiments), configured by
+its ``[grasp.<name>]`` table. Every problem is reported as one
 :class:`ConfigError` naming the field, before any trial runs.
 
 Every scenario runs on the randomised bench by default: each trial draws the nuisances of the
@@ -55,15 +57,18 @@ from pathlib import Path
 from typing import Any
 
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.plugin_squeeze import check_plugin_tables
+from seagrip.controllers.registry import ControllerError, default_registry
 from seagrip.controllers.sequencer import GraspConfig
+from seagrip.controllers.vocabulary import plugin_name_problem
+from seagrip.drivers.mujoco.objects import ObjectSpec, parse_object
 
-from .experiment import ControllerLabel, TrialSpec
 from .nuisance import Nuisance, NuisanceConfig, condition_seed
-from .objects import PAPER_OBJECTS, SHAPES, ObjectSpec
+from .trial import ControllerLabel, TrialSpec
 
 EXPERIMENTS: tuple[str, ...] = ("fingertip", "envelop", "transition")
 TOP_KEYS = {"experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance"}
-OBJECT_KEYS = {"name", "shape", "sides", "diameter", "size_x", "size_y", "mass", "yaw_deg"}
 SWEEP_KEYS = {"locations", "distal_angles_deg", "friction", "replicates"}
 MAX_REPLICATES = 1000
 LOCATION_RANGE = (0.03, 0.2)  # [m] object centres the scene accepts
@@ -181,7 +186,19 @@ def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel
             if kind == "ua" and experiment != "fingertip":
                 raise ConfigError(where, "ua-R controllers run fingertip experiments only")
             return ControllerLabel(label, kind, ratio)
-    raise ConfigError(where, f"unknown controller {label!r}; valid: mimo, ftr-R, ua-R, mimo-then-R")
+    if plugin_name_problem(label) is None and default_registry().is_plugin(label):
+        if experiment == "transition":
+            raise ConfigError(where, f"{label!r}: a transition experiment needs 'mimo-then-R'")
+        try:
+            default_registry().load(label)  # imported now: a broken plugin fails here
+        except ControllerError as exc:
+            raise ConfigError(where, str(exc)) from None
+        return ControllerLabel(label, "plugin")
+    plugins = ", ".join(n for n in default_registry().names() if default_registry().is_plugin(n))
+    raise ConfigError(
+        where, f"unknown controller {label!r}; valid: mimo, ftr-R, ua-R, mimo-then-R, or an "
+        f"installed plugin controller ({plugins or 'none installed'})",
+    )  # fmt: skip
 
 
 def _number_list(data: dict, key: str, where: str, low: float, high: float) -> tuple[float, ...]:
@@ -202,35 +219,6 @@ def _number_list(data: dict, key: str, where: str, low: float, high: float) -> t
 
 def _parse_object(data: Any, i: int) -> ObjectSpec:
     return parse_object(data, f"objects[{i}]")
-
-
-def parse_object(data: Any, where: str = "object") -> ObjectSpec:
-    """An object from a scenario-file table (a paper object's name alone, or ``shape`` and its
-    sizes); errors name ``<where>.<key>``."""
-    if not isinstance(data, dict):
-        raise ConfigError(where, "must be a table")
-    for key in data:
-        if key not in OBJECT_KEYS:
-            raise ConfigError(f"{where}.{key}", f"unknown key; valid: {sorted(OBJECT_KEYS)}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}.name", "missing or not a string")
-    if "shape" not in data:
-        if name in PAPER_OBJECTS and len(data) == 1:
-            return PAPER_OBJECTS[name]
-        raise ConfigError(
-            f"{where}.shape", f"missing (one of {list(SHAPES)}, or name a paper object: "
-            f"{sorted(PAPER_OBJECTS)})",
-        )  # fmt: skip
-    yaw_deg = data.get("yaw_deg", 0.0)
-    if isinstance(yaw_deg, bool) or not isinstance(yaw_deg, int | float):
-        raise ConfigError(f"{where}.yaw_deg", f"must be a number, got {yaw_deg!r}")
-    kwargs = {k: data[k] for k in ("sides", "diameter", "size_x", "size_y", "mass") if k in data}
-    try:
-        return ObjectSpec(name=name, shape=data["shape"], yaw=math.radians(yaw_deg), **kwargs)
-    except ConfigError as exc:
-        sub = exc.field.split(".", 1)[1] if "." in exc.field else exc.field
-        raise ConfigError(f"{where}.{sub}", str(exc).split(": ", 1)[1]) from None
 
 
 def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
@@ -295,6 +283,9 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
     if not isinstance(grasp_data, dict):
         raise ConfigError("grasp", "must be a table")
     grasp = GraspConfig.from_mapping(grasp_data)
+    plugins = [c.label for c in controllers if c.kind == "plugin"]
+    # each plugin built once from its [grasp.<name>] table: a table it refuses fails here
+    check_plugin_tables(DEFAULT_PARAMS, grasp.plugins, plugins)
     scenario_name = data.get("name", name)
     if not isinstance(scenario_name, str):
         raise ConfigError("name", "must be a string")
