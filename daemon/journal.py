@@ -55,22 +55,30 @@ def events(batch: Iterable[SupervisorEvent]) -> None:
             log.info("%s%s %s", event.kind, rid, dict(details))
 
 
-REFUSALS_PER_WINDOW = 5  # refusals logged one by one per window; the others are counted
-REFUSAL_WINDOW_S = 1.0  # [s]
+REFUSAL_BURST = 5  # refusals logged one by one in a burst ...
+REFUSAL_LINES_PER_S = 0.5  # ... and this many per second after it; the others are counted
+REFUSAL_WINDOW_S = 1.0  # [s] the counted ones: one summary line per window at most
 
 
 class RefusalLog:
-    """Refused requests in the log without flooding it: the first
-    :data:`REFUSALS_PER_WINDOW` of each :data:`REFUSAL_WINDOW_S` window get a line each, the
-    rest one summary line per window (how many, by verb and code). Thread-safe: the zenoh
-    threads and the loop refuse requests."""
+    """Refused requests in the log without flooding it: a token bucket lets
+    :data:`REFUSAL_BURST` refusals through one line each, then :data:`REFUSAL_LINES_PER_S`; the
+    others get one summary line per :data:`REFUSAL_WINDOW_S` window (how many, by verb and
+    code). Thread-safe: the zenoh threads, the ROS 2 thread and the loop refuse requests."""
 
-    def __init__(self, per_window: int = REFUSALS_PER_WINDOW, window_s: float = REFUSAL_WINDOW_S):
-        self.per_window = per_window
+    def __init__(
+        self,
+        burst: int = REFUSAL_BURST,
+        lines_per_s: float = REFUSAL_LINES_PER_S,
+        window_s: float = REFUSAL_WINDOW_S,
+    ):
+        self.burst = burst
+        self.lines_per_s = lines_per_s
         self.window_s = window_s
         self._lock = threading.Lock()
         self._start = -math.inf
-        self._logged = 0
+        self._tokens = float(burst)
+        self._filled = time.monotonic()
         self._counted: Counter[tuple[str, str]] = Counter()
         self.summarised = 0  # refusals that got no line of their own, since start
 
@@ -78,8 +86,10 @@ class RefusalLog:
         now = time.monotonic()
         with self._lock:
             summary = self._roll(now)
-            if self._logged < self.per_window:
-                self._logged += 1
+            self._tokens = min(self.burst, self._tokens + (now - self._filled) * self.lines_per_s)
+            self._filled = now
+            if self._tokens >= 1.0:
+                self._tokens -= 1.0
                 line = (verb, code, message)
             else:
                 self._counted[(str(verb), str(code))] += 1
@@ -101,7 +111,7 @@ class RefusalLog:
         if now - self._start < self.window_s:
             return ""
         counted, span = self._counted, now - self._start
-        self._start, self._logged, self._counted = now, 0, Counter()
+        self._start, self._counted = now, Counter()
         if not counted:
             return ""
         kinds = ", ".join(f"{verb} {code} x{n}" for (verb, code), n in counted.most_common(8))

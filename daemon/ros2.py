@@ -24,6 +24,14 @@ GripperCommand mapping (``docs/ros2.md``):
   newer goal) is ABORTED. A release SUCCEEDS once the hand is back in the open pose.
 * cancel releases the hand; the goal ends CANCELED when it is open.
 * a goal the supervisor refuses (e.g. a grasp while one is held) is rejected.
+* bad input is refused like on the wire, with a rate-limited log line each (the daemon's
+  refusal log): a request over ``MAX_REQUEST_BYTES`` (not copied, not decoded), more than
+  :data:`MAX_QUEUED` requests waiting, a payload that is not the service's CDR (an unknown
+  encapsulation, a short or long body), and a goal whose ``position`` or ``max_effort`` is not
+  finite, or whose ``position`` lies outside :data:`POSITION` or is subnormal (a body whose byte
+  order differs from its header's). A refused ``send_goal`` is answered ``accepted = false``, a
+  refused ``get_result`` with status UNKNOWN, a refused ``cancel_goal`` with
+  ``ERROR_REJECTED``.
 """
 
 from __future__ import annotations
@@ -43,13 +51,13 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from seagrip.clients.protocol import EventKind, F
+from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, EventKind, F
+from seagrip.controllers.errors import RequestRejected
 from seagrip.controllers.params import GripperParams
 from seagrip.controllers.supervisor import GripperState
 from seagrip.controllers.touch_geometry import finger_segments
 from seagrip.controllers.vocabulary import (
     JOINT_NAMES,
-    TORQUE,
     Controller,
     GraspRequest,
     Outcome,
@@ -57,8 +65,9 @@ from seagrip.controllers.vocabulary import (
     ReleaseRequest,
 )
 
-from . import rmw_zenoh, ros2_types
+from . import journal, rmw_zenoh, ros2_types
 from .ecosystem_config import Ros2Config
+from .ros2_input import decode, goal_position, grasp_torque, payload
 from .service import ZenohService
 
 log = logging.getLogger("seagripd.ros2")
@@ -76,20 +85,14 @@ TERMINAL = (STATUS_SUCCEEDED, STATUS_CANCELED, STATUS_ABORTED)
 CANCEL_NONE, CANCEL_REJECTED, CANCEL_UNKNOWN_GOAL, CANCEL_TERMINATED = 0, 1, 2, 3
 OPEN_TOLERANCE = 0.05  # [rad] motors within this of the open pose: open
 KEEP_TERMINAL = 16  # finished goals kept for get_result and the status array
+MAX_QUEUED = 64  # service requests waiting for the ros2 thread; beyond: refused at once
+ERROR_LOG_PERIOD_S = 10.0  # [s] at most one traceback of the ros2 thread per period
 
 
 def fingertip_gap(params: GripperParams, q: Sequence[float]) -> float:
     """The gap across the palm between the two fingertips [m] (negative once they cross)."""
     f1, f2 = finger_segments(params, np.asarray(q, dtype=float))
     return float(f2[1][1][0] - f1[1][1][0])
-
-
-def grasp_torque(max_effort: float) -> float | None:
-    """``max_effort`` as a grasp torque [N*m]: clamped to (0, 1]; ``<= 0`` or not finite is
-    ``None`` (the configured default)."""
-    if not math.isfinite(max_effort) or max_effort <= 0:
-        return None
-    return min(float(max_effort), TORQUE.high)
 
 
 @dataclass
@@ -136,6 +139,8 @@ class Ros2Node:
         self._offset = time.time() - time.monotonic()
         self._types = ros2_types.typestore().types
         self.published = 0
+        self._errors = 0
+        self._last_traceback = -math.inf
 
     # --- from the loop ------------------------------------------------------------------------
     def offer(self, state: GripperState, events: Sequence[dict[str, Any]] = ()) -> None:
@@ -168,13 +173,13 @@ class Ros2Node:
             base + "status", ros2_types.GOAL_STATUS_ARRAY, rmw_zenoh.STATUS_QOS
         )
         self._srv_goal = node.service(
-            base + "send_goal", SEND_GOAL, lambda q: self._inbox.put(("send_goal", q))
+            base + "send_goal", SEND_GOAL, lambda q: self._take("send_goal", q)
         )
         self._srv_cancel = node.service(
-            base + "cancel_goal", ros2_types.CANCEL_GOAL, lambda q: self._inbox.put(("cancel", q))
+            base + "cancel_goal", ros2_types.CANCEL_GOAL, lambda q: self._take("cancel", q)
         )
         self._srv_result = node.service(
-            base + "get_result", GET_RESULT, lambda q: self._inbox.put(("get_result", q))
+            base + "get_result", GET_RESULT, lambda q: self._take("get_result", q)
         )
         self._thread = threading.Thread(target=self._run, name="seagripd-ros2", daemon=True)
         self._thread.start()
@@ -193,6 +198,43 @@ class Ros2Node:
         if self._node is not None:
             self._node.close()
             self._node = None
+
+    # --- zenoh threads: the request bound -------------------------------------------------------
+    def _take(self, kind: str, query: zenoh.Query) -> None:
+        """Queue a service request for the ros2 thread, or refuse it here: too large (before
+        it is copied) or too many waiting."""
+        payload = query.payload
+        if payload is not None and len(payload) > MAX_REQUEST_BYTES:
+            self._refuse(
+                kind,
+                query,
+                Code.TOO_LARGE,
+                f"payload: {len(payload)} bytes, more than {MAX_REQUEST_BYTES}",
+            )
+        elif self._inbox.qsize() >= MAX_QUEUED:
+            self._refuse(kind, query, Code.BUSY, f"more than {MAX_QUEUED} requests queued")
+        else:
+            self._inbox.put((kind, query))
+
+    def _refuse(self, kind: str, query: zenoh.Query, code: str, message: str) -> None:
+        """Answer a refused service request with its service's "no" and log it (rate-limited
+        by the daemon's refusal log)."""
+        journal.refused(f"ros2 {kind}", code, message)
+        T = self._types
+        try:
+            if kind == "send_goal":
+                stamp = self._time()
+                response = T[SEND_GOAL + "_Response"](accepted=False, stamp=stamp)
+                rmw_zenoh.reply(query, self._srv_goal.key, response, SEND_GOAL + "_Response")
+            elif kind == "get_result":
+                self._respond_result(query, None)
+                return
+            elif kind == "cancel":
+                name = ros2_types.CANCEL_GOAL + "_Response"
+                response = T[name](return_code=CANCEL_REJECTED, goals_canceling=[])
+                rmw_zenoh.reply(query, self._srv_cancel.key, response, name)
+        finally:
+            query.drop()
 
     # --- the ros2 thread ----------------------------------------------------------------------
     def _run(self) -> None:
@@ -227,22 +269,36 @@ class Ros2Node:
                         self._publish_feedback(self._active, state)
                 if now >= next_js and not self._every_state:
                     next_js = now + self._js_period
-            except Exception:
-                log.exception("ROS 2 node")
+            except Exception as exc:  # a bug: logged (a traceback at most every 10 s), goes on
+                self._log_error(exc)
+
+    def _log_error(self, exc: Exception) -> None:
+        now = time.monotonic()
+        self._errors += 1
+        if now - self._last_traceback >= ERROR_LOG_PERIOD_S:
+            self._last_traceback = now
+            log.exception("ROS 2 node (%d errors since start)", self._errors)
 
     def _handle(self, item: tuple) -> None:
         kind = item[0]
-        if kind == "events":
+        if kind in ("send_goal", "cancel", "get_result"):
+            try:
+                self._serve(kind, item[1])
+            except RequestRejected as exc:
+                self._refuse(kind, item[1], exc.code, exc.message)
+        elif kind == "events":
             for event in item[1]:
                 self._on_event(event)
-        elif kind == "send_goal":
-            self._on_send_goal(item[1])
         elif kind == "applied":
             self._on_applied(*item[1:])
+
+    def _serve(self, kind: str, query: zenoh.Query) -> None:
+        if kind == "send_goal":
+            self._on_send_goal(query)
         elif kind == "cancel":
-            self._on_cancel(item[1])
-        elif kind == "get_result":
-            self._on_get_result(item[1])
+            self._on_cancel(query)
+        else:
+            self._on_get_result(query)
 
     # --- messages -----------------------------------------------------------------------------
     def _time(self, t_monotonic: float | None = None):
@@ -309,10 +365,15 @@ class Ros2Node:
 
     # --- goals --------------------------------------------------------------------------------
     def _on_send_goal(self, query: zenoh.Query) -> None:
-        request = ros2_types.deserialize(_payload(query), SEND_GOAL + "_Request")
+        request = decode(payload(query), SEND_GOAL + "_Request")
         uid = bytes(np.asarray(request.goal_id.uuid, dtype=np.uint8))
         command = request.goal.command
-        position = float(command.position)
+        position = goal_position(command.position)
+        max_effort = float(command.max_effort)
+        if not math.isfinite(max_effort):
+            raise RequestRejected(
+                Code.BAD_TYPE, f"command.max_effort: must be finite, got {max_effort}"
+            )
         now = self._time()
         goal = Goal(uid, (now.sec, now.nanosec), position, position >= self.cfg.open_position)
         state = self._latest
@@ -321,10 +382,7 @@ class Ros2Node:
             self._admit(goal)
             self._finish(goal, STATUS_SUCCEEDED, state)
             return
-        if goal.release:
-            typed = ReleaseRequest()
-        else:
-            typed = GraspRequest(torque=grasp_torque(float(command.max_effort)))
+        typed = ReleaseRequest() if goal.release else GraspRequest(torque=grasp_torque(max_effort))
         self.service.submit(typed, lambda reply: self._inbox.put(("applied", query, goal, reply)))
 
     def _on_applied(self, query: zenoh.Query, goal: Goal, reply: dict[str, Any]) -> None:
@@ -413,7 +471,7 @@ class Ros2Node:
         self._publish_status()
 
     def _on_get_result(self, query: zenoh.Query) -> None:
-        request = ros2_types.deserialize(_payload(query), GET_RESULT + "_Request")
+        request = decode(payload(query), GET_RESULT + "_Request")
         uid = bytes(np.asarray(request.goal_id.uuid, dtype=np.uint8))
         goal = self._goals.get(uid)
         if goal is None:
@@ -436,7 +494,7 @@ class Ros2Node:
 
     def _on_cancel(self, query: zenoh.Query) -> None:
         name = ros2_types.CANCEL_GOAL
-        request = ros2_types.deserialize(_payload(query), name + "_Request")
+        request = decode(payload(query), name + "_Request")
         info = request.goal_info
         uid = bytes(np.asarray(info.goal_id.uuid, dtype=np.uint8))
         everything = uid == bytes(16)
@@ -476,10 +534,6 @@ class Ros2Node:
             if goal.status not in TERMINAL:
                 with contextlib.suppress(Exception):
                     self._finish(goal, STATUS_ABORTED, self._latest)
-
-
-def _payload(query: zenoh.Query) -> bytes:
-    return b"" if query.payload is None else query.payload.to_bytes()
 
 
 def _before(stamp: tuple[int, int], limit) -> bool:

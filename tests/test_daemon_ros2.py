@@ -8,11 +8,13 @@ decodes the replies with ``struct`` (CDR, little endian).
 
 from __future__ import annotations
 
+import math
 import re
 import struct
 import threading
 import time
 import uuid
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -171,12 +173,15 @@ class ActionClient:
             ),
         ]
 
-    def call(self, service: str, body: bytes, timeout: float) -> bytes:
+    def call(
+        self, service: str, body: bytes, timeout: float, header: bytes = b"\x00\x01\x00\x00"
+    ) -> bytes:
+        """``body`` under the CDR ``header`` (little endian by default) to ``service``."""
         self.seq += 1
         attachment = ATTACHMENT.pack(self.seq, time.time_ns(), 16, self.gid)
         replies = self.session.get(
             self.keys[service],
-            payload=b"\x00\x01\x00\x00" + body,
+            payload=header + body,
             attachment=attachment,
             target=zenoh.QueryTarget.ALL_COMPLETE,
             timeout=timeout,
@@ -269,7 +274,7 @@ def test_gripper_command_action_grasp_release_and_cancel(daemon):
         release = uuid.uuid4().bytes
         assert client.send_goal(release, 0.25, 0.0)  # open
         status, gap, _, stalled, _ = client.get_result(release)
-        assert status == SUCCEEDED and gap > 0.2 and not stalled
+        assert status == SUCCEEDED and gap > 0.2 and not stalled, d.output()
 
         cancelled = uuid.uuid4().bytes
         assert client.send_goal(cancelled, 0.0, 0.5)
@@ -283,3 +288,160 @@ def test_gripper_command_action_grasp_release_and_cancel(daemon):
         assert client.cancel(cancelled)[0] == 3  # already terminal
     finally:
         client.close()
+
+
+# --- bad input: refused like on the wire ------------------------------------------------------
+LE, BE = b"\x00\x01\x00\x00", b"\x00\x00\x00\x00"
+
+
+def idle(d, timeout: float = 15.0) -> None:
+    with d.gripper() as g:
+        g.wait_state(lambda s: s.phase == "idle", timeout=timeout)
+
+
+def test_goals_with_nan_inf_or_a_mixed_byte_order_are_refused_and_the_hand_stays_idle(daemon):
+    d, session = daemon
+    client = ActionClient(session)
+    try:
+        idle(d)
+        for position, effort in (
+            (math.nan, 0.5), (-math.inf, 0.5), (math.inf, 0.5), (0.0, math.nan), (2.0, 0.5),
+        ):  # fmt: skip
+            assert not client.send_goal(uuid.uuid4().bytes, position, effort), position
+        # an open (0.25 m) written little endian under a big-endian header reads as 2.6e-319
+        body = uuid.uuid4().bytes + struct.pack("<dd", 0.25, 0.0)
+        assert client.call("send_goal", body, 5.0, header=BE)[0] == 0
+        with d.gripper() as g:
+            state = g.state()
+            assert state.phase == "idle" and state.controller == "open", state
+            time.sleep(0.3)
+            assert g.state().phase == "idle"
+        # the same open written big endian under its big-endian header: honoured
+        big = uuid.uuid4().bytes
+        assert client.call("send_goal", big + struct.pack(">dd", 0.25, 0.0), 5.0, header=BE)[0]
+        assert client.get_result(big)[0] == SUCCEEDED
+    finally:
+        client.close()
+
+
+def test_a_release_while_the_hand_opens_succeeds(daemon):
+    d, session = daemon
+    client = ActionClient(session)
+    try:
+        idle(d)
+        grasp = uuid.uuid4().bytes
+        assert client.send_goal(grasp, 0.0, 0.6)
+        assert client.get_result(grasp)[0] == SUCCEEDED
+        first, second = uuid.uuid4().bytes, uuid.uuid4().bytes
+        assert client.send_goal(first, 0.25, 0.0)
+        assert client.send_goal(second, 0.25, 0.0)  # the hand is opening
+        assert client.get_result(second)[0] == SUCCEEDED
+        assert client.get_result(first)[0] in (SUCCEEDED, ABORTED)  # the newer goal preempts
+    finally:
+        client.close()
+
+
+@pytest.fixture(scope="module")
+def logged():
+    """A ROS 2 daemon at the default log level (INFO): its log is what is counted."""
+    with DaemonProcess("--ros2") as d, d.session() as session:
+        yield d, session
+
+
+def test_malformed_requests_are_answered_with_a_short_log_and_big_ones_refused(logged):
+    d, session = logged
+    client = ActionClient(session)
+
+    def rss() -> int:  # [KiB]
+        status = Path(f"/proc/{d.proc.pid}/status").read_text()
+        return int(next(x for x in status.splitlines() if x.startswith("VmRSS")).split()[1])
+
+    try:
+        idle(d)
+        before = len(d.output(1_000_000).splitlines())
+        garbage = [b"", b"\x07", b"\xff" * 7, b"\x00" * 3, b"\x01" * 40, b"\x00\x01" + b"\xff" * 60]
+        for k in range(300):
+            header = LE if k % 2 else b"\x00\x07\x00\x00"
+            reply = client.call("send_goal", garbage[k % len(garbage)], 5.0, header=header)
+            assert reply[0] == 0  # answered: not accepted
+        status = struct.unpack_from("<b", client.call("get_result", b"\x01", 5.0), 0)[0]
+        assert status == 0  # STATUS_UNKNOWN
+        assert struct.unpack_from("<b", client.call("cancel_goal", b"", 5.0), 0)[0] == 1
+        time.sleep(1.5)  # the last summary line
+        # the lines these requests caused (a loaded host adds slow_loop lines of its own)
+        added = d.output(1_000_000).splitlines()[before:]
+        lines = [x for x in added if "refused" in x or "ros2" in x.lower()]
+        assert 0 < len(lines) <= 60, "\n".join(added)
+        assert "Traceback" not in d.output(1_000_000)
+        start = rss()
+        huge = b"\x00" * (16 * 2**20)
+        for _ in range(10):
+            assert client.call("send_goal", huge, 10.0)[0] == 0
+        # refused before it is copied: what remains is zenoh's own receive buffers, which
+        # level off as they do for wire requests (docs/reliability.md), not 160 MiB
+        assert (rss() - start) / 1024 < 64, (start, rss())
+        assert "ros2 send_goal: too_large" in d.output(1_000_000)
+        with d.gripper() as g:
+            assert g.state().phase == "idle"
+    finally:
+        client.close()
+
+
+# --- fuzz: the decoder the ros2 thread runs on every request ----------------------------------
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from seagrip.controllers.errors import RequestRejected  # noqa: E402
+from seagrip.daemon import ros2_input  # noqa: E402
+
+REQUESTS = (
+    "control_msgs/action/GripperCommand_SendGoal_Request",
+    "control_msgs/action/GripperCommand_GetResult_Request",
+    "action_msgs/srv/CancelGoal_Request",
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    name=st.sampled_from(REQUESTS),
+    header=st.sampled_from([LE, BE, b"\x00\x07\x00\x00", b""]),
+    body=st.binary(max_size=96),
+)
+def test_fuzz_cdr_requests_decode_or_are_refused(name, header, body):
+    try:
+        message = ros2_input.decode(header + body, name)
+    except RequestRejected as exc:
+        assert exc.code == "malformed" and exc.message
+        return
+    if name.endswith("SendGoal_Request"):
+        try:
+            position = ros2_input.goal_position(message.goal.command.position)
+        except RequestRejected as exc:
+            assert exc.code in ("bad_type", "out_of_range")
+            return
+        assert math.isfinite(position) and abs(position) <= ros2_input.POSITION.high
+
+
+@settings(max_examples=200, deadline=None)
+@given(position=st.floats(allow_nan=True, allow_infinity=True), little=st.booleans())
+def test_fuzz_goal_positions_round_trip_in_either_byte_order(position, little):
+    store = ros2_types.typestore()
+    name = REQUESTS[0]
+    T = store.types
+    import numpy as np
+
+    goal = T[name](
+        goal_id=T["unique_identifier_msgs/msg/UUID"](uuid=np.zeros(16, dtype=np.uint8)),
+        goal=T["control_msgs/action/GripperCommand_Goal"](
+            command=T["control_msgs/msg/GripperCommand"](position=position, max_effort=0.0)
+        ),
+    )
+    data = bytes(store.serialize_cdr(goal, name, little_endian=little))
+    decoded = ros2_input.decode(data, name).goal.command.position
+    assert decoded == position or (math.isnan(decoded) and math.isnan(position))
+    ok = math.isfinite(position) and abs(position) <= 0.5 and not (0 < abs(position) < 1e-300)
+    try:
+        assert ros2_input.goal_position(decoded) == position and ok
+    except RequestRejected:
+        assert not ok
