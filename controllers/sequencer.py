@@ -308,10 +308,7 @@ class GraspSequencer(HandController):
         self._set_phase(Phase.TRANSITION, ratio=float(ratio))
 
     def request_release(self) -> None:
-        """Open the hand. An unfinished grasp ends ``aborted``; while the hand is opening
-        already (``release``) nothing changes (release is idempotent)."""
-        if self.phase is Phase.RELEASE:
-            return
+        """Open the hand. An unfinished grasp ends ``aborted``."""
         allowed = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.STOPPED)
         self._require("request_release", allowed)
         if self.phase in (Phase.APPROACH, Phase.SQUEEZE, Phase.TRANSITION):

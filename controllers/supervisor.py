@@ -725,6 +725,8 @@ class Supervisor:
     def _apply_release(self, request: ReleaseRequest, now: float) -> dict[str, Any]:
         """Open the hand; in ``idle`` at the open pose already, a success that changes nothing."""
         self._require_not_held(request.verb)
+        if self.sequencer is not None and self.sequencer.phase is Phase.RELEASE:
+            return {"request": self.grasp_request}  # opening already: release is idempotent
         if self.sequencer is not None:
             self.sequencer.request_release()
             self._release_requested = True
