@@ -28,6 +28,7 @@ from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
 
 RIG_BUS = {**HIL_BUS_DEFAULTS, "tick_budget": 0.05}
+STALE_TICKS = 250  # 0.5 s at 500 Hz of stale readings before a fault (the default: 10)
 EXIT_WITHIN_S = 30.0  # [s] a refused start (the interpreter and its imports on a busy host)
 
 
@@ -44,6 +45,10 @@ def rig(tmp_path):
         path.write_text(
             hardware_config(info, calibration, **RIG_BUS)
             + f"\n[recorder]\ndir = {json.dumps(str(tmp_path))}\n"
+            # a loaded host stalls the emulator (nice 10) for tens of ms: the faults this test
+            # looks for (a second daemon on the adapter) last, a host stall does not
+            + f"[safety]\nstale_ticks = {STALE_TICKS}\n"
+            + "[loop]\nmin_rate_fraction = 0.0\n"  # nor a loop slowed by the host's load
         )
         return str(path)
 
@@ -73,7 +78,7 @@ def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first
     first = DaemonProcess("--config", config(), gripper_id="first")
     with first, first.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
-        assert g.grasp(type="fingertip").wait(timeout=20.0) == "holding"
+        assert g.grasp(type="fingertip").wait(timeout=20.0) == "holding", first.output(3000)
         # another servo port (a pty nobody serves), the first daemon's CAN channel
         master, slave = os.openpty()
         try:
@@ -97,7 +102,10 @@ def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
             state = g.state()
-            assert state.phase == "hold" and state.fault is None and state.grasped, state
+            assert state.phase == "hold" and state.fault is None and state.grasped, (
+                state.fault,
+                first.output(3000),
+            )
             time.sleep(0.05)
         assert "fault" not in first.output(100_000)
 
