@@ -46,15 +46,15 @@ def test_every_command_has_a_help_with_a_description(capsys, command):
 
 def _parsers() -> list[argparse.ArgumentParser]:
     from seagrip.clients.client_cli import _parser
-    from seagrip.drivers import cli as drivers_cli
+    from seagrip.drivers.tools import calibrate, emulate, scan, servo
 
     out = []
     todo = [
         _parser(),
-        drivers_cli._emulate_parser(),
-        drivers_cli._calibrate_parser(),
-        drivers_cli._scan_parser(),
-        drivers_cli._servo_parser(),
+        emulate.parser(),
+        calibrate.parser(),
+        scan.parser(),
+        servo.parser(),
     ]
     while todo:
         p = todo.pop()

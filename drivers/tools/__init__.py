@@ -1,0 +1,2 @@
+"""The bench tools of the drivers: ``seagrip emulate``, ``calibrate``, ``scan`` and ``servo``
+(one module each; :mod:`seagrip.drivers.cli` dispatches to them)."""
