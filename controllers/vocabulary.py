@@ -127,6 +127,7 @@ class EventKind(StrEnum):
     POSE_REACHED = "pose_reached"  # the open controller reached its pose (after release, move)
     RESET = "reset"  # the sim scene was set up again
     SLOW_LOOP = "slow_loop"  # the loop ran under its minimum rate for a window
+    RECORDER_FAILED = "recorder_failed"  # the daemon's flight recorder could not write a file
 
 
 class Code(StrEnum):

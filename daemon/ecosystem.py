@@ -53,6 +53,7 @@ class Ecosystem:
                      "version": version},
                     complete_state=GripperFields(supervisor.params),
                 )  # fmt: skip
+                out.recorder.on_failure = service.publish_event  # clients see the event
                 out.recorder.start(service.session)
             if cfg.ros2.enabled:
                 try:
@@ -69,6 +70,10 @@ class Ecosystem:
             out.close()
             raise
         return out
+
+    def stats(self) -> dict[str, Any]:
+        """What ``stats`` says of the recorder (``{}`` when it is off)."""
+        return {} if self.recorder is None else {"recorder": self.recorder.describe()}
 
     def tick(self, state: GripperState, events: Sequence[dict[str, Any]]) -> None:
         """From the loop: hand the tick over (appends and stores only)."""

@@ -202,8 +202,11 @@ class Daemon:
             driver.open()
             supervisor = build_supervisor(cfg, driver)
             info = build_info(cfg, driver, supervisor)
-            if checked.recorder_dir:
-                info["recorder_dir"] = checked.recorder_dir
+            if checked.recorder_dir:  # the flight recorder's directory, as found at start
+                info["recorder"] = {
+                    "dir": str(cfg.recorder.directory()),
+                    "dir_state": checked.recorder_dir,
+                }
             service.serve(info, complete_state=wire.GripperFields(supervisor.params))
             start_supervisor(supervisor, driver, time.monotonic())
             ecosystem = Ecosystem.start(cfg, service, supervisor, driver, VERSION)
@@ -361,6 +364,7 @@ class Daemon:
                         supervisor,
                         driver,
                         self.log_sink,
+                        ecosystem.stats() if ecosystem is not None else None,
                     )
                 )
             if seq == 1:  # the first tick ran: announce the gripper and tell systemd
@@ -383,7 +387,9 @@ class Daemon:
         supervisor: Supervisor,
         driver: Driver,
         log_sink: LogSink | None = None,
+        extra: dict[str, Any] | None = None,
     ) -> dict[str, Any]:
+        extra = extra or {}
         return {
             F.T.value: time.monotonic(),
             F.RATE_HZ.value: cfg.rate_hz,
@@ -400,6 +406,7 @@ class Daemon:
             F.DROPPED.value: service.dropped,
             F.LOG_DROPPED.value: 0 if log_sink is None else log_sink.dropped,
             F.LOG_SUMMARISED.value: journal.REFUSALS.summarised,
+            **extra,
             F.UPTIME_S.value: round(uptime, 3),
             F.PHASE.value: supervisor.phase.value,
             STALE_TICKS: supervisor.bad_reading_ticks,

@@ -7,6 +7,12 @@ already built). The recorder thread drains that inbox every few tens of millisec
 bounded ring of compact msgpack records (no Python containers kept alive per tick, so the
 garbage collector has nothing more to scan), answers dump queries and writes fault recordings:
 all encoding (msgpack, JSON, MCAP, zstd) happens there, never in the loop.
+
+The directory is checked when the recorder starts (its state is in ``info`` and ``stats``:
+:attr:`FlightRecorder.dir_state`), temporary files that a killed daemon or a full disk left
+behind are removed then and after every failed write, and a fault recording that cannot be
+written is an event clients see (``recorder_failed``, with the directory and why), besides the
+log line.
 """
 
 from __future__ import annotations
@@ -79,6 +85,10 @@ class FlightRecorder:
         self._fault_due: list[tuple[float, dict[str, Any]]] = []  # (monotonic deadline, event)
         self.offset = epoch_offset()
         self.written: list[Path] = []  # fault recordings written
+        self.failed = 0  # fault recordings that could not be written
+        self.dir_state = "unchecked"  # "ok" or "unusable: why" (see check_directory)
+        self.on_failure: Callable[[dict[str, Any]], None] | None = None  # gets the event map
+        self._last_seq = 0
 
     # --- from the loop ------------------------------------------------------------------------
     def append(self, state: GripperState, events: Sequence[dict[str, Any]] = ()) -> None:
@@ -86,8 +96,37 @@ class FlightRecorder:
         self._inbox.append((state, events))
 
     # --- lifecycle ----------------------------------------------------------------------------
+    def check_directory(self) -> str:
+        """Create the directory if needed, remove the temporary files a failed write left, and
+        say whether fault recordings can be written there (:attr:`dir_state`)."""
+        from .preflight import recorder_directory_state
+
+        directory = self.cfg.directory()
+        self.dir_state = recorder_directory_state(directory)
+        if self.dir_state == "ok":
+            self._remove_temporaries(directory)
+        else:
+            log.warning("flight recorder: %s: fault recordings cannot be written", self.dir_state)
+        return self.dir_state
+
+    def _remove_temporaries(self, directory: Path) -> None:
+        for tmp in directory.glob(f"{self.gripper_id}-*-fault.mcap.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+    def describe(self) -> dict[str, Any]:
+        """What ``info`` and ``stats`` say of the recorder."""
+        return {
+            "dir": str(self.cfg.directory()),
+            "dir_state": self.dir_state,
+            "written": len(self.written),
+            "failed": self.failed,
+        }
+
     def start(self, session: zenoh.Session | None = None) -> None:
-        """Start the recorder thread; with a session, declare ``seagrip/<id>/recorder``."""
+        """Check the directory, start the recorder thread; with a session, declare
+        ``seagrip/<id>/recorder``."""
+        self.check_directory()
         if session is not None:
             self._queryable = session.declare_queryable(
                 protocol.key(self.gripper_id, RECORDER_KEY), self._queries.put
@@ -136,6 +175,7 @@ class FlightRecorder:
         pack = msgpack.packb
         while inbox:
             state, events = inbox.popleft()
+            self._last_seq = state.seq
             record = (state.t, pack(state))
             with self._lock:
                 self._states.append(record)
@@ -214,15 +254,18 @@ class FlightRecorder:
         directory = self.cfg.directory()
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
         path = directory / f"{self.gripper_id}-{stamp}-fault.mcap"
+        tmp = path.with_suffix(".mcap.tmp")
         try:
             directory.mkdir(parents=True, exist_ok=True)
             data, summary = self.dump(reason="fault")
-            tmp = path.with_suffix(".mcap.tmp")
             tmp.write_bytes(data)
             os.replace(tmp, path)
         except OSError as exc:
-            log.warning("fault recording not written to %s: %s", directory, exc)
+            with contextlib.suppress(OSError):
+                tmp.unlink()  # a full disk must not stay full of halves
+            self._failed(directory, exc)
             return None
+        self.dir_state = "ok"
         self.written.append(path)
         log.warning(
             "fault %s: flight recording %s (%d states, %.1f s)",
@@ -230,6 +273,23 @@ class FlightRecorder:
         )  # fmt: skip
         self._prune(directory)
         return path
+
+    def _failed(self, directory: Path, exc: OSError) -> None:
+        self.failed += 1
+        why = exc.strerror or str(exc)
+        self.dir_state = f"unusable: {directory}: {why}"
+        log.warning("fault recording not written to %s: %s", directory, exc)
+        if self.on_failure is not None:
+            self.on_failure(
+                {
+                    F.T.value: time.monotonic(),
+                    F.SEQ.value: self._last_seq,
+                    F.KIND.value: EventKind.RECORDER_FAILED.value,
+                    F.REQUEST.value: None,
+                    "dir": str(directory),
+                    F.MESSAGE.value: f"fault recording not written: {why}",
+                }
+            )
 
     def _prune(self, directory: Path) -> None:
         if self.cfg.max_files <= 0:

@@ -133,3 +133,49 @@ def test_config_defaults_and_the_flag():
     assert configuration.with_overrides(cfg, ros2=True).ros2.enabled
     assert configuration.DaemonConfig().ros2.resolved_namespace("my-gripper") == "/my_gripper"
     assert configuration.DaemonConfig().recorder.seconds == 30.0
+
+
+def test_left_over_temporaries_are_removed_and_a_failed_write_is_an_event(tmp_path):
+    good = tmp_path / "rec"
+    good.mkdir()
+    stale = good / "left-20260101T000000.000000Z-fault.mcap.tmp"  # a killed write's half
+    stale.write_bytes(b"half")
+    recorder = FlightRecorder("left", RecorderConfig(dir=str(good)), rate_hz=500.0)
+    assert recorder.check_directory() == "ok" and not stale.exists()
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    cfg = RecorderConfig(seconds=2.0, fault_post_s=0.0, dir=str(blocker / "rec"))
+    recorder = FlightRecorder("left", cfg, rate_hz=500.0)
+    seen: list[dict] = []
+    recorder.on_failure = seen.append
+    recorder.start()
+    try:
+        assert recorder.dir_state.startswith("unusable")
+        t0 = time.monotonic()
+        fault = {"t": t0, "seq": 1, "kind": "fault", "request": None, "code": "driver_error"}
+        recorder.append(_state(1, t0, "fault"), [fault])
+        deadline = time.monotonic() + 5
+        while not seen and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        recorder.close()
+    assert recorder.failed == 1 and not recorder.written
+    assert seen and seen[0]["kind"] == "recorder_failed" and seen[0]["dir"] == str(blocker / "rec")
+    assert recorder.describe()["dir_state"].startswith("unusable")
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_the_daemon_reports_an_unusable_recorder_directory_in_info_and_stats(tmp_path):
+    from seagrip.clients.launch import DaemonProcess
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    config = tmp_path / "seagrip.toml"
+    config.write_text(f'[recorder]\ndir = "{blocker / "rec"}"\n[loop]\nstats_period_s = 0.5\n')
+    with DaemonProcess("--config", str(config), "--rate", "250", gripper_id="rec") as d:
+        assert d.info["recorder"]["dir_state"].startswith("unusable")
+        with d.gripper(timeout=3.0) as g:
+            stats = g.stats(timeout=3.0)
+            assert stats["recorder"]["dir_state"].startswith("unusable"), stats
+            assert stats["recorder"]["failed"] == 0
