@@ -283,7 +283,9 @@ def test_a_grasp_survives_sigkill_and_sigterm_and_open_on_shutdown_releases(benc
     first = DaemonProcess("--config", default, gripper_id="restart")
     with first, first.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
-        assert g.grasp(type="fingertip", controller="mimo").wait(timeout=20.0) == "holding"
+        assert g.grasp(type="fingertip", controller="mimo").wait(timeout=20.0) == "holding", (
+            first.output(3000)
+        )
         time.sleep(0.5)
         before = g.state()
         assert np.linalg.norm(before.tau) > 0.3
