@@ -308,7 +308,6 @@ class Daemon:
         applied = 0
         hangups_logged = 0
         requests = service.requests
-        skew = self.cfg.safety.clock_skew_s
         end = None if self.duration is None else started + self.duration
         while not self.stop_requested.is_set():
             _, lateness = clock.wait()
@@ -320,18 +319,8 @@ class Daemon:
                 supervisor.loop_slow(now, watch.measured_hz, fault=slow == "fault")
             if not service.scene_requests.empty():
                 service.serve_scene(driver.scene_description())
-            while not requests.empty():  # requests apply at the tick boundary
-                pending = requests.get_nowait()
-                late = expiry_refusal(pending, skew, time.time(), time.monotonic())
-                if late is not None:
-                    service.reply(pending, protocol.error_reply(late.code, late.message))
-                    journal.refused(pending.request.verb, late.code, late.message)
-                    continue
-                reply = apply_request(supervisor, driver, pending.request, now)
-                service.reply(pending, wire.reply_message(reply))
-                applied += 1
-                if not reply.ok:
-                    journal.refused(pending.request.verb, reply.code, reply.message)
+            if not requests.empty():  # requests apply at the tick boundary
+                applied += self._apply_requests(supervisor, driver, service, now)
             stats.record(start, time.perf_counter(), lateness)
             seq = out.state.seq
             if seq % state_every == 0:
@@ -375,6 +364,28 @@ class Daemon:
                 next_watchdog = now + watchdog_every
             if end is not None and now >= end:
                 break
+
+    def _apply_requests(
+        self, supervisor: Supervisor, driver: Driver, service: ZenohService, now: float
+    ) -> int:
+        """Apply the queued requests (refusing, ``expired``, those that come too late for
+        their sender); how many were applied."""
+        applied = 0
+        skew = self.cfg.safety.clock_skew_s
+        requests = service.requests
+        while not requests.empty():
+            pending = requests.get_nowait()
+            late = expiry_refusal(pending, skew, time.time(), time.monotonic())
+            if late is not None:
+                service.reply(pending, protocol.error_reply(late.code, late.message))
+                journal.refused(pending.request.verb, late.code, late.message)
+                continue
+            reply = apply_request(supervisor, driver, pending.request, now)
+            service.reply(pending, wire.reply_message(reply))
+            applied += 1
+            if not reply.ok:
+                journal.refused(pending.request.verb, reply.code, reply.message)
+        return applied
 
     @staticmethod
     def _stats(

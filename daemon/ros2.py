@@ -95,6 +95,62 @@ def fingertip_gap(params: GripperParams, q: Sequence[float]) -> float:
     return float(f2[1][1][0] - f1[1][1][0])
 
 
+def hand_is_open(state: GripperState, open_pose: Sequence[float]) -> bool:
+    """Idle in the open pose: the open controller's command has arrived there and the motors
+    follow it within :data:`OPEN_TOLERANCE`."""
+    return (
+        state.phase == Phase.IDLE
+        and state.controller == Controller.OPEN
+        and all(abs(c - o) < 1e-6 for c, o in zip(state.cmd, open_pose, strict=False))
+        and all(abs(c - m) < OPEN_TOLERANCE for c, m in zip(state.cmd, state.motor, strict=False))
+    )
+
+
+def measure(
+    params: GripperParams, state: GripperState, goal_position: float, tolerance: float
+) -> tuple[float, float, bool, bool]:
+    """A goal's feedback and result: gap [m], effort [N*m], stalled, reached_goal."""
+    gap = fingertip_gap(params, state.q)
+    effort = 0.5 * (state.tau[0] + state.tau[2])
+    return gap, float(effort), state.phase == Phase.HOLD, abs(gap - goal_position) <= tolerance
+
+
+def ros_uuid(types: Any, uid: bytes):
+    """``unique_identifier_msgs/msg/UUID`` of 16 bytes."""
+    return types["unique_identifier_msgs/msg/UUID"](uuid=np.frombuffer(uid, dtype=np.uint8).copy())
+
+
+def cancel_candidates(goals: Any, uid: bytes, stamp: Any) -> tuple[bool, list[Goal]]:
+    """CancelGoal's policy: the zero id cancels everything; else the goal with ``uid`` and
+    those accepted at or before ``stamp`` (a nonzero time). (everything?, the goals)."""
+    everything = uid == bytes(16)
+    return everything, [g for g in goals if everything or g.uid == uid or _before(g.stamp, stamp)]
+
+
+def ros_time(types: Any, t: float):
+    """``builtin_interfaces/msg/Time`` of ``t`` [s since the UNIX epoch]."""
+    sec = math.floor(t)
+    return types["builtin_interfaces/msg/Time"](
+        sec=int(sec), nanosec=min(int((t - sec) * 1e9), 999_999_999)
+    )
+
+
+class ErrorLog:
+    """The ros2 thread's unexpected errors: each counted, a traceback at most every
+    :data:`ERROR_LOG_PERIOD_S`."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._last = -math.inf
+
+    def log(self, exc: Exception) -> None:
+        self.count += 1
+        now = time.monotonic()
+        if now - self._last >= ERROR_LOG_PERIOD_S:
+            self._last = now
+            log.error("ROS 2 node (%d errors since start)", self.count, exc_info=exc)
+
+
 @dataclass
 class Goal:
     uid: bytes  # 16 bytes
@@ -139,8 +195,7 @@ class Ros2Node:
         self._offset = time.time() - time.monotonic()
         self._types = ros2_types.typestore().types
         self.published = 0
-        self._errors = 0
-        self._last_traceback = -math.inf
+        self._errors = ErrorLog()
 
     # --- from the loop ------------------------------------------------------------------------
     def offer(self, state: GripperState, events: Sequence[dict[str, Any]] = ()) -> None:
@@ -270,14 +325,7 @@ class Ros2Node:
                 if now >= next_js and not self._every_state:
                     next_js = now + self._js_period
             except Exception as exc:  # a bug: logged (a traceback at most every 10 s), goes on
-                self._log_error(exc)
-
-    def _log_error(self, exc: Exception) -> None:
-        now = time.monotonic()
-        self._errors += 1
-        if now - self._last_traceback >= ERROR_LOG_PERIOD_S:
-            self._last_traceback = now
-            log.exception("ROS 2 node (%d errors since start)", self._errors)
+                self._errors.log(exc)
 
     def _handle(self, item: tuple) -> None:
         kind = item[0]
@@ -303,15 +351,10 @@ class Ros2Node:
     # --- messages -----------------------------------------------------------------------------
     def _time(self, t_monotonic: float | None = None):
         t = time.time() if t_monotonic is None else t_monotonic + self._offset
-        sec = math.floor(t)
-        return self._types["builtin_interfaces/msg/Time"](
-            sec=int(sec), nanosec=min(int((t - sec) * 1e9), 999_999_999)
-        )
+        return ros_time(self._types, t)
 
     def _uuid(self, uid: bytes):
-        return self._types["unique_identifier_msgs/msg/UUID"](
-            uuid=np.frombuffer(uid, dtype=np.uint8).copy()
-        )
+        return ros_uuid(self._types, uid)
 
     def _publish_joint_states(self, state: GripperState) -> None:
         T = self._types
@@ -326,11 +369,7 @@ class Ros2Node:
         self.published += 1
 
     def _measure(self, goal: Goal, state: GripperState) -> tuple[float, float, bool, bool]:
-        gap = fingertip_gap(self.params, state.q)
-        effort = 0.5 * (state.tau[0] + state.tau[2])
-        stalled = state.phase == Phase.HOLD
-        reached = abs(gap - goal.position) <= self.cfg.goal_tolerance
-        return gap, float(effort), stalled, reached
+        return measure(self.params, state, goal.position, self.cfg.goal_tolerance)
 
     def _feedback_body(self, values: tuple[float, float, bool, bool], kind: str):
         gap, effort, stalled, reached = values
@@ -436,16 +475,7 @@ class Ros2Node:
             self._finish(goal, STATUS_SUCCEEDED if ok else STATUS_ABORTED, state)
 
     def _is_open(self, state: GripperState) -> bool:
-        """Idle in the open pose: the open controller's command has arrived there and the motors
-        follow it within 0.05 rad."""
-        return (
-            state.phase == Phase.IDLE
-            and state.controller == Controller.OPEN
-            and all(abs(c - o) < 1e-6 for c, o in zip(state.cmd, self.open_pose, strict=False))
-            and all(
-                abs(c - m) < OPEN_TOLERANCE for c, m in zip(state.cmd, state.motor, strict=False)
-            )
-        )
+        return hand_is_open(state, self.open_pose)
 
     def _progress(self, state: GripperState) -> None:
         """A release (or a cancel) ends when the hand is back in the open pose."""
@@ -497,12 +527,7 @@ class Ros2Node:
         request = decode(payload(query), name + "_Request")
         info = request.goal_info
         uid = bytes(np.asarray(info.goal_id.uuid, dtype=np.uint8))
-        everything = uid == bytes(16)
-        candidates = [
-            g
-            for g in self._goals.values()
-            if everything or g.uid == uid or _before(g.stamp, info.stamp)
-        ]
+        everything, candidates = cancel_candidates(self._goals.values(), uid, info.stamp)
         if not everything and not candidates and uid not in self._goals:
             code, canceling = CANCEL_UNKNOWN_GOAL, []
         else:

@@ -48,7 +48,7 @@ from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
 from seagrip.controllers.vocabulary import JOINT_NAMES
 
 from .base import ActuatorSpec, Driver, DriverStatus, HardwareDescription, Reading
-from .calibration import Calibration, load_calibration
+from .calibration import Calibration
 from .dynamixel.bus import ServoBus
 from .dynamixel.tables import describe_hardware_error
 from .encoders import DEFAULT_BASE_ID, EncoderCalibration, EncoderReader
@@ -56,6 +56,7 @@ from .errors import DeviceNotConnected, DriverConfigError, DriverError
 from .hardware_config import (
     DEFAULT_ENCODER_IDS,
     DEFAULT_SERVO_IDS,
+    calibration_of,
     check_options,
     joint_ids,
 )
@@ -116,12 +117,7 @@ class HardwareDriver(ServoSetup, Driver):
         self.params = params
         self.servo_ids = joint_ids(servo_ids, "servo_ids", DEFAULT_SERVO_IDS)
         self.encoder_ids = joint_ids(encoder_ids, "encoder_ids", DEFAULT_ENCODER_IDS)
-        if isinstance(calibration, Calibration):
-            self.calibration = calibration
-        elif calibration is None:
-            self.calibration = Calibration.identity()
-        else:
-            self.calibration = load_calibration(calibration)
+        self.calibration = calibration_of(calibration)
         self.calibrated = not self.calibration.is_identity
         self.operating_mode = operating_mode
         speed = params.servo.max_speed if profile_velocity is None else float(profile_velocity)

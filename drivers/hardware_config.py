@@ -5,10 +5,12 @@ of :class:`~seagrip.drivers.hardware.HardwareDriver`; every key is documented in
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from seagrip.controllers.vocabulary import JOINT_NAMES
 
+from .calibration import Calibration, load_calibration
 from .dynamixel.tables import MODELS, Model
 from .errors import DriverConfigError
 
@@ -69,6 +71,15 @@ def check_options(
     return model, tick_budget
 
 
+def calibration_of(value: str | Path | Calibration | None) -> Calibration:
+    """The ``calibration`` option: a calibration, a file to load it from, or None (identity)."""
+    if isinstance(value, Calibration):
+        return value
+    if value is None:
+        return Calibration.identity()
+    return load_calibration(value)
+
+
 def joint_ids(value: Any, field: str, default: Mapping[str, int]) -> dict[str, int]:
     """A ``{joint name: id}`` table with exactly the four joints and distinct ids."""
     if value is None:
@@ -95,6 +106,7 @@ __all__ = [
     "DEFAULT_SERVO_IDS",
     "OPTIONS",
     "TICK_SHARE",
+    "calibration_of",
     "check_options",
     "joint_ids",
 ]
