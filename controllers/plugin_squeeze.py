@@ -11,7 +11,7 @@ where it is measured, so a held object stays held, and no traceback leaves the t
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,33 +24,24 @@ from .vocabulary import Code, Controller, GraspRequest
 
 
 class PluginSqueeze:
-    """The squeeze (and hold) of a grasp by plugin ``name``'s ``controller``.
+    """The squeeze (and hold) of a grasp by plugin ``name``'s ``controller``."""
 
-    sense_of: returns this tick's :class:`Proprioception` (the sequencer's, built once a tick).
-    """
-
-    def __init__(
-        self, name: str, controller: HandController, sense_of: Callable[[], Proprioception]
-    ):
+    def __init__(self, name: str, controller: HandController):
         self.name = name
         self.controller = controller
-        self._sense_of = sense_of
         self.sea_modes: tuple[str, str, str, str] = (name,) * 4  # it drives the motors itself
 
     def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
         """Hand over at the touch: ``sense`` there and the last motor command [rad]."""
         try:
-            self.controller.reset(sense, np.array(motor_cmd, dtype=float))
+            self.controller.reset(sense, list(motor_cmd))
         except Exception as exc:  # noqa: BLE001 - the plugin's failure, reported as its own
             raise ControllerError(self.name, f"reset raised {_what(exc)}") from exc
 
-    def step_floats(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
-        """One tick of ``dt`` [s]: the plugin's four motor commands [rad], checked.
-
-        ``sensed`` (the sequencer's lists) is not used: the plugin gets the tick's
-        :class:`Proprioception`."""
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        """One tick of ``dt`` [s]: the plugin's four motor commands [rad], checked."""
         try:
-            command = self.controller.step(self._sense_of(), dt)
+            command = self.controller.step(sense, dt)
         except Exception as exc:  # noqa: BLE001 - the plugin's failure, reported as its own
             raise ControllerError(self.name, f"step raised {_what(exc)}") from exc
         return checked_command(self.name, command)
@@ -58,25 +49,33 @@ class PluginSqueeze:
 
 def checked_command(name: str, command: Any) -> list[float]:
     """``command`` as four finite floats [rad], else :class:`ControllerError` saying why."""
-    try:
-        values = np.asarray(command, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ControllerError(name, f"step returned {_kind(command)}: {exc}") from None
-    if values.shape != (4,):
-        raise ControllerError(
-            name, f"step returned shape {values.shape}, expected 4 motor commands [p1, d1, p2, d2]"
-        )
-    out = values.tolist()
-    if not all(map(math.isfinite, out)):
+    if type(command) is np.ndarray and command.dtype == _FLOAT and command.shape == _FOUR:
+        out = command.tolist()  # the usual case, without a conversion
+    else:
+        try:
+            values = np.asarray(command, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ControllerError(name, f"step returned {_kind(command)}: {exc}") from None
+        if values.shape != _FOUR:
+            raise ControllerError(
+                name,
+                f"step returned shape {values.shape}, expected 4 motor commands [p1, d1, p2, d2]",
+            )
+        out = values.tolist()
+    total = out[0] + out[1] + out[2] + out[3]  # NaN when any is NaN or an infinity
+    if total - total != 0.0 and not all(map(math.isfinite, out)):
         raise ControllerError(name, f"step returned a non-finite command {out}")
     return out
+
+
+_FLOAT = np.dtype(float)
+_FOUR = (4,)
 
 
 def plugin_squeeze(
     params: GripperParams,
     request: GraspRequest,
     tables: Mapping[str, Mapping[str, Any]],
-    sense_of: Callable[[], Proprioception],
     joint_angles: bool = True,
     registry: ControllerRegistry | None = None,
 ) -> PluginSqueeze | None:
@@ -106,7 +105,7 @@ def plugin_squeeze(
         raise RequestRejected(
             Code.CONTROLLER_ERROR, f"controller {name!r}: {exc}", "controller"
         ) from None
-    return PluginSqueeze(name, controller, sense_of)
+    return PluginSqueeze(name, controller)
 
 
 def _what(exc: BaseException) -> str:

@@ -42,7 +42,6 @@ import math
 import queue
 import threading
 import time
-import uuid as uuidlib
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -53,8 +52,8 @@ import zenoh
 
 from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, EventKind, F
 from seagrip.controllers.errors import RequestRejected
+from seagrip.controllers.outputs import GripperState
 from seagrip.controllers.params import GripperParams
-from seagrip.controllers.supervisor import GripperState
 from seagrip.controllers.touch_geometry import finger_segments
 from seagrip.controllers.vocabulary import (
     JOINT_NAMES,
@@ -566,10 +565,6 @@ def _before(stamp: tuple[int, int], limit) -> bool:
     if limit.sec == 0 and limit.nanosec == 0:
         return False
     return (stamp[0], stamp[1]) <= (limit.sec, limit.nanosec)
-
-
-def new_goal_id() -> bytes:
-    return uuidlib.uuid4().bytes
 
 
 __all__ = ["ACTION", "Ros2Node", "fingertip_gap", "grasp_torque"]

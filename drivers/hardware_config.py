@@ -1,5 +1,5 @@
 """The hardware driver's configuration (the daemon's ``[hardware]`` section, as keyword arguments
-of :class:`~seagrip.drivers.hardware.HardwareDriver`; every key is documented in
+of the hardware driver, ``HardwareDriver``; every key is documented in
 ``docs/hardware.md``): the option names, the default ids and the checks that name the option."""
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The hardware driver's servo set-up on open: model check, EEPROM items written only where they
 differ (logged), latched alerts cleared by a reboot or refused with what to do, torque on, and
-the goals read back (see :mod:`seagrip.drivers.hardware`).
+the goals read back.
 
-:class:`ServoSetup` is a base of :class:`~seagrip.drivers.hardware.HardwareDriver`: it works on
+``ServoSetup`` is a base of the hardware driver (``HardwareDriver``): it works on
 the driver's bus, model, ids and settings, and keeps the set-up counters."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from seagrip.controllers.vocabulary import JOINT_NAMES
 from .dynamixel.tables import MODELS_BY_NUMBER, Item, describe_hardware_error
 from .errors import DriverConfigError, DriverError, DriverTimeout
 
-log = logging.getLogger("seagrip.drivers.hardware")  # the driver's log
+log = logging.getLogger(__package__ + ".hardware")  # the hardware driver's log
 
 ECHO_ADDRESS = 224  # Indirect Data 1: [goal position (4), present position (4)]
 ECHO_SIZE = 8
@@ -36,7 +36,7 @@ def _value(item: Item, blocks: Mapping[int, bytes]) -> int:
 
 
 class ServoSetup:
-    """The set-up steps of :class:`~seagrip.drivers.hardware.HardwareDriver` (its attributes:
+    """The set-up steps of the hardware driver (it provides the attributes
     ``bus``, ``model``, ``_ids``, ``reboot_on_alert``, ``operating_mode``,
     ``return_delay_counts``, ``profile_velocity_counts``, ``_description``, ``_to_counts``)."""
 

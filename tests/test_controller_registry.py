@@ -152,7 +152,7 @@ def test_grasp_requests_take_plugin_names_and_the_sequencer_checks_them(plugin_m
 
     def squeeze(name, tables=None, joint_angles=True):
         return plugin_squeeze(
-            DEFAULT_PARAMS, GraspRequest(controller=name), tables or {}, lambda: None,
+            DEFAULT_PARAMS, GraspRequest(controller=name), tables or {},
             joint_angles, registry,
         )  # fmt: skip
 

@@ -13,7 +13,8 @@ from seagrip.controllers.base import DriverStatus, Proprioception, Reading
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.safety import SafetyConfig, SafetyLimits
 from seagrip.controllers.sea import SeaModel
-from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.shell import apply_request, run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import ClearFaultRequest, ReleaseRequest, SeaRequest
 from seagrip.drivers.errors import BusFault, DriverTimeout
 from seagrip.drivers.mujoco.driver import SimDriver
@@ -53,7 +54,7 @@ class Bench:
             driver.params, low, high, DT, safety, open_pose=driver.open_pose_motor()
         )
         self.t = 0.0
-        self.supervisor.start(driver.read(), self.t)
+        start_from_driver(self.supervisor, driver, self.t)
         self.events: list = list(self.supervisor.drain_events())
         self.replies: list = []
 
@@ -75,15 +76,16 @@ def tick(core: Bench, n: int = 1, requests=()) -> list[dict]:
     states, replies = [], []
     if requests:
         core.replies = replies
-    for _ in range(n):
-        core.t += DT
-        out = run_tick(core.supervisor, core.driver, core.t)
+
+    def after(out, now) -> bool:
+        nonlocal requests
         core.events.extend(out.events)
         states.append(out.state._asdict())
-        for request in requests:
-            reply = apply_request(core.supervisor, core.driver, request, core.t)
-            replies.append(reply)
+        replies.extend(apply_request(core.supervisor, core.driver, r, now) for r in requests)
         requests = ()
+        return False
+
+    core.t = run_for(core.supervisor, core.driver, n * DT, core.t, after).now
     return states
 
 
@@ -192,7 +194,7 @@ def test_torque_limit_caps_the_command(core):
     tight = Bench(core.driver, SafetyConfig(stale_ticks=3, torque_limit_fraction=0.6))
     tick(tight, 400, [sea(["torque"] * 4, [1.0] * 4, 5.0)])  # above the 0.6 N*m cap
     s = tick(tight, 1)[0]
-    assert max(s["tau"]) <= tight.limits.tau_max.max() + 0.05
+    assert max(s["tau"]) <= max(tight.limits.tau_max) + 0.05
     assert any(s["limited"])
     assert any(
         e.kind == "limit" and any("torque" in r for r in e.details["limits"]) for e in tight.events
@@ -217,21 +219,66 @@ def test_limits_unit():
     )
     last = np.zeros(4)
     sense = _sense([0.0] * 4, [0.0] * 4, [0.0] * 4)
-    out = limits.apply(np.array([1.0, -1.0, 0.001, np.nan]), sense, last, 0.002)
-    assert out.cmd.tolist() == pytest.approx([0.01, -0.01, 0.001, 0.0])
-    assert out.limited.tolist() == [True, True, False, True]
+    out = limits.limit(np.array([1.0, -1.0, 0.001, np.nan]), sense, last, 0.002)
+    assert out.cmd == pytest.approx([0.01, -0.01, 0.001, 0.0])
+    assert list(out.limited) == [True, True, False, True]
     assert "non_finite:d2" in out.reasons and "slew:p1" in out.reasons
     # torque: deflection capped at tau_max / torque_per_deflection above the pulley
     cap = limits.max_deflection
-    out = limits.apply(np.full(4, 2.0), sense, np.full(4, 2.0), 0.002)
+    out = limits.limit(np.full(4, 2.0), sense, np.full(4, 2.0), 0.002)
     assert out.cmd == pytest.approx(cap)
     # joint beyond its upper limit: no more flexion than last tick
     upper = np.array(DEFAULT_PARAMS.joint_upper)
     sense = _sense(upper + 0.1, [1.0] * 4, [1.0] * 4)
-    out = limits.apply(np.full(4, 1.005), sense, np.full(4, 1.0), 0.002)
-    assert out.cmd == pytest.approx(1.0) and "joint:d2" in out.reasons
+    out = limits.limit(np.full(4, 1.005), sense, np.full(4, 1.0), 0.002)
+    assert out.cmd == pytest.approx([1.0] * 4) and "joint:d2" in out.reasons
     # range: never outside what the actuator accepts
-    out = limits.apply(
+    out = limits.limit(
         np.full(4, -0.6), _sense([0] * 4, [0] * 4, [0] * 4), np.full(4, -0.6), 0.002, slew=False
     )
-    assert out.cmd == pytest.approx(-0.5)
+    assert out.cmd == pytest.approx([-0.5] * 4)
+
+
+def test_a_handler_that_fails_refuses_the_request_and_faults_and_the_loop_goes_on(core):
+    """A bug in a request handler (here a request whose field was changed to a string after
+    its checks) is a refused request and a ``request_error`` fault, never an exception out of
+    ``apply``: the motors are held and the ticks go on."""
+    from seagrip.controllers.vocabulary import MoveRequest, StopRequest
+
+    tick(core, 20)
+    request = MoveRequest(aperture=0.05)
+    object.__setattr__(request, "aperture", "wide")  # what no decoder lets through
+    reply = core.supervisor.apply(request, core.t)
+    assert not reply.ok and reply.code == "fault" and "TypeError" in reply.message
+    states = tick(core, 50)
+    assert states[-1]["phase"] == "fault" and states[-1]["fault"]["code"] == "request_error"
+    assert all(s["cmd"] == states[0]["cmd"] for s in states)  # held where it was
+    assert core.supervisor.apply(StopRequest(), core.t).ok  # requests are still served
+
+
+def test_clear_fault_has_one_path_from_stopped_and_from_fault(core):
+    """From ``stopped`` and from ``fault`` alike: ``fault_cleared`` (with ``adopted``), then the
+    phase the start-up rule gives (here nothing is held: the hand opens, phase idle)."""
+    from seagrip.controllers.vocabulary import StopRequest
+
+    tick(core, 20)
+    for halt in (StopRequest(), None):
+        if halt is None:
+            core.driver.stale = True
+            tick(core, 5)
+            core.driver.stale = False
+            tick(core, 1)
+            assert core.supervisor.phase == "fault"
+        else:
+            assert core.supervisor.apply(halt, core.t).ok
+            tick(core, 1)
+        kinds(core)
+        tick(core, 1, [ClearFaultRequest()])
+        assert core.replies[0].ok, core.replies[0]
+        events = [e for e in core.events] + list(core.supervisor.drain_events())
+        names = [e.kind for e in events]
+        assert names.index("fault_cleared") < names.index("phase"), names
+        cleared = next(e for e in events if e.kind == "fault_cleared")
+        assert cleared.details["adopted"] is False
+        assert core.supervisor.phase == "idle"
+        tick(core, 20)
