@@ -103,3 +103,60 @@ def test_command_line():
     assert parse_args(["--driver", "hil"]).driver == "hil"
     with pytest.raises(SystemExit):
         parse_args(["--sim", "--driver", "hardware"])
+
+
+# --- seagripd --check-config, --version, --help (the real command line, in-process) ----------
+def _seagripd(capsys, *argv: str) -> tuple[int, str, str]:
+    from seagrip.daemon.main import main
+
+    try:
+        status = main(list(argv))
+    except SystemExit as exc:  # --version and --help exit through argparse
+        status = exc.code
+    out = capsys.readouterr()
+    return status, out.out, out.err
+
+
+def test_check_config_passes_the_deploy_file_and_names_a_bad_key(capsys, tmp_path):
+    deploy = Path(__file__).parent.parent / "deploy" / "seagrip.toml"
+    status, out, err = _seagripd(capsys, "--check-config", "--config", str(deploy))
+    assert status == 0, err
+    assert f"{deploy}: ok" in out and "zenoh: ok" in out and "driver: ok" in out
+    bad = tmp_path / "bad.toml"
+    bad.write_text(deploy.read_text().replace("rate_hz = 500.0", "rat_hz = 500.0", 1))
+    status, out, err = _seagripd(capsys, "--check-config", "--config", str(bad))
+    assert status == 2
+    assert "loop.rat_hz: unknown key (did you mean rate_hz?" in err
+
+
+def test_check_config_opens_no_device_and_no_port(capsys, tmp_path):
+    """A hardware config whose devices do not exist passes (nothing is opened), a config whose
+    credentials file is missing does not (zenoh would fail on it at start)."""
+    hw = tmp_path / "hw.toml"
+    hw.write_text(
+        'driver = "hardware"\n[hardware]\nport = "/dev/seagrip-no-such-port"\n'
+        'can_interface = "slcan"\ncan_channel = "/dev/seagrip-no-such-adapter"\n'
+        f'[recorder]\ndir = "{tmp_path}"\n[zenoh]\nlisten = ["tcp/127.0.0.1:1"]\n'
+    )
+    status, out, err = _seagripd(capsys, "--check-config", "--config", str(hw))
+    assert status == 0, err
+    zenoh_file = tmp_path / "zenoh.json5"
+    zenoh_file.write_text(
+        '{ transport: { auth: { usrpwd: { dictionary_file: "/nonexistent" } } } }'
+    )
+    with_credentials = tmp_path / "cred.toml"
+    with_credentials.write_text(f'[zenoh]\nconfig_file = "{zenoh_file}"\n')
+    status, _, err = _seagripd(capsys, "--check-config", "--config", str(with_credentials))
+    assert status == 2 and "dictionary_file: /nonexistent: no such file" in err
+
+
+def test_version_and_a_help_without_markup(capsys):
+    status, out, _ = _seagripd(capsys, "--version")
+    assert status == 0 and out.startswith("seagripd 0.") and "protocol v1" in out
+    status, out, _ = _seagripd(capsys, "--help")
+    assert status == 0 and "``" not in out and ":class:" not in out
+    for option in ("--driver", "--check-config", "--listen", "--rate", "--id", "--zenoh-config"):
+        line = next(x for x in out.splitlines() if x.strip().startswith(option))
+        rest = out[out.index(line) :].split("\n  --", 1)[0]
+        assert len(rest.split()) > 3, f"{option} has no help: {rest!r}"
+    assert "SIGHUP" in out and "exit status" in out
