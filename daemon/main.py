@@ -27,6 +27,7 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import F
+from seagrip.clients.transport import first_line
 from seagrip.controllers.errors import ConfigError, SeagripError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.plugin_squeeze import load_plugins
@@ -49,6 +50,7 @@ from . import journal, wire
 from .config import DaemonConfig
 from .ecosystem import Ecosystem
 from .logsink import LogSink
+from .memtrace import MemoryTrace
 from .notify import SystemdNotifier
 from .preflight import preflight
 from .service import ZenohService, expiry_refusal
@@ -197,8 +199,11 @@ class Daemon:
             driver.open()
             supervisor = build_supervisor(cfg, driver)
             info = build_info(cfg, driver, supervisor)
-            if checked.recorder_dir:
-                info["recorder_dir"] = checked.recorder_dir
+            if checked.recorder_dir:  # the flight recorder's directory, as found at start
+                info["recorder"] = {
+                    "dir": str(cfg.recorder.directory()),
+                    "dir_state": checked.recorder_dir,
+                }
             service.serve(info, complete_state=wire.GripperFields(supervisor.params))
             start_supervisor(supervisor, driver, time.monotonic())
             ecosystem = Ecosystem.start(cfg, service, supervisor, driver, VERSION)
@@ -300,7 +305,6 @@ class Daemon:
         applied = 0
         hangups_logged = 0
         requests = service.requests
-        skew = self.cfg.safety.clock_skew_s
         end = None if self.duration is None else started + self.duration
         while not self.stop_requested.is_set():
             _, lateness = clock.wait()
@@ -312,18 +316,8 @@ class Daemon:
                 supervisor.loop_slow(now, watch.measured_hz, fault=slow == "fault")
             if not service.scene_requests.empty():
                 service.serve_scene(driver.scene_description())
-            while not requests.empty():  # requests apply at the tick boundary
-                pending = requests.get_nowait()
-                late = expiry_refusal(pending, skew, time.time(), time.monotonic())
-                if late is not None:
-                    service.reply(pending, protocol.error_reply(late.code, late.message))
-                    journal.refused(pending.request.verb, late.code, late.message)
-                    continue
-                reply = apply_request(supervisor, driver, pending.request, now)
-                service.reply(pending, wire.reply_message(reply))
-                applied += 1
-                if not reply.ok:
-                    journal.refused(pending.request.verb, reply.code, reply.message)
+            if not requests.empty():  # requests apply at the tick boundary
+                applied += self._apply_requests(supervisor, driver, service, now)
             stats.record(start, time.perf_counter(), lateness)
             seq = out.state.seq
             if seq % state_every == 0:
@@ -356,6 +350,7 @@ class Daemon:
                         supervisor,
                         driver,
                         self.log_sink,
+                        ecosystem.stats() if ecosystem is not None else None,
                     )
                 )
             if seq == 1:  # the first tick ran: announce the gripper and tell systemd
@@ -366,6 +361,28 @@ class Daemon:
                 next_watchdog = now + watchdog_every
             if end is not None and now >= end:
                 break
+
+    def _apply_requests(
+        self, supervisor: Supervisor, driver: Driver, service: ZenohService, now: float
+    ) -> int:
+        """Apply the queued requests (refusing, ``expired``, those that come too late for
+        their sender); how many were applied."""
+        applied = 0
+        skew = self.cfg.safety.clock_skew_s
+        requests = service.requests
+        while not requests.empty():
+            pending = requests.get_nowait()
+            late = expiry_refusal(pending, skew, time.time(), time.monotonic())
+            if late is not None:
+                service.reply(pending, protocol.error_reply(late.code, late.message))
+                journal.refused(pending.request.verb, late.code, late.message)
+                continue
+            reply = apply_request(supervisor, driver, pending.request, now)
+            service.reply(pending, wire.reply_message(reply))
+            applied += 1
+            if not reply.ok:
+                journal.refused(pending.request.verb, reply.code, reply.message)
+        return applied
 
     @staticmethod
     def _stats(
@@ -378,7 +395,9 @@ class Daemon:
         supervisor: Supervisor,
         driver: Driver,
         log_sink: LogSink | None = None,
+        extra: dict[str, Any] | None = None,
     ) -> dict[str, Any]:
+        extra = extra or {}
         return {
             F.T.value: time.monotonic(),
             F.RATE_HZ.value: cfg.rate_hz,
@@ -395,6 +414,7 @@ class Daemon:
             F.DROPPED.value: service.dropped,
             F.LOG_DROPPED.value: 0 if log_sink is None else log_sink.dropped,
             F.LOG_SUMMARISED.value: journal.REFUSALS.summarised,
+            **extra,
             F.UPTIME_S.value: round(uptime, 3),
             F.PHASE.value: supervisor.phase.value,
             STALE_TICKS: supervisor.readings.bad_ticks,
@@ -551,8 +571,11 @@ def _run(args: argparse.Namespace, log_sink: LogSink | None = None) -> int:
     sys.setswitchinterval(SWITCH_INTERVAL)
     np.seterr(all="ignore")  # non-finite values are caught by the safety limits
     daemon = Daemon(cfg, log_sink=log_sink)
+    trace = MemoryTrace.from_environment()  # a soak's diagnostic, off by default
     daemon.install_signal_handlers()
     try:
+        if trace is not None:
+            trace.start()
         return daemon.run()
     except ConfigError as exc:
         print(f"seagripd: config error: {exc}", file=sys.stderr)
@@ -561,8 +584,11 @@ def _run(args: argparse.Namespace, log_sink: LogSink | None = None) -> int:
         print(f"seagripd: {exc}", file=sys.stderr)
         return 1
     except zenoh.ZError as exc:
-        print(f"seagripd: zenoh: {exc}", file=sys.stderr)
+        print(f"seagripd: zenoh: {first_line(exc)}", file=sys.stderr)
         return 1
+    finally:
+        if trace is not None:
+            trace.stop()
 
 
 if __name__ == "__main__":
