@@ -77,6 +77,8 @@ class Key(StrEnum):
     ALIVE = "alive"
     INFO = "info"
     CMD = "cmd"
+    RECORDER = "recorder"  # the flight recorder (queryable)
+    SCENE = "scene"  # the simulated scene (queryable, sim driver only)
 
 
 def valid_id(gripper_id: str) -> bool:

@@ -129,6 +129,7 @@ class EventKind(StrEnum):
     POSE_REACHED = "pose_reached"  # the open controller reached its pose (after release, move)
     RESET = "reset"  # the sim scene was set up again
     SLOW_LOOP = "slow_loop"  # the loop ran under its minimum rate for a window
+    RECORDER_FAILED = "recorder_failed"  # the daemon's flight recorder could not write a file
 
 
 class Code(StrEnum):
@@ -157,6 +158,7 @@ class Code(StrEnum):
     TIMEOUT = "timeout"  # no reply, state or outcome in time
     USAGE = "usage"  # the command line is wrong
     NOT_HOLDING = "not_holding"  # a grasp or transition ended without holding
+    STALLED = "stalled"  # a move or release stopped short of its pose (an object in the way)
     ERROR = "error"  # any other failure of a command
     CONTROLLER_ERROR = "controller_error"  # a plugin controller failed (to load, or to start)
 
