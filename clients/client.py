@@ -381,7 +381,8 @@ class Gripper(GripperLink):
         return self.request(Verb.STOP, {}, timeout)
 
     def clear_fault(self, timeout: float | None = None) -> dict[str, Any]:
-        """Leave ``stopped`` or ``fault`` for ``idle`` (the hand then moves to its open pose)."""
+        """Leave ``stopped`` or ``fault`` as at start-up: servos that hold an object are adopted
+        (phase ``hold``, controller ``adopted``), otherwise the hand opens (phase ``idle``)."""
         return self.request(Verb.CLEAR_FAULT, {}, timeout)
 
     def set_sea(

@@ -98,3 +98,15 @@ def installed_plugins(tmp_path_factory):
     yield site
     sys.path.remove(str(site))
     rediscover()
+
+
+@pytest.fixture(scope="session")
+def sim_daemon():
+    """One seagripd on the sim driver with the default configuration, shared by every test
+    module that needs nothing else (started on first use, stopped at the end of the session).
+    Modules take it through their own fixture, which hands it over restored
+    (``helpers.restore_default_scene``): idle, open, the big cylinder at 120 mm."""
+    from seagrip.clients.launch import DaemonProcess
+
+    with DaemonProcess(gripper_id="shared") as daemon:
+        yield daemon

@@ -127,6 +127,18 @@ def acl_config(tmp_path: Path) -> Path:
     return config
 
 
+def restore_default_scene(daemon, timeout: float = 20.0) -> None:
+    """Bring a shared sim daemon back to where a test module expects to find it: no fault,
+    nothing held, the default scene (the big cylinder at 120 mm, rubber pads), the hand open."""
+    with daemon.gripper(timeout=5.0) as g:
+        if g.state(timeout=5.0)["phase"] in ("stopped", "fault"):
+            g.clear_fault()
+        g.release().wait(timeout=timeout)
+        g.wait_state(lambda s: s["phase"] == "idle", timeout=timeout)
+        g.reset(object="big_cylinder", location=0.12, friction=1.2).wait(timeout=timeout)
+        g.wait_state(lambda s: s["phase"] == "idle" and s["controller"] == "open", timeout=5.0)
+
+
 # --- the file fuzzers' strategies -------------------------------------------------------------
 REPO = Path(__file__).resolve().parents[1]
 # the example count comes from the hypothesis profile (tests/conftest.py: ci 200, dev 25)

@@ -9,15 +9,17 @@ import time
 
 import msgpack
 import pytest
+from helpers import restore_default_scene
 
 from seagrip.clients.errors import RequestRejected
 from seagrip.clients.launch import DaemonProcess
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with DaemonProcess(gripper_id="hand") as d:
-        yield d
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 class Events:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from seagrip.clients.doctor import FAIL, OK, SKIP, WARN, check_serial
-from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.launch import free_port
 
 SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
 
@@ -34,13 +34,12 @@ def lines_of(out: subprocess.CompletedProcess) -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with DaemonProcess(gripper_id="doc") as d:
-        yield d
+def daemon(sim_daemon):
+    return sim_daemon  # the doctor only asks it who it is
 
 
 def test_a_healthy_machine_passes(daemon):
-    out = doctor("--connect", daemon.endpoint, "--id", "doc", MUJOCO_GL="egl")
+    out = doctor("--connect", daemon.endpoint, "--id", daemon.gripper_id, MUJOCO_GL="egl")
     assert out.returncode == 0, out.stdout + out.stderr
     checks = lines_of(out)
     for name in ("python", "mujoco", "gl backend", "endpoint", "daemon"):
@@ -66,7 +65,10 @@ def test_broken_on_purpose_every_failure_names_its_fix(daemon):
     endpoint = next(c for c in data["checks"] if c["name"] == "endpoint")
     assert endpoint["status"] == FAIL and endpoint["fix"]
     wrong = lines_of(doctor("--connect", daemon.endpoint, "--id", "nosuch", MUJOCO_GL="egl"))
-    assert wrong["daemon"].startswith(FAIL) and "grippers there: doc" in wrong["daemon"]
+    assert (
+        wrong["daemon"].startswith(FAIL)
+        and f"grippers there: {daemon.gripper_id}" in wrong["daemon"]
+    )
 
 
 def test_the_latency_timer_of_a_serial_port(tmp_path):
