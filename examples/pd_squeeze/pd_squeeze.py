@@ -19,10 +19,8 @@ optional): ``torque`` [N*m], ``ratio`` [-], ``stiffness`` [N*m/rad], ``damping``
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
-
-import numpy as np
 
 from seagrip.controllers.base import HandController, Proprioception
 from seagrip.controllers.errors import ConfigError
@@ -40,42 +38,53 @@ DEFAULTS: dict[str, tuple[float, float, float]] = {
     "ramp_time": (0.3, 0.0, 5.0),  # [s] the proximal torque's ramp
 }
 MUST_BE_POSITIVE = ("torque", "ratio", "ramp_time")
-PROXIMAL, DISTAL = [0, 2], [1, 3]
+DISTAL = (False, True, False, True)  # [p1, d1, p2, d2]
 
 
 class PdSqueeze(HandController):
-    """The controller; ``settings`` as in :data:`DEFAULTS` (checked by :func:`make_controller`)."""
+    """The controller; ``settings`` as in :data:`DEFAULTS` (checked by :func:`make_controller`).
+
+    Four values per vector: plain Python floats, as seagrip's tick itself computes (numpy's
+    per-call overhead would cost more than the arithmetic)."""
 
     def __init__(self, params: GripperParams, settings: Mapping[str, float]):
         self.settings = dict(settings)
         model = SeaModel(params)
-        self._k = model.torque_per_deflection  # [N*m/rad] joint torque per spring deflection
-        self._tau_max = np.array(params.max_joint_torque)  # [N*m]
-        self._q_touch = np.zeros(4)  # [rad]
-        self._tau_start = np.zeros(4)  # [N*m]
-        self._integral = np.zeros(4)  # [rad] of motor command
+        # [N*m/rad] joint torque per rad of spring deflection, per joint
+        self._k = [float(k) for k in model.torque_per_deflection]
+        self._tau_max = [float(t) for t in params.max_joint_torque]  # [N*m]
+        self._q_touch = [0.0] * 4  # [rad]
+        self._tau_start = [0.0] * 4  # [N*m]
+        self._integral = [0.0] * 4  # [rad] of motor command
         self._elapsed = 0.0  # [s] since the touch
 
-    def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
-        self._q_touch = sense.q.copy()
-        self._tau_start = np.clip(sense.tau, 0.0, None)
+    def reset(self, sense: Proprioception, motor_cmd: Sequence[float]) -> None:
+        self._q_touch = [float(q) for q in sense.q]
+        self._tau_start = [max(float(t), 0.0) for t in sense.tau]
         self._elapsed = 0.0
         # bumpless: the first command is the one last sent
-        self._integral = motor_cmd - (sense.pulley + self._tau_start / self._k)
+        self._integral = [
+            float(motor_cmd[i]) - (float(sense.pulley[i]) + self._tau_start[i] / self._k[i])
+            for i in range(4)
+        ]
 
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
         s = self.settings
         self._elapsed += dt
         ramp = min(self._elapsed / s["ramp_time"], 1.0)
-        law = np.empty(4)
-        law[PROXIMAL] = s["torque"]
-        pd = s["stiffness"] * (self._q_touch[DISTAL] - sense.q[DISTAL])
-        pd -= s["damping"] * sense.qd[DISTAL]
-        law[DISTAL] = s["ratio"] * s["torque"] + pd
-        target = self._tau_start + ramp * (law - self._tau_start)
-        target = np.clip(target, 0.0, self._tau_max)  # a tendon only pulls
-        self._integral += s["ki"] * (target - sense.tau) / self._k * dt
-        return sense.pulley + target / self._k + self._integral
+        torque, ki = s["torque"], s["ki"]
+        command = []
+        for i in range(4):
+            law = torque  # proximal
+            if DISTAL[i]:  # the ratio, and the PD pull back to the touch angle
+                law = s["ratio"] * torque + s["stiffness"] * (self._q_touch[i] - sense.q[i])
+                law -= s["damping"] * sense.qd[i]
+            start = self._tau_start[i]
+            target = min(max(start + ramp * (law - start), 0.0), self._tau_max[i])  # tendons pull
+            k = self._k[i]
+            self._integral[i] += ki * (target - sense.tau[i]) / k * dt
+            command.append(sense.pulley[i] + target / k + self._integral[i])
+        return command
 
 
 def make_controller(params: GripperParams, config: Mapping[str, Any]) -> PdSqueeze:
