@@ -37,8 +37,9 @@ class Phase(StrEnum):
     FAULT = "fault"
 
 
-HOLD_PHASES = (Phase.STOPPED, Phase.FAULT)
-"""Phases in which every motor is held at its measured angle until ``clear_fault``."""
+HALTED_PHASES = (Phase.STOPPED, Phase.FAULT)
+"""Phases in which the hand is halted: every motor stays at its measured angle (controller
+``halted``) until ``clear_fault``. (Not :attr:`Phase.HOLD`, a grasp that holds an object.)"""
 
 
 class Outcome(StrEnum):
@@ -65,14 +66,15 @@ class GraspType(StrEnum):
 
 class Controller(StrEnum):
     """What drives the hand (``state.controller``): the two grasp controllers, streamed SEA
-    setpoints, the open pose, the hold after an e-stop or a fault, or the commands the servos
-    already held when the daemon started (a grasp adopted across a restart)."""
+    setpoints, the open pose, the halt after an e-stop or a fault (every motor kept at its
+    measured angle), or the commands the servos already held when the daemon started (a grasp
+    adopted across a restart)."""
 
     MIMO = "mimo"
     TORQUE_RATIO = "torque_ratio"
     SEA = "sea"
     OPEN = "open"
-    HOLD = "hold"
+    HALTED = "halted"
     ADOPTED = "adopted"
 
 
@@ -80,7 +82,7 @@ GRASP_CONTROLLERS = (Controller.MIMO, Controller.TORQUE_RATIO)
 """The built-in squeeze controllers; a grasp may also name a plugin controller
 (:data:`CONTROLLER_NAME`, registered by another package: ``seagrip.controllers.registry``)."""
 RESERVED_CONTROLLER_NAMES = frozenset(
-    {c.value for c in Controller} | {"ftr", "ua", "transition", "torque"}
+    {c.value for c in Controller} | {"hold", "ftr", "ua", "transition", "torque"}
 )
 """Names no plugin may take: every ``state.controller`` value and the scenario label kinds."""
 CONTROLLER_NAME = re.compile(r"[a-z][a-z0-9_]{0,63}")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -32,6 +34,9 @@ def ray_head(work: Path, cpus: int = 2, env: Mapping[str, str] | None = None) ->
         f"--port={port}", f"--num-cpus={cpus}", "--include-dashboard=false",
         "--disable-usage-stats", "--object-store-memory=100000000", f"--temp-dir={temp_dir}",
     ]  # fmt: skip
+    # Ray >= 2.5x starts a head only with an authentication token; this process joins with it
+    token = os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
+    env = {**(os.environ if env is None else env), "RAY_AUTH_TOKEN": token}
     with open(log_path, "w") as log:
         head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
     try:

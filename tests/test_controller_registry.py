@@ -64,7 +64,7 @@ def test_names_are_checked_and_builtins_reserved():
     assert plugin_name_problem("my_pd2") is None
     for bad in ("MyPD", "2pd", "my-pd", "", "a" * 65, 7):
         assert "not a controller name" in plugin_name_problem(bad)
-    for reserved in ("mimo", "torque_ratio", "sea", "open", "hold", "adopted", "ftr", "ua"):
+    for reserved in ("mimo", "torque_ratio", "sea", "open", "halted", "hold", "adopted", "ftr"):
         assert "built-in" in plugin_name_problem(reserved)
 
 
@@ -152,7 +152,7 @@ def test_grasp_requests_take_plugin_names_and_the_sequencer_checks_them(plugin_m
 
     def squeeze(name, tables=None, joint_angles=True):
         return plugin_squeeze(
-            DEFAULT_PARAMS, GraspRequest(controller=name), tables or {}, lambda: None,
+            DEFAULT_PARAMS, GraspRequest(controller=name), tables or {},
             joint_angles, registry,
         )  # fmt: skip
 
@@ -201,3 +201,25 @@ def test_grasp_tables_of_unknown_controllers_are_refused():
     assert "plugin controller's table" in err.value.reason
     with pytest.raises(ConfigError, match="grasp.squeeze_torqe"):
         GraspConfig.from_mapping({"squeeze_torqe": 0.5})
+
+
+def test_a_plugin_gets_its_own_copy_of_the_sensing():
+    from seagrip.controllers.base import HandController, Proprioception
+    from seagrip.controllers.plugin_squeeze import PluginSqueeze
+
+    class Meddler(HandController):
+        def reset(self, sense, motor_cmd):
+            self.cmd = motor_cmd
+
+        def step(self, sense, dt):
+            sense.q[0] = sense.tau[1] = 99.0  # changes only its own copy
+            return self.cmd
+
+    sense = Proprioception(0.0, [0.1] * 4, [0.1] * 4, [0.2] * 4, [0.0] * 4, [0.3] * 4)
+    squeeze = PluginSqueeze("meddler", Meddler())
+    squeeze.reset(sense, [0.5, 0.5, 0.5, 0.5])
+    command = squeeze.step(sense, 0.002)
+    assert sense.q == [0.2] * 4 and sense.tau == [0.3] * 4
+    assert command == [0.5] * 4
+    command[0] = 7.0  # the tick's command is a new list, not the plugin's own
+    assert squeeze.step(sense, 0.002) == [0.5] * 4

@@ -29,13 +29,12 @@ def test_the_example_package_registers_what_the_tutorial_says():
 
 def test_the_tutorials_files_are_valid(installed_plugins):
     from seagrip.controllers.sequencer import GraspConfig
-    from seagrip.daemon.config import from_mapping
     from seagrip.sim.scenario import SCENARIO_DIR, parse_scenario
     from seagrip.sim.tune_space import search_space
 
-    daemon_toml, appended = heredocs()
-    config = from_mapping(tomllib.loads(daemon_toml))  # seagripd --config pd-seagripd.toml
-    assert GraspConfig.from_mapping(config.grasp).plugins == {"pd_squeeze": {"stiffness": 0.4}}
+    daemon_toml, appended = heredocs()  # seagripd's config: tests/test_daemon_plugin_config.py
+    grasp = GraspConfig.from_mapping(tomllib.loads(daemon_toml)["grasp"])
+    assert grasp.plugins == {"pd_squeeze": {"stiffness": 0.4}}
 
     # cp dev-fingertip.toml pd-dev.toml; sed the controllers line; append the tables
     sed = re.search(r"sed -i 's/\^controllers = \.\*/(.*?)/' pd-dev\.toml", TUTORIAL).group(1)

@@ -17,7 +17,8 @@ import pytest
 
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.safety import SafetyConfig
-from seagrip.controllers.supervisor import Supervisor, apply_request, run_tick
+from seagrip.controllers.shell import apply_request, run_tick, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import ClearFaultRequest
 from seagrip.drivers.emulators import Emulators, EncoderFaults, ServoFaults
 from seagrip.drivers.errors import DriverConfigError, DriverError, DriverTimeout
@@ -123,7 +124,7 @@ def test_a_lost_sync_write_is_reported_and_never_left_in_effect(rig):
     emu, drv = rig
     drv.open()
     wait_encoders(drv)
-    base = emu.sim.open_pose_motor()
+    base = np.array(emu.sim.open_pose_motor())
     drv.write(base + 0.05)
     drv.read()
     emu.servo_bus.faults.drop_next(1)  # the next packet is the sync write
@@ -166,7 +167,7 @@ def test_a_silent_bus_raises_timeout_and_the_next_write_wins(rig):
     emu, drv = rig
     drv.open()
     wait_encoders(drv)
-    base = emu.sim.open_pose_motor()
+    base = np.array(emu.sim.open_pose_motor())
     emu.servo_bus.faults.latency = 0.5  # far beyond the 250 ms budget
     with pytest.raises(DriverTimeout, match="sync read"):
         drv.read()
@@ -377,7 +378,7 @@ def test_overload_then_clear_fault_recovers_without_a_restart(rig):
         SafetyConfig(stale_ticks=3),
         open_pose=emu.sim.open_pose_motor(),
     )
-    supervisor.start(drv.read(), 0.0, held=drv.held_command())
+    start_from_driver(supervisor, drv, 0.0)
     now = 0.0
 
     def tick(n: int):

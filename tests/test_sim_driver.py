@@ -41,15 +41,16 @@ def test_read_before_open_raises_not_connected():
 def test_read_exposes_only_sensor_data_quantised_like_the_hardware():
     with SimDriver(SceneSpec(obj=PAPER_OBJECTS["big_box"], location=0.10)) as drv:
         for _ in range(200):
-            drv.write(drv.open_pose_motor() + 0.4)  # close onto the box: contacts exist
+            drv.write(np.array(drv.open_pose_motor()) + 0.4)  # close onto the box: contacts exist
         assert drv.evaluator.contacts(), "the scene must be in contact for this test"
         reading = drv.read()
     assert isinstance(reading, Reading)
     assert set(reading._fields) == {"t", "motor", "pulley", "status"}
     assert set(reading.status._fields) == {"ok", "faults", "stale"}
-    assert reading.motor.shape == reading.pulley.shape == (4,)
     for values, counts in ((reading.motor, 4096), (reading.pulley, 16384)):
-        ticks = values / (2 * math.pi / counts)
+        assert type(values) is tuple and len(values) == 4
+        assert all(type(v) is float for v in values)  # the tick's one representation
+        ticks = np.array(values) / (2 * math.pi / counts)
         np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-6)
 
 
@@ -151,3 +152,36 @@ def test_driver_options_of_the_wrong_type_name_the_field(options, field):
     with pytest.raises(DriverConfigError) as err:
         make_driver("sim", options)
     assert err.value.field in (field, field.split(".", 1)[1])
+
+
+@pytest.mark.parametrize("scenario", ["paper-fingertip", "paper-envelop", "dev-fingertip"])
+def test_a_scene_from_the_model_cache_is_the_scene_compiled_from_its_mjcf(scenario):
+    """Every array of the cached-and-patched model equals the one compiled from the scene's own
+    MJCF (to rounding), for scenes of the bench: drawn nuisances, both variants."""
+    import mujoco
+
+    from seagrip.controllers.params import DEFAULT_PARAMS
+    from seagrip.drivers.mujoco.model_cache import scene_model
+    from seagrip.sim.scenario import resolve_scenario
+
+    specs = resolve_scenario(scenario).trials(replicates=1)
+    for spec in specs[:: max(1, len(specs) // 12)]:
+        ua = spec.controller.kind == "ua"
+        scene = SceneSpec(
+            obj=spec.obj, location=spec.location, friction=spec.friction,
+            variant="underactuated" if ua else "sea",
+            ua_ratio=spec.controller.ratio if ua else None,
+        )  # fmt: skip
+        if spec.nuisance is not None:
+            scene = spec.nuisance.scene(scene)
+        cached, compiled = scene_model(DEFAULT_PARAMS, scene), build_model(DEFAULT_PARAMS, scene)
+        for name in dir(compiled):
+            want = getattr(compiled, name)
+            if name.startswith("_") or not isinstance(want, np.ndarray):
+                continue
+            got = getattr(cached, name)
+            if want.dtype.kind == "f":
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15, err_msg=name)
+            else:
+                np.testing.assert_array_equal(got, want, err_msg=name)
+        assert isinstance(cached, mujoco.MjModel) and cached is not compiled
