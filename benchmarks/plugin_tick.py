@@ -1,7 +1,7 @@
 """What a plugin controller costs per tick, against the built-in squeeze controllers.
 
 A fingertip grasp of the big cylinder on the sim driver, ticked by the daemon's supervisor
-(:func:`~seagrip.controllers.supervisor.run_tick`), with each controller in turn: ``mimo``,
+(:func:`~seagrip.controllers.shell.run_for`), with each controller in turn: ``mimo``,
 ``torque_ratio`` and the tutorial's plugin ``pd_squeeze`` (``examples/pd_squeeze``; install it
 first: ``pip install --no-build-isolation -e examples/pd_squeeze``). Once the grasp holds, the
 supervisor's ``step`` alone (sensing, the sequencer, the controller, the safety limits, the
@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from seagrip.controllers.registry import default_registry
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.shell import run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import GraspRequest, Phase
 from seagrip.drivers.mujoco.driver import SimDriver
 from seagrip.drivers.mujoco.scene import SceneSpec
@@ -39,24 +40,19 @@ def one_run(controller: str, ticks: int) -> np.ndarray:
         sup = Supervisor(
             driver.params, low, high, driver.control_period, open_pose=driver.open_pose_motor()
         )
-        now = 0.0
-        sup.start(driver.read(), now)
-        reply = sup.apply(GraspRequest(controller=controller, distal_angle=0.5), now)
+        start_from_driver(sup, driver, 0.0)
+        reply = sup.apply(GraspRequest(controller=controller, distal_angle=0.5), 0.0)
         assert reply.ok, reply
-        for _ in range(int(5 * RATE_HZ)):  # to the hold
-            now += driver.control_period
-            run_tick(sup, driver, now)
-            if sup.phase is Phase.HOLD:
-                break
+        now = run_for(sup, driver, 5.0, until=lambda out, _: out.state.phase == Phase.HOLD).now
         assert sup.phase is Phase.HOLD, f"{controller}: not holding ({sup.phase})"
         times = np.empty(ticks)
         for k in range(ticks):
             now += driver.control_period
-            reading = driver.read_floats()
+            reading = driver.read()
             t0 = time.perf_counter()
             out = sup.step(reading, now)
             times[k] = time.perf_counter() - t0
-            driver.write_floats(out.command.tolist())
+            driver.write(out.command)
         return times * 1e6
 
 
