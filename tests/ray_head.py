@@ -36,9 +36,9 @@ def ray_head(work: Path, cpus: int = 2, env: Mapping[str, str] | None = None) ->
     ]  # fmt: skip
     # Ray >= 2.5x starts a head only with an authentication token; this process joins with it
     token = os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
-    env = {**(os.environ if env is None else env), "RAY_AUTH_TOKEN": token}
+    head_env = {**(os.environ if env is None else env), "RAY_AUTH_TOKEN": token}
     with open(log_path, "w") as log:
-        head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
+        head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=head_env)
     try:
         deadline = time.monotonic() + 60
         while "--block" not in log_path.read_text():

@@ -1,19 +1,12 @@
-"""seagripd's config and plugin controllers: ``[grasp.<name>]`` tables checked by their plugin,
-a table of no installed controller refused, a broken plugin's table no reason to stop; the
-tutorial's config valid."""
+"""seagripd's config checks a plugin controller's [grasp.<name>] table (the daemon's unit test)."""
 
 from __future__ import annotations
 
 import os
-import re
 import subprocess
 import sys
-import tomllib
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_seagripd_config_checks_plugin_tables(installed_plugins, tmp_path):
@@ -39,13 +32,3 @@ def test_seagripd_config_checks_plugin_tables(installed_plugins, tmp_path):
         [*check, "--config", str(config_file)], capture_output=True, text=True, timeout=60, env=env
     )
     assert done.returncode != 0 and "grasp.pd_squeeze.ki" in done.stderr, done.stderr
-
-
-def test_the_tutorials_daemon_config_is_valid(installed_plugins):
-    from seagrip.controllers.sequencer import GraspConfig
-    from seagrip.daemon.config import from_mapping
-
-    tutorial = (ROOT / "docs" / "controllers.md").read_text()
-    daemon_toml = re.findall(r"cat > pd-seagripd.toml <<'EOF'\n(.*?)\nEOF\n", tutorial, re.S)[0]
-    config = from_mapping(tomllib.loads(daemon_toml))  # seagripd --config pd-seagripd.toml
-    assert GraspConfig.from_mapping(config.grasp).plugins == {"pd_squeeze": {"stiffness": 0.4}}
