@@ -16,6 +16,7 @@ from ray_head import ray_head
 
 from seagrip.clients.errors import RequestRejected
 from seagrip.clients.launch import DaemonProcess
+from seagrip.controllers.vocabulary import Controller
 
 RATE = 500.0  # [Hz]
 
@@ -179,7 +180,7 @@ def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plug
         assert (
             "controller 'raise_in_step': step raised RuntimeError" in (faulted["fault"]["message"])
         )
-        assert faulted["controller"] == "halted"
+        assert faulted["controller"] == Controller.HALTED.value  # every motor held
         time.sleep(0.3)  # held: the motors stay where they were, the fingers keep pressing
         later = g.wait_state(lambda s: s["seq"] > faulted["seq"] + 100, timeout=3.0)
         assert later["phase"] == "fault" and later["cmd"] == faulted["cmd"]
