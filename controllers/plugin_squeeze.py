@@ -97,7 +97,8 @@ def plugin_squeeze(
     for), or ``None`` for a built-in one. ``tables``: the ``[grasp.<name>]`` tables by name;
     ``joint_angles``: the hand measures its joint angles (not the underactuated variant).
 
-    Raises :class:`RequestRejected` naming ``controller``: an unknown name (``out_of_range``),
+    Raises :class:`RequestRejected` naming ``torque`` when the request gives one, or naming
+    ``controller``: an unknown name (``out_of_range``),
     a hand without joint angles (``unsupported``), a plugin that fails to load or to build
     (``controller_error``)."""
     name = request.controller
@@ -105,6 +106,13 @@ def plugin_squeeze(
         return None
     registry = registry or default_registry()
     registry.check_grasp(name)
+    if request.torque is not None:
+        raise RequestRejected(
+            Code.OUT_OF_RANGE,
+            f"torque: {name!r} is a plugin controller: its settings are its [grasp.{name}] "
+            "table, not the request's torque",
+            "torque",
+        )
     if not joint_angles:
         raise RequestRejected(
             Code.UNSUPPORTED,

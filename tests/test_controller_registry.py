@@ -167,6 +167,11 @@ def test_grasp_requests_take_plugin_names_and_the_sequencer_checks_them(plugin_m
     with pytest.raises(RequestRejected) as err:
         squeeze("good", joint_angles=False)
     assert err.value.code == Code.UNSUPPORTED
+    with pytest.raises(RequestRejected) as err:  # a torque it would not use
+        plugin_squeeze(
+            DEFAULT_PARAMS, GraspRequest(controller="good", torque=0.5), {}, True, registry
+        )
+    assert err.value.field == "torque" and "[grasp.good] table" in err.value.message
 
 
 @pytest.mark.parametrize(
