@@ -5,10 +5,9 @@ A fingertip grasp of the big cylinder on the sim driver, ticked by the daemon's 
 ``torque_ratio`` and the tutorial's plugin ``pd_squeeze`` (``examples/pd_squeeze``; install it
 first: ``pip install --no-build-isolation -e examples/pd_squeeze``). Once the grasp holds, the
 supervisor's ``step`` alone (sensing, the sequencer, the controller, the safety limits, the
-state) is timed for ``--ticks`` ticks: p50, p99 and max [us]. A plugin's tick also builds the
-``Proprioception`` arrays it is handed and checks its command (shape, finite); that and the
-plugin's own numpy arithmetic are the difference. The figures are the best of ``--repeat`` runs
-(the least disturbed by other load on the machine).
+state) is timed for ``--ticks`` ticks: p50, p99 and max [us]. A plugin's tick also checks its
+command (shape, finite); that and the plugin's own numpy arithmetic are the difference. The
+figures are the best of ``--repeat`` runs (the least disturbed by other load on the machine).
 
     .venv/bin/python benchmarks/plugin_tick.py [--ticks 3000] [--repeat 5]
 """
@@ -43,7 +42,8 @@ def one_run(controller: str, ticks: int) -> np.ndarray:
         start_from_driver(sup, driver, 0.0)
         reply = sup.apply(GraspRequest(controller=controller, distal_angle=0.5), 0.0)
         assert reply.ok, reply
-        now = run_for(sup, driver, 5.0, until=lambda out, _: out.state.phase == Phase.HOLD).now
+        holding = run_for(sup, driver, 5.0, until=lambda out, now: out.state.phase == Phase.HOLD)
+        now = holding.now
         assert sup.phase is Phase.HOLD, f"{controller}: not holding ({sup.phase})"
         times = np.empty(ticks)
         for k in range(ticks):

@@ -74,7 +74,7 @@ class Controller(StrEnum):
     TORQUE_RATIO = "torque_ratio"
     SEA = "sea"
     OPEN = "open"
-    HALTED = "halted"
+    HALTED = "hold"  # the wire value of protocol v1 (the halt of stopped and fault)
     ADOPTED = "adopted"
 
 
@@ -82,7 +82,7 @@ GRASP_CONTROLLERS = (Controller.MIMO, Controller.TORQUE_RATIO)
 """The built-in squeeze controllers; a grasp may also name a plugin controller
 (:data:`CONTROLLER_NAME`, registered by another package: ``seagrip.controllers.registry``)."""
 RESERVED_CONTROLLER_NAMES = frozenset(
-    {c.value for c in Controller} | {"hold", "ftr", "ua", "transition", "torque"}
+    {c.value for c in Controller} | {"ftr", "ua", "transition", "torque"}
 )
 """Names no plugin may take: every ``state.controller`` value and the scenario label kinds."""
 CONTROLLER_NAME = re.compile(r"[a-z][a-z0-9_]{0,63}")

@@ -64,7 +64,7 @@ def test_names_are_checked_and_builtins_reserved():
     assert plugin_name_problem("my_pd2") is None
     for bad in ("MyPD", "2pd", "my-pd", "", "a" * 65, 7):
         assert "not a controller name" in plugin_name_problem(bad)
-    for reserved in ("mimo", "torque_ratio", "sea", "open", "halted", "hold", "adopted", "ftr"):
+    for reserved in ("mimo", "torque_ratio", "sea", "open", "hold", "adopted", "ftr", "ua"):
         assert "built-in" in plugin_name_problem(reserved)
 
 
