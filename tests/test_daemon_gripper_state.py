@@ -116,9 +116,10 @@ def test_move_pre_shapes_and_release_is_idempotent(hand):
 def test_a_move_onto_an_object_stalls(hand):
     g, events = hand
     handle = g.move(aperture=0.02, speed=0.2)  # the cylinder is in the way
-    stalled = handle.wait(timeout=10.0)  # the handle ends at the stall
-    assert handle.stalled and stalled.kind == "stalled"
-    assert set(stalled.details["joints"]) >= {"p1", "p2"}
+    result = handle.wait(timeout=10.0)  # the handle ends at the stall
+    assert handle.stalled and result.outcome == "stalled" and not result.ok
+    assert result.code == "stalled" and result.event.kind == "stalled"
+    assert set(result.joints) >= {"p1", "p2"}
     g.release().wait(timeout=10.0)
 
 
