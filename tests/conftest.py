@@ -82,21 +82,27 @@ def sim_loop():
 
 
 @pytest.fixture(scope="session")
-def installed_plugins(tmp_path_factory):
+def plugin_site(tmp_path_factory):
     """The example plugin controller (examples/pd_squeeze) and the failing test plugins
-    (tests/plugins/faulty), pip-installed into a directory that is on ``sys.path`` for this
-    session; yields the directory (subprocesses need it as ``PYTHONPATH``)."""
-    import sys
-
+    (tests/plugins/faulty), pip-installed once per session into a directory of their own."""
     from plugin_packages import EXAMPLE, FAULTY, pip_install
+
+    return pip_install([EXAMPLE, FAULTY], tmp_path_factory.mktemp("plugins"))
+
+
+@pytest.fixture(scope="module")
+def installed_plugins(plugin_site):
+    """The plugins of ``plugin_site`` on ``sys.path`` for one test module (so modules that do
+    not ask for them, such as a Ray cluster's, see none); yields the directory (subprocesses
+    need it as ``PYTHONPATH``)."""
+    import sys
 
     from seagrip.controllers.registry import rediscover
 
-    site = pip_install([EXAMPLE, FAULTY], tmp_path_factory.mktemp("plugins"))
-    sys.path.insert(0, str(site))
+    sys.path.insert(0, str(plugin_site))
     rediscover()
-    yield site
-    sys.path.remove(str(site))
+    yield plugin_site
+    sys.path.remove(str(plugin_site))
     rediscover()
 
 
