@@ -73,7 +73,12 @@ class FlightRecorder:
         self.cfg = cfg
         self.capacity = math.ceil(cfg.seconds * rate_hz) + 1
         self.metadata = dict(metadata or {})
-        self._inbox: deque[tuple[GripperState, Sequence[dict[str, Any]]]] = deque()
+        # bounded like the ring: a recorder thread that falls behind (a starved host) drops the
+        # oldest ticks, which the ring would evict anyway, instead of holding every tick since
+        self._inbox: deque[tuple[GripperState, Sequence[dict[str, Any]]]] = deque(
+            maxlen=self.capacity
+        )
+        self.inbox_dropped = 0  # ticks dropped because the recorder thread fell behind
         self._states: deque[tuple[float, bytes]] = deque(maxlen=self.capacity)
         self._events: deque[tuple[float, dict[str, Any]]] = deque(maxlen=MAX_EVENTS)
         self._lock = threading.Lock()  # the rings: recorder thread vs. in-process dump()
@@ -93,7 +98,10 @@ class FlightRecorder:
     # --- from the loop ------------------------------------------------------------------------
     def append(self, state: GripperState, events: Sequence[dict[str, Any]] = ()) -> None:
         """Record one tick (cheap: one append; the recorder thread does the rest)."""
-        self._inbox.append((state, events))
+        inbox = self._inbox
+        if len(inbox) == self.capacity:
+            self.inbox_dropped += 1
+        inbox.append((state, events))
 
     # --- lifecycle ----------------------------------------------------------------------------
     def check_directory(self) -> str:
@@ -121,6 +129,7 @@ class FlightRecorder:
             "dir_state": self.dir_state,
             "written": len(self.written),
             "failed": self.failed,
+            "ticks_dropped": self.inbox_dropped,
         }
 
     def start(self, session: zenoh.Session | None = None) -> None:

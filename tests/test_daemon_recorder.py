@@ -179,3 +179,19 @@ def test_the_daemon_reports_an_unusable_recorder_directory_in_info_and_stats(tmp
             stats = g.stats(timeout=3.0)
             assert stats["recorder"]["dir_state"].startswith("unusable"), stats
             assert stats["recorder"]["failed"] == 0
+
+
+def test_a_recorder_that_falls_behind_holds_at_most_its_ring(tmp_path):
+    """The loop's appends wait for the recorder thread in a bounded inbox: when the thread does
+    not drain it (here: not started), the oldest ticks go, counted, not the host's memory."""
+    cfg = RecorderConfig(seconds=1.0, dir=str(tmp_path))
+    recorder = FlightRecorder("left", cfg, rate_hz=100.0)
+    t0 = time.monotonic()
+    for i in range(1000):
+        recorder.append(_state(i, t0 + i / 100))
+    assert len(recorder._inbox) == recorder.capacity == 101
+    assert recorder.inbox_dropped == 1000 - 101
+    assert recorder.drain() == 101
+    data, summary = recorder.dump()
+    assert summary["first_seq"] == 1000 - 101 and summary["last_seq"] == 999
+    assert recorder.describe()["ticks_dropped"] == 899
