@@ -63,7 +63,9 @@ class FingerGeometry:
     """Link geometry, identical for both fingers."""
 
     base_offset_x: float = 0.020  # [m] |x| of each proximal joint axis from the centre line
-    base_y: float = 0.0  # [m] y of the proximal joint axes (the palm face is at y = 0)
+    base_y: float = 0.0  # [m] y of the proximal joint axes
+    palm_face_y: float = -0.012  # [m] y of the palm's inner face, below the axes and clear of
+    # the links' corners as they swing open; object locations are measured from this face
     proximal_length: float = 0.075  # [m] proximal joint to distal joint
     distal_length: float = 0.080  # [m] distal joint to fingertip
     link_width: float = 0.018  # [m] link thickness in the finger plane
@@ -92,6 +94,9 @@ class GripperParams:
     spring_stiffness_calibrated: tuple[float, float, float, float] | None = None
     """[N*m/rad] identified K_spring of each SEA ``[p1, d1, p2, d2]`` (calibration file);
     None: every SEA has ``sea.spring_stiffness``."""
+    smallest_object: float = 0.039
+    """[m] the narrowest object the gripper is specified for (the paper's small box, 39 mm):
+    the sequencer never calls the hand empty while the palm and links enclose room for it."""
     distal: JointParams = field(
         default_factory=lambda: JointParams(
             pulley_radius=0.008,

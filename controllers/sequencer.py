@@ -19,7 +19,9 @@ Phases (``Phase`` values, as on the wire)::
   between them: outcome ``failed``.
 * **squeeze**: the chosen controller (MIMO or fixed torque ratio) raises the torques until they
   and the joint angles settle (inside ``settle_*_band`` for ``settle_dwell``): outcome ``holding``.
-* **hold**: the squeeze controller keeps running; a lost object (fingers closed) fails the grasp.
+* **hold**: the squeeze controller keeps running; a lost object (fingers closed with no room
+  left between them) fails the grasp. A squeeze that does not settle in time holds on
+  (outcome ``timeout``) unless the hand is empty.
 * **transition**: joint torque control turns a fingertip grasp into an enveloping one, in two
   stages. The pull-in runs at the top of the paper's ratio range (``transition_pull_ratio``,
   1.0; never below the requested ratio) under a low proximal torque: the distal joints out-pull
@@ -51,7 +53,7 @@ from .params import GripperParams
 from .sea import SeaModel, open_pose_motor
 from .sea_modes import SeaGains, SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
-from .touch_geometry import fingers_closed
+from .touch_geometry import could_hold, fingers_closed
 from .vocabulary import (
     DISTAL,
     PROXIMAL,
@@ -83,6 +85,8 @@ class GraspConfig:
     envelop_distal_torque: float = 0.25  # [N*m] distal torque wrapping an enveloping grasp ...
     envelop_proximal_torque: float = 0.3  # [N*m] ... while the proximal joints hold the object
     envelop_backoff: float = 0.08  # [rad] distal back-off when the fingertips meet, not the object
+    probe_distal_torque: float = 0.03  # [N*m] distal torque while the tips meet in front of
+    # room for an object: the distal joints yield and the proximal ones close on (module doc)
     approach_timeout: float = 3.0  # [s]
     min_approach_time: float = 0.1  # [s] no touch is taken before this
     distal_tolerance: float = 0.06  # [rad] distal joint near its touch angle
@@ -227,6 +231,7 @@ class GraspSequencer(HandController):
         self._stages_left: list[tuple[float, float, float]] = []  # transition stages to come
         self._stage_time = math.inf  # [s] longest time of the transition stage running
         self._wrap_capped = False  # ... and stopped short of the other finger
+        self._probing = False  # approach: tips met in front of room for an object (_probe)
         self._still = _StillWindow(self.config.touch_dwell)
         self._release_at_open = 0.0
         self._tick = 0
@@ -390,6 +395,7 @@ class GraspSequencer(HandController):
             self._modes.set(i, SeaMode.TORQUE, self.config.approach_torque)
         self._wrapping = False
         self._wrap_capped = False
+        self._probing = False
         self._still = _StillWindow(self.config.touch_dwell)
         self._set_phase(Phase.APPROACH)
 
@@ -401,25 +407,48 @@ class GraspSequencer(HandController):
         pulley = sensed[1]
         return [pulley[i] for i in PROXIMAL]
 
-    def _empty_hand(self, q: list[float], tau: list[float]) -> bool:
-        """Fingers closed onto each other with nothing between them (proprioception only: the
-        joint angles ``q`` [rad] read through the pulleys, less the tendons' stretch under the
-        torques ``tau`` [N*m]).
+    def _empty_hand(self, sensed: Sequence[list[float]]) -> bool:
+        """Nothing can be in the hand: the fingers have closed onto each other and the region
+        they enclose with the palm has no room for the smallest specified object
+        (:meth:`_could_hold`). Judged every 10th tick, on proprioception only.
 
-        Not judged once an enveloping grasp wraps its distal joints: there the fingertips may
-        meet around the object."""
-        # judged every 10th tick (self._every(10), inlined)
-        if self._tick % 10 or not self.uses_joint_angles or self.config.finger_gap_min == 0:
+        Not judged once an enveloping grasp wraps its distal joints (there the fingertips may
+        meet around the object), nor during a transition."""
+        if self._tick % 10 or self.config.finger_gap_min == 0:
             return False
         enveloping = self.request.type is GraspType.ENVELOP
         if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
             return False
         if self._stage == "transition" or self.phase is Phase.TRANSITION:
             return False
-        k = self._stretch
-        q = [q[0] - k[0] * tau[0], q[1] - k[1] * tau[1], q[2] - k[2] * tau[2], q[3] - k[3] * tau[3]]
+        return not self._could_hold(sensed, self.params.smallest_object)
+
+    def _joint_poses(self, sensed: Sequence[list[float]]) -> list[list[float]]:
+        """The joint angles [rad] the hand may be at, given what it measures: the pulley
+        readings less the tendons' stretch under the measured torques (one pose)."""
+        q, tau, k = sensed[2], sensed[4], self._stretch
         # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
-        return fingers_closed(self.params, q, self.config.finger_gap_min)
+        return [[q[0] - k[0] * tau[0], q[1] - k[1] * tau[1], q[2] - k[2] * tau[2],
+                 q[3] - k[3] * tau[3]]]  # fmt: skip
+
+    def _could_hold(self, sensed: Sequence[list[float]], width: float) -> bool:
+        """Whether an object ``width`` [m] wide could be in the hand in some pose that the
+        measurements allow (:meth:`_joint_poses`; :func:`~.touch_geometry.could_hold`)."""
+        gap = self.config.finger_gap_min
+        return any(could_hold(self.params, q, width, gap) for q in self._joint_poses(sensed))
+
+    def _tips_meet(self, sensed: Sequence[list[float]]) -> bool:
+        """The fingers touch each other in every pose the measurements allow."""
+        gap = self.config.finger_gap_min
+        return all(fingers_closed(self.params, q, gap) for q in self._joint_poses(sensed))
+
+    def _probe(self) -> None:
+        """The tips meet in front of room for an object: the distal joints yield so that the
+        proximal ones close on, onto the object or, on an empty hand, until no room is left."""
+        for i in DISTAL:
+            self._modes.set(i, SeaMode.TORQUE, self.config.probe_distal_torque)
+        self._probing = True
+        self._still = _StillWindow(self.config.touch_dwell)
 
     def _approach(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         cfg = self.config
@@ -428,8 +457,17 @@ class GraspSequencer(HandController):
         if self._phase_t > cfg.approach_timeout:
             self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
-        if self._empty_hand(q, tau):
-            self._fail(Outcome.FAILED, "fingers closed on each other: nothing held between them")
+        if self._empty_hand(sensed):
+            self._fail(Outcome.FAILED, "nothing held: the fingers closed with no room between them")
+            return cmd
+        if (
+            not self._probing
+            and not self._wrapping
+            and self.uses_joint_angles
+            and self._every(10)
+            and self._tips_meet(sensed)
+        ):
+            self._probe()
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
             self._cap_wrap(q)
@@ -443,7 +481,7 @@ class GraspSequencer(HandController):
         if self._wrapping and not self._wrap_capped and (tau[1] < wrap_pull or tau[3] < wrap_pull):
             return cmd
         if self.uses_joint_angles:
-            if not self._wrapping and any(
+            if not (self._wrapping or self._probing) and any(
                 abs(q[i] - self.request.distal_angle) > cfg.distal_tolerance for i in DISTAL
             ):
                 return cmd
@@ -451,7 +489,7 @@ class GraspSequencer(HandController):
             if q[0] >= upper or q[2] >= upper:
                 self._fail(Outcome.FAILED, "a finger closed to its joint limit: nothing to grasp")
                 return cmd
-            if self.request.type is GraspType.ENVELOP and not self._wrapping:
+            if self.request.type is GraspType.ENVELOP and not (self._wrapping or self._probing):
                 for i in DISTAL:
                     self._modes.set(i, SeaMode.TORQUE, cfg.envelop_distal_torque)
                 for i in PROXIMAL:
@@ -526,8 +564,8 @@ class GraspSequencer(HandController):
         cfg = self.config
         cmd = self._controller.step_floats(sensed, dt)
         squeezing = self.phase is _SQUEEZE
-        if self._empty_hand(sensed[2], sensed[4]):
-            self._fail(Outcome.FAILED, "object lost: fingers closed on each other")
+        if self._empty_hand(sensed):
+            self._fail(Outcome.FAILED, "object lost: fingers closed with no room between them")
             return cmd
         if self._stages_left and (self._phase_t > self._stage_time):
             self._next_stage()
@@ -539,11 +577,9 @@ class GraspSequencer(HandController):
         if self._phase_t > timeout:
             what = "squeeze" if squeezing else "transition"
             reason = f"torques did not settle within {timeout:.1f} s of {what}"
-            if squeezing:
-                self._fail(Outcome.TIMEOUT, reason)
-            else:  # keep the object: the hand still holds it under torque control
-                self._finish(Outcome.TIMEOUT, reason)
-                self._set_phase(Phase.HOLD)
+            # keep the object: the hand is not empty (the test above) and still holds it
+            self._finish(Outcome.TIMEOUT, reason)
+            self._set_phase(Phase.HOLD)
         return cmd
 
     def _start_stage(self) -> None:
@@ -579,9 +615,9 @@ class GraspSequencer(HandController):
 
     def _hold(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         cmd = self._controller.step_floats(sensed, dt)
-        if self._empty_hand(sensed[2], sensed[4]):
+        if self._empty_hand(sensed):
             self._stage = "hold"
-            self._fail(Outcome.FAILED, "object lost during hold: fingers closed on each other")
+            self._fail(Outcome.FAILED, "object lost during hold: no room left between the fingers")
         return cmd
 
     # --- release ------------------------------------------------------------------------------

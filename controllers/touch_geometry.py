@@ -1,5 +1,9 @@
-"""Touch geometry: planar forward kinematics of the two fingers and the test that they have
-closed onto each other (nothing of any size between them), from joint angles alone [m, rad]."""
+"""Touch geometry: planar forward kinematics of the two fingers, the test that they have closed
+onto each other, and the room the closed hand still encloses, from joint angles alone [m, rad].
+
+Fingers that touch each other do not make an empty hand: with the tips meeting in front of
+it, the palm, the proximal and the distal links can enclose a caged object. :func:`could_hold`
+answers the sequencer's question, "could an object of this width be in the hand?"."""
 
 from __future__ import annotations
 
@@ -36,6 +40,68 @@ def fingers_closed(params: GripperParams, q: np.ndarray, gap: float) -> bool:
     # with the proximal axes near the centre line the proximal links can meet each other too
     pairs = ((f1[0], f2[1]), (f1[1], f2[0]), (f1[0], f2[0]))
     return any(_segments_within(a, b, limit) for a, b in pairs)
+
+
+ROOM_GRID = 0.0015
+"""[m] spacing of the points at which :func:`enclosed_room` measures the clearance."""
+
+
+def enclosed_room(params: GripperParams, q) -> float:
+    """[m] diameter of the largest disc that fits, clear of the links' width, in the region
+    that the palm face and the links of both fingers (forward kinematics of ``q``) enclose.
+
+    Measured on a grid of :data:`ROOM_GRID` over the region, and rounded up by the grid's
+    half-diagonal, so the room is never under-estimated by the grid."""
+    g = params.geometry
+    (b1, k1), (_, t1) = finger_segments(params, q)[0]
+    (b2, k2), (_, t2) = finger_segments(params, q)[1]
+    palm = g.palm_face_y
+    outline = np.array([(b1[0], palm), b1, k1, t1, t2, k2, b2, (b2[0], palm)])
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    xs = np.arange(lo[0], hi[0] + ROOM_GRID, ROOM_GRID)
+    ys = np.arange(lo[1], hi[1] + ROOM_GRID, ROOM_GRID)
+    px, py = (a.ravel() for a in np.meshgrid(xs, ys))
+    inside = _inside(px, py, outline)
+    if not inside.any():
+        return 0.0
+    px, py = px[inside], py[inside]
+    clear = py - palm
+    for a, b in ((b1, k1), (k1, t1), (b2, k2), (k2, t2)):
+        clear = np.minimum(clear, _points_segment_distance(px, py, a, b) - g.link_width / 2)
+    best = float(clear.max()) + ROOM_GRID / math.sqrt(2.0)
+    return max(0.0, 2.0 * best)
+
+
+def could_hold(params: GripperParams, q, width: float, gap: float) -> bool:
+    """Whether an object ``width`` [m] wide could be in the hand at the joint angles ``q``:
+    True unless the fingers have closed onto each other (:func:`fingers_closed` with ``gap``
+    [m]) and the region they enclose with the palm (:func:`enclosed_room`) is narrower."""
+    if not fingers_closed(params, q, gap):
+        return True
+    return enclosed_room(params, q) >= width
+
+
+def _inside(px: np.ndarray, py: np.ndarray, outline: np.ndarray) -> np.ndarray:
+    """Even-odd test of the points ``(px, py)`` against the closed polygon ``outline``."""
+    inside = np.zeros(px.shape, dtype=bool)
+    n = len(outline)
+    for i in range(n):
+        (xa, ya), (xb, yb) = outline[i], outline[(i + 1) % n]
+        if ya == yb:
+            continue
+        crosses = (ya > py) != (yb > py)
+        x_at = xa + (py - ya) * (xb - xa) / (yb - ya)
+        inside ^= crosses & (px < x_at)
+    return inside
+
+
+def _points_segment_distance(px: np.ndarray, py: np.ndarray, a, b) -> np.ndarray:
+    """Distances [m] of the points ``(px, py)`` to the segment from ``a`` to ``b``."""
+    ax, ay = b[0] - a[0], b[1] - a[1]
+    length2 = ax * ax + ay * ay
+    dx, dy = px - a[0], py - a[1]
+    s = np.zeros_like(px) if length2 == 0 else np.clip((dx * ax + dy * ay) / length2, 0.0, 1.0)
+    return np.hypot(dx - s * ax, dy - s * ay)
 
 
 _MARGIN = 1e-9

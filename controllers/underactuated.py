@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .params import GripperParams
@@ -35,3 +37,31 @@ class UnderactuatedGraspSequencer(GraspSequencer):
         self._open_cmd = np.array([taut, 0.0, taut, 0.0]) - np.array([1, 0, 1, 0]) * (
             self.config.open_slack
         )
+        # the distal angles each finger's poses are sampled at [rad] (_joint_poses)
+        lower, upper = params.distal.lower, params.distal.upper
+        self._distal_samples = np.linspace(lower, upper, _POSE_SAMPLES).tolist()
+
+    def _joint_poses(self, sensed: Sequence[list[float]]) -> list[list[float]]:
+        """Every pose the hand may be at: a proximal pulley measures one finger's tendon, the
+        sum ``q_p + ua_ratio * q_d`` [rad], not its two joints. Each finger's poses are that
+        sum's split at :data:`_POSE_SAMPLES` distal angles across the distal range, with the
+        proximal angle it leaves inside its own range; the hand's poses are their pairs."""
+        p = self.params
+        r = p.sea.pulley_radius / p.proximal.pulley_radius
+        fingers = []
+        for i in (0, 2):
+            excursion = sensed[1][i] * r  # [rad] q_p + ua_ratio * q_d
+            poses = [
+                (excursion - self.ua_ratio * qd, qd)
+                for qd in self._distal_samples
+                if p.proximal.lower <= excursion - self.ua_ratio * qd <= p.proximal.upper
+            ]
+            if not poses:  # outside every pose (noise at a limit): the nearest one
+                qp = min(max(excursion, p.proximal.lower), p.proximal.upper)
+                poses = [(qp, 0.0)]
+            fingers.append(poses)
+        return [[a[0], a[1], b[0], b[1]] for a in fingers[0] for b in fingers[1]]
+
+
+_POSE_SAMPLES = 7
+"""Distal angles per finger at which the underactuated hand's possible poses are sampled."""

@@ -41,7 +41,14 @@ from seagrip.controllers.vocabulary import (
 from .nuisance import COLUMNS as NUISANCE_COLUMNS
 from .nuisance import Nuisance
 from .objects import ObjectSpec
-from .scoring import LimitWatch, ScoringConfig, score_grasp, smallest_width, torque_magnitude
+from .scoring import (
+    LimitWatch,
+    ScoringConfig,
+    between_fingers,
+    score_grasp,
+    smallest_width,
+    torque_magnitude,
+)
 
 
 @dataclass(frozen=True)
@@ -81,8 +88,9 @@ class RunnerConfig:
 
     control_period: float = 0.004  # [s] one tick (250 Hz; 2 physics steps per tick): results
     # match 500 Hz (docs/experiments.md) at half the Python work per simulated second
-    hold_time: float = 0.3  # [s] hold after the sequencer reports holding, before scoring
-    max_time: float = 8.0  # [s] hard cap of one trial
+    hold_time: float = 3.0  # [s] hold after the sequencer reports holding, before scoring (and
+    # before a transition): long enough to see a grip decay
+    max_time: float = 16.0  # [s] hard cap of one trial
     noise: bool = True  # sensor noise on top of quantisation (seeded per trial)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     scoring: ScoringConfig = field(default_factory=ScoringConfig)
@@ -107,6 +115,9 @@ class TrialResult:
     seed: int
     outcome: str  # sequencer outcome
     reason: str
+    gave_up: bool  # the sequencer opened the hand on its own (failed, or timed out)
+    gave_up_while_held: bool  # ... while ground truth had the object between the fingers
+    held_before_transition: bool | None  # transition trials: held at rest when it began
     success: bool  # as the experiment defines it (scoring)
     held: bool  # the object is in the hand at the end
     kind: str  # fingertip | enveloping | joint_limit | caged | failed
@@ -137,7 +148,9 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
 
     The trial is the daemon's tick without the clock: the supervisor of a sim driver, ticked
     through :func:`~seagrip.controllers.supervisor.run_tick`, with the grasp and the transition
-    submitted as requests (the path the wire's requests take). Ground truth only scores.
+    submitted as requests (the path the wire's requests take). Ground truth only scores, and
+    it alone judges: a sequencer that gives up opens the hand, the trial runs on until the
+    hand is open, and the object is judged where that leaves it.
     """
     from seagrip.drivers.sim import SimDriver
 
@@ -164,60 +177,21 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise,
         params=params, imperfections=imperfections,
     ) as driver:  # fmt: skip
-        dt = driver.control_period
         supervisor = Supervisor(
             params,
             driver.motor_limits[0],
             driver.motor_limits[1],
-            dt,
+            driver.control_period,
             grasp=_calibrated(cfg.grasp, nuisance),
             open_pose=driver.open_pose_motor(),
             underactuated_ratio=ctrl.ratio if ua else None,
         )
-        evaluator = driver.evaluator
-        now = 0.0
-        supervisor.start(driver.read(), now)
-        reply = supervisor.apply(_request(spec, cfg), now)
-        if not reply.ok:
-            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
-        trial = _TrialLog(ctrl)
-        limits = LimitWatch(params, cfg.scoring)
-        holding_since: float | None = None
-        transition_done = ctrl.kind != "transition"
-        for _ in range(int(round(cfg.max_time / dt))):
-            now += dt
-            out = run_tick(supervisor, driver, now)
-            state = out.state
-            if trial.record(out.events, state) and trial.touch_q is None:
-                trial.touch_q = evaluator.joint_angles()
-            if trial.touch_q is not None:  # from the touch on: did a joint bear on a limit?
-                limits.observe(evaluator)
-            phase = state.phase
-            if phase == Phase.HOLD:
-                if holding_since is None:
-                    holding_since = now
-                if now - holding_since >= cfg.hold_time:
-                    if transition_done:
-                        break
-                    reply = supervisor.apply(TransitionRequest(ctrl.ratio), now)
-                    if not reply.ok:
-                        raise ConfigError(
-                            "trial", f"the transition request was refused: {reply.message}"
-                        )
-                    transition_done = True
-                    holding_since = None
-            elif phase in (Phase.RELEASE, Phase.IDLE, Phase.STOPPED, Phase.FAULT):
-                break
-            else:
-                holding_since = None
-        # the hand still holds (a transition that timed out keeps holding): judge by ground truth
-        holding = supervisor.phase is Phase.HOLD
-        score = score_grasp(
-            evaluator, params, trial.touch_q, holding, cfg.scoring, smallest_width(spec.obj),
-            experiment=spec.experiment, bore_on_limit=limits.bore,
-        )  # fmt: skip
-        final_tau = trial.measured_torques(state.tau)
-        sim_s = evaluator.time
+        run = _TrialRun(spec, cfg, driver, supervisor)
+        run.grasp()
+        score = run.score()
+        final_tau = run.log.measured_torques(run.state.tau)
+        sim_s = driver.evaluator.time
+    log = run.log
     return TrialResult(
         index=spec.index,
         experiment=spec.experiment,
@@ -230,20 +204,104 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         friction=spec.friction,
         replicate=spec.replicate,
         seed=spec.seed,
-        outcome=trial.outcome or "none",
-        reason=trial.reason or "",
+        outcome=log.outcome or "none",
+        reason=log.reason or "",
+        gave_up=run.gave_up,
+        gave_up_while_held=run.gave_up_while_held,
+        held_before_transition=run.held_before_transition,
         success=score.success,
         held=score.held,
         kind=score.kind,
         score_reason=score.reason,
         pose_change_deg=score.pose_change_deg,
-        torque_initial=None if trial.touch_tau is None else torque_magnitude(trial.touch_tau),
+        torque_initial=None if log.touch_tau is None else torque_magnitude(log.touch_tau),
         torque_final=torque_magnitude(final_tau),
-        touch_time_s=trial.touch_t,
+        touch_time_s=log.touch_t,
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
     )
+
+
+_ENDED = (Phase.IDLE, Phase.STOPPED, Phase.FAULT)
+
+
+class _TrialRun:
+    """One trial's ticks: the grasp, the hold, the transition, and what ground truth saw when
+    the sequencer gave up (``gave_up``, ``gave_up_while_held``) or a transition began
+    (``held_before_transition``)."""
+
+    def __init__(self, spec: TrialSpec, cfg: RunnerConfig, driver, supervisor: Supervisor):
+        self.spec, self.cfg, self.driver, self.supervisor = spec, cfg, driver, supervisor
+        self.evaluator = driver.evaluator
+        self.log = _TrialLog(spec.controller)
+        self.limits = LimitWatch(cfg.params, cfg.scoring)
+        self.width = smallest_width(spec.obj)
+        self.now = 0.0
+        self.state = None
+        self.gave_up = False
+        self.gave_up_while_held = False
+        self.held_before_transition: bool | None = None
+        supervisor.start(driver.read(), self.now)
+        reply = supervisor.apply(_request(spec, cfg), self.now)
+        if not reply.ok:
+            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
+
+    def tick(self):
+        """One control tick; returns the supervisor's output."""
+        self.now += self.driver.control_period
+        out = run_tick(self.supervisor, self.driver, self.now)
+        self.state = out.state
+        if self.log.record(out.events, out.state) and self.log.touch_q is None:
+            self.log.touch_q = self.evaluator.joint_angles()
+        if self.log.touch_q is not None:  # from the touch on: did a joint bear on a limit?
+            self.limits.observe(self.evaluator)
+        return out
+
+    def grasp(self) -> None:
+        """Tick until the grasp (and a transition) has held ``hold_time``, the hand has opened
+        again, or ``max_time`` is up."""
+        cfg = self.cfg
+        holding_since: float | None = None
+        transition_done = self.spec.controller.kind != "transition"
+        for _ in range(int(round(cfg.max_time / self.driver.control_period))):
+            phase = self.tick().state.phase
+            if phase == Phase.HOLD:
+                if holding_since is None:
+                    holding_since = self.now
+                if self.now - holding_since < cfg.hold_time:
+                    continue
+                if transition_done:
+                    return
+                self.held_before_transition = self._held_at_rest()
+                request = TransitionRequest(self.spec.controller.ratio)
+                reply = self.supervisor.apply(request, self.now)
+                if not reply.ok:
+                    raise ConfigError(
+                        "trial", f"the transition request was refused: {reply.message}"
+                    )
+                transition_done = True
+                holding_since = None
+            elif phase == Phase.RELEASE:
+                if not self.gave_up:  # the runner never asks for a release: the sequencer gave up
+                    self.gave_up = True
+                    self.gave_up_while_held = between_fingers(
+                        self.evaluator, self.cfg.params, self.width, self.cfg.scoring
+                    )
+            elif phase in _ENDED:
+                return
+            else:
+                holding_since = None
+
+    def _held_at_rest(self) -> bool:
+        return self.score().kind in ("fingertip", "enveloping", "joint_limit")
+
+    def score(self):
+        """The ground-truth score of the hand as it is now."""
+        return score_grasp(
+            self.evaluator, self.cfg.params, self.log.touch_q, self.cfg.scoring, self.width,
+            experiment=self.spec.experiment, bore_on_limit=self.limits.bore,
+        )  # fmt: skip
 
 
 def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:

@@ -16,7 +16,8 @@ the controller. Definitions (paper section VI-A-2 and VI-B):
   * ``caged``: the object is not held at rest between both fingers but is trapped in the closed
     hand, between the palm and the fingertips, with the fingertips closer to each other than the
     object is wide, so it cannot leave (:func:`caged`);
-  * ``failed``: anything else (dropped, squeezed out, still moving, or the sequencer gave up).
+  * ``failed``: anything else (dropped, squeezed out, still moving, or let go: a sequencer
+    that gave up opened the hand, and the trial is judged after that).
 
 * **held**: the kind is not ``failed`` (the object is in the hand at the end, caged included).
 * **success** depends on the experiment:
@@ -260,21 +261,35 @@ def smallest_width(obj) -> float:
     return float(obj.diameter * math.cos(math.pi / obj.sides))
 
 
+def between_fingers(
+    evaluator, params: GripperParams, object_width: float, config: ScoringConfig | None = None
+) -> bool:
+    """Ground truth: the object is in the hand now, touching both fingers or caged
+    (:func:`caged`). What a sequencer that gives up at this moment lets go of."""
+    cfg = config or ScoringConfig()
+    if evaluator.object_pose() is None:
+        return False
+    touched = finger_contacts(evaluator, cfg.min_contact_force)
+    if touched["finger1"] and touched["finger2"]:
+        return True
+    return caged(evaluator, params, evaluator.joint_angles(), object_width)
+
+
 def score_grasp(
     evaluator,
     params: GripperParams,
     touch_q: np.ndarray | None,
-    controller_holding: bool,
     config: ScoringConfig | None = None,
     object_width: float = 0.0,
     *,
     experiment: str = "fingertip",
     bore_on_limit: bool = False,
 ) -> Score:
-    """Judge the grasp now (the rules are in the module docstring).
+    """Judge the grasp now by ground truth alone, whatever the sequencer concluded (the rules
+    are in the module docstring).
 
-    ``touch_q``: true joint angles [rad] at the touch (None: no touch); ``controller_holding``:
-    the sequencer still holds; ``object_width`` [m]: the object's smallest width (for the cage
+    ``touch_q``: true joint angles [rad] at the touch (None: no touch); ``object_width`` [m]:
+    the object's smallest width (for the cage
     test); ``experiment``: ``fingertip``, ``envelop`` or ``transition``; ``bore_on_limit``:
     :attr:`LimitWatch.bore` of this trial.
     """
@@ -289,8 +304,6 @@ def score_grasp(
     def judged(kind: str, reason: str) -> Score:
         return Score(success_of(experiment, kind), kind != "failed", kind, change, reason)
 
-    if not controller_holding:
-        return judged("failed", "the sequencer gave the grasp up")
     vel = evaluator.object_velocity()
     if vel is None:
         return judged("failed", "no object in the scene")

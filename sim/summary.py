@@ -20,6 +20,13 @@ Per controller:
 * ``torque_initial_mean`` and ``torque_final_mean``: the mean torque magnitude [N*m] of the
   successful trials at the touch and at the end, so that success and pose change can be read
   at the torque each controller reached.
+* ``gave_up`` and ``gave_up_while_held``: the fractions of trials in which the sequencer
+  opened the hand on its own (it found the hand empty, or timed out), and in which it did so
+  while ground truth had the object between the fingers (a wrong verdict). Success is judged
+  by ground truth either way.
+* transition trials only: ``held_before_transition``, the fraction of trials whose object was
+  held at rest between the fingers when the transition began, and ``enveloped_given_held``,
+  the fraction of those that ended enveloped (``None`` without any).
 
 Paired comparisons (:func:`comparisons`): the reference controller against each other one, over
 the trials run in the same conditions and with the same replicate. Two trials pair when they
@@ -104,8 +111,27 @@ def summarize(results: Iterable, labels: Sequence[str]) -> dict[str, dict]:
             "torque_final_mean": _mean(
                 [r.torque_final for r in wins if r.torque_final is not None]
             ),
+            "gave_up": _fraction(rows, "gave_up"),
+            "gave_up_while_held": _fraction(rows, "gave_up_while_held"),
         }
+        before = [r for r in rows if getattr(r, "held_before_transition", None) is not None]
+        if before:
+            held_first = [r for r in before if _truthy(r.held_before_transition)]
+            out[label]["held_before_transition"] = len(held_first) / len(before)
+            out[label]["enveloped_given_held"] = (
+                sum(1 for r in held_first if r.success) / len(held_first) if held_first else None
+            )
     return out
+
+
+def _truthy(value) -> bool:
+    """A boolean field of a trial, from a ``TrialResult`` or a ``trials.csv`` row."""
+    return value is True or (isinstance(value, str) and value.strip().lower() == "true")
+
+
+def _fraction(rows: Sequence, name: str) -> float:
+    """The fraction of ``rows`` whose boolean field ``name`` is true (absent: false)."""
+    return sum(1 for r in rows if _truthy(getattr(r, name, False))) / len(rows) if rows else 0.0
 
 
 def trial_key(row) -> tuple:

@@ -91,15 +91,20 @@ def test_bad_scenario_fails_before_any_trial(tmp_path: Path, capsys):
     assert not out.exists()
 
 
-def test_trial_without_object_fails_cleanly():
-    """An empty hand: the sequencer reports it and the score agrees."""
+@pytest.mark.parametrize("distal_deg", [0, 60])
+def test_trial_without_object_fails_cleanly(distal_deg):
+    """An empty hand: the sequencer reports it and the score agrees. At 60 deg the tips meet
+    in front of room for an object; the distal joints yield, the links fold, and the hand is
+    found empty within a second."""
     spec = TrialSpec(
         0, "fingertip", ControllerLabel("mimo", "mimo"), PAPER_OBJECTS["big_box"], 0.19,
-        math.radians(0), 1.2, 1,
+        math.radians(distal_deg), 1.2, 1,
     )  # fmt: skip
     result = run_trial(spec)
     assert not result.success and result.kind == "failed"
-    assert result.outcome == "failed"
+    assert result.outcome == "failed" and "nothing held" in result.reason
+    assert result.gave_up and not result.gave_up_while_held
+    assert result.sim_s < 2.0
 
 
 def test_prism_object_mimo_trial_holds_near_the_touch_pose():

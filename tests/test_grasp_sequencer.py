@@ -20,7 +20,7 @@ from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import SeaModel, open_pose_motor
 from seagrip.controllers.sensing import ProprioceptionFilter
 from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
-from seagrip.controllers.touch_geometry import fingers_closed
+from seagrip.controllers.touch_geometry import could_hold, enclosed_room, fingers_closed
 from seagrip.controllers.underactuated import UnderactuatedGraspSequencer
 from seagrip.controllers.vocabulary import GraspRequest, Phase
 
@@ -338,6 +338,37 @@ def test_fingers_closed_geometry():
     # proximal -10 deg, distal 20 deg: tips about 41 mm apart (axes at +-20 mm)
     q = np.radians([-10, 20, -10, 20])
     assert not fingers_closed(DEFAULT_PARAMS, q, 0.01)
+
+
+def test_closed_fingers_can_still_enclose_an_object():
+    """Tips that meet in front of the palm can cage an object: the hand is empty only when the
+    room the links and the palm enclose is narrower than the smallest specified object."""
+    smallest = DEFAULT_PARAMS.smallest_object
+    straight = np.radians([5, 0, 5, 0])  # straight fingers crossing: a 22 mm slot between them
+    assert fingers_closed(DEFAULT_PARAMS, straight, 0.002)
+    assert 0.018 < enclosed_room(DEFAULT_PARAMS, straight) < 0.026
+    assert not could_hold(DEFAULT_PARAMS, straight, smallest, 0.002)
+    cage = np.radians([-24, 60, -24, 60])  # distal links at 60 deg, tips meeting far out
+    assert fingers_closed(DEFAULT_PARAMS, cage, 0.002)
+    assert enclosed_room(DEFAULT_PARAMS, cage) > 0.067  # room for the paper's biggest object
+    assert could_hold(DEFAULT_PARAMS, cage, smallest, 0.002)
+    assert could_hold(DEFAULT_PARAMS, np.radians([-20, 20, -20, 20]), smallest, 0.002)  # open
+
+
+def test_the_underactuated_hand_is_judged_on_every_pose_its_tendons_allow():
+    """The same empty-hand test on the underactuated variant: one pulley per finger measures
+    ``q_p + R q_d``, so the test runs on every pose with that sum."""
+    seq = UnderactuatedGraspSequencer(DEFAULT_PARAMS, GraspRequest(), ua_ratio=0.4)
+    r = DEFAULT_PARAMS.sea.pulley_radius / DEFAULT_PARAMS.proximal.pulley_radius
+    excursion = 0.3  # [rad] q_p + 0.4 q_d of each finger
+    pulley = [excursion / r, 0.0, excursion / r, 0.0]
+    poses = seq._joint_poses([pulley, pulley, pulley, pulley, [0.0] * 4])
+    assert len(poses) > 1
+    for q in poses:
+        assert q[0] + 0.4 * q[1] == pytest.approx(excursion)
+        assert q[2] + 0.4 * q[3] == pytest.approx(excursion)
+    # some of those poses leave room for an object: not empty
+    assert seq._could_hold([pulley, pulley, pulley, pulley, [0.0] * 4], 0.039)
 
 
 def test_sea_modes_follow_the_phases():

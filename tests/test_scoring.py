@@ -133,24 +133,24 @@ def test_a_fingertip_hold_succeeds_in_the_fingertip_experiment_only():
     with _grasp("mimo", "big_cylinder", 0.12, 30, GraspType.FINGERTIP) as grasp:
         ev, touch_q, watch, holding = grasp
         width = smallest_width(PAPER_OBJECTS["big_cylinder"])
-        tip = score_grasp(ev, DEFAULT_PARAMS, touch_q, holding, None, width,
+        tip = score_grasp(ev, DEFAULT_PARAMS, touch_q, None, width,
                           experiment="fingertip", bore_on_limit=watch.bore)  # fmt: skip
-        trans = score_grasp(ev, DEFAULT_PARAMS, touch_q, holding, None, width,
+        trans = score_grasp(ev, DEFAULT_PARAMS, touch_q, None, width,
                             experiment="transition", bore_on_limit=watch.bore)  # fmt: skip
-        given_up = score_grasp(ev, DEFAULT_PARAMS, touch_q, False, experiment="fingertip")
+        # ground truth alone judges: the sequencer's own view does not enter the score
+        assert holding
         with pytest.raises(ConfigError, match="experiment"):
-            score_grasp(ev, DEFAULT_PARAMS, touch_q, holding, experiment="pinch")
+            score_grasp(ev, DEFAULT_PARAMS, touch_q, experiment="pinch")
     assert (tip.kind, tip.success, tip.held) == ("fingertip", True, True)
     assert tip.pose_change_deg is not None and tip.pose_change_deg < 5.0
     assert (trans.kind, trans.success, trans.held) == ("fingertip", False, True)
-    assert (given_up.kind, given_up.success, given_up.held) == ("failed", False, False)
 
 
 def test_a_zero_degree_touch_squeezed_against_the_distal_stops_is_a_joint_limit():
     """A low distal ratio cannot hold the far object's push: the 0-deg distal stops take it."""
     with _grasp("ftr-0.3", "big_cylinder", 0.14, 0, GraspType.FINGERTIP) as grasp:
         ev, touch_q, watch, holding = grasp
-        score = score_grasp(ev, DEFAULT_PARAMS, touch_q, holding, None, 0.067,
+        score = score_grasp(ev, DEFAULT_PARAMS, touch_q, None, 0.067,
                             bore_on_limit=watch.bore)  # fmt: skip
     assert set(watch.joints) == {"d1", "d2"}
     assert (score.kind, score.success) == ("joint_limit", True)
@@ -159,7 +159,7 @@ def test_a_zero_degree_touch_squeezed_against_the_distal_stops_is_a_joint_limit(
 def test_an_enveloping_grasp_succeeds_in_the_envelop_experiment():
     with _grasp("ftr-0.3", "big_box", 0.06, 0, GraspType.ENVELOP) as grasp:
         ev, touch_q, watch, holding = grasp
-        score = score_grasp(ev, DEFAULT_PARAMS, touch_q, holding, None, 0.057,
+        score = score_grasp(ev, DEFAULT_PARAMS, touch_q, None, 0.057,
                             experiment="envelop", bore_on_limit=watch.bore)  # fmt: skip
     assert (score.kind, score.success, score.held) == ("enveloping", True, True)
 

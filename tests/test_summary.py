@@ -33,6 +33,9 @@ class Row:
     pose_change_deg: float | None = 1.0
     torque_initial: float | None = 0.2
     torque_final: float | None = 1.0
+    gave_up: bool = False
+    gave_up_while_held: bool = False
+    held_before_transition: bool | None = None
 
 
 def _failed(row: Row) -> Row:
@@ -127,6 +130,27 @@ def test_held_and_caged_are_reported_apart_from_success():
     assert entry["pose_change_deg_iqr"] == [1.0, 1.0]  # of the one success
     with pytest.raises(ConfigError, match="kind"):
         summarize([Row("mimo", kind="pinched")], ["mimo"])
+
+
+def test_give_ups_and_the_transition_counts_per_label():
+    rows = [
+        _failed(Row("mimo-then-0.5", experiment="transition", gave_up=True)),
+        _failed(Row("mimo-then-0.5", experiment="transition", gave_up=True,
+                    gave_up_while_held=True, held_before_transition=True)),
+        Row("mimo-then-0.5", experiment="transition", kind="enveloping",
+            held_before_transition=True),
+        Row("mimo-then-0.5", experiment="transition", kind="enveloping",
+            held_before_transition=False),
+    ]  # fmt: skip
+    entry = summarize(rows, ["mimo-then-0.5"])["mimo-then-0.5"]
+    assert entry["gave_up"] == 0.5 and entry["gave_up_while_held"] == 0.25
+    # of the three that reached the transition, two were held; one of those two enveloped
+    assert entry["held_before_transition"] == pytest.approx(2 / 3)
+    assert entry["enveloped_given_held"] == 0.5
+    # trials.csv spells the booleans as text
+    csv_rows = [replace(r, gave_up=str(r.gave_up)) for r in rows]
+    assert summarize(csv_rows, ["mimo-then-0.5"])["mimo-then-0.5"]["gave_up"] == 0.5
+    assert "held_before_transition" not in summarize([Row("mimo")], ["mimo"])["mimo"]
 
 
 def test_interquartile_range_interpolates_like_numpy():
