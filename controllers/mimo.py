@@ -181,6 +181,8 @@ class MimoController(HandController):
         self._tau_span_l = [0.0] * 4
         self._integral_l = [0.0] * 4
         self._last_cmd_l: list[float] | None = None
+        self._hold_tau_l: list[float] | None = None  # [N*m] the torques held (hold())
+        self._hold_gain = 0.0
 
     @property
     def tau_ref(self) -> np.ndarray:
@@ -210,6 +212,38 @@ class MimoController(HandController):
             tau_des = four("tau_des", tau_des, copy=True)
             self._set_ramp(self.tau_ref, tau_des)
             self._elapsed = 0.0
+
+    def hold(self, sense: Proprioception, torque_gain: float) -> None:
+        """Hold the grasp as the squeeze left it (the sequencer's hold), bumplessly.
+
+        The squeeze compressed pads and object past the touch pose, and an object can creep
+        along the pads; an angle integral regulating every joint's angle trades the squeeze
+        away for the pose (the grip decays to nothing over a minute). From now on the integral
+        splits each mirror pair of joints (p1/p2, d1/d2): on their *difference*, which moves
+        the object across the fingers, it keeps integrating the angle error about the pose
+        held now (the stiffness that keeps the object in place); on their *sum*, the squeeze,
+        it integrates the torque error about the torques measured now, ``torque_gain`` [motor
+        rad per N*m*s]. Kp and the feed-forward stay as in eq. 2."""
+        self.set_reference(q_des=self.corrected_angles(sense.q, sense.tau))
+        self._hold_tau_l = [float(t) for t in sense.tau]
+        self._hold_gain = float(torque_gain)
+        e = self._error(sense)
+        self._integral_l = (np.array(self._last_cmd_l) - (self._ff + self.kp @ e)).tolist()
+
+    def _hold_increments(self, e: np.ndarray, tau: list[float]) -> list[float]:
+        """[motor rad/s] the integral's rate in hold (:meth:`hold`)."""
+        anti = np.empty(8)
+        for i, j in ((0, 2), (1, 3)):
+            half = 0.5 * (e[i] - e[j])
+            anti[i], anti[j] = half, -half
+        anti[4:] = 0.0
+        rate = self.ki.dot(anti).tolist()
+        held = self._hold_tau_l
+        for i, j in ((0, 2), (1, 3)):
+            squeeze = 0.5 * ((held[i] - tau[i]) + (held[j] - tau[j])) * self._hold_gain
+            rate[i] += squeeze
+            rate[j] += squeeze
+        return rate
 
     def reset(self, sense: Proprioception, motor_cmd: np.ndarray) -> None:
         """Start at the touch: ramp from the measured torques; first command = ``motor_cmd``."""
@@ -281,6 +315,8 @@ class MimoController(HandController):
         # [Kp e ; Ki e]; ndarray.dot reaches the same BLAS gemv as ``@`` (the same values, as
         # tests/test_tick_arithmetic.py checks) at half the call overhead
         terms = self._stacked.dot(e).tolist()
+        if self._hold_tau_l is not None:
+            terms[4:] = self._hold_increments(e, tau)
         last = self._last_cmd_l
         integral = self._integral_l
         ff = self._ff_l

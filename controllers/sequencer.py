@@ -19,7 +19,12 @@ Phases (``Phase`` values, as on the wire)::
   between them: outcome ``failed``.
 * **squeeze**: the chosen controller (MIMO or fixed torque ratio) raises the torques until they
   and the joint angles settle (inside ``settle_*_band`` for ``settle_dwell``): outcome ``holding``.
-* **hold**: the squeeze controller keeps running; a lost object (fingers closed with no room
+* **hold**: the squeeze controller keeps running, holding the squeeze where the grasp put it
+  (MIMO's integral keeps the object's place across the fingers but holds the squeeze on the
+  torques the grasp reached, so it cannot wind the squeeze back out:
+  :meth:`~.mimo.MimoController.hold`). If the grip force (estimated from the joint
+  torques) falls below ``grip_lost_fraction`` of its value at the start of the hold, a
+  ``grip_lost`` event says so, once per hold. A lost object (fingers closed with no room
   left between them) fails the grasp. A squeeze that does not settle in time holds on
   (outcome ``timeout``) unless the hand is empty.
 * **transition**: joint torque control turns a fingertip grasp into an enveloping one, in two
@@ -48,6 +53,7 @@ import numpy as np
 
 from .base import Event, HandController, Proprioception
 from .errors import ConfigError, InvalidPhase, RequestRejected
+from .hand_state import fingertips, grip_force
 from .mimo import MimoController, MimoGains, tendon_stretch
 from .params import GripperParams
 from .sea import SeaModel, open_pose_motor
@@ -107,6 +113,11 @@ class GraspConfig:
     settle_torque_band: float = 0.02  # [N*m] torques stay within this ...
     settle_angle_band: float = 0.006  # [rad] ... and angles within this ...
     settle_dwell: float = 0.12  # [s] ... for this long: settled
+    hold_torque_gain: float = 1.0  # [motor rad per N*m*s] MIMO's hold: integral gain on the
+    # squeeze's torque error (MimoController.hold); 0: eq. 2 regulating the touch pose on
+    # (the paper's MIMO, whose squeeze decays as its angle integral winds it out)
+    grip_lost_fraction: float = 0.5  # a hold whose grip force falls below this share of its
+    # value when the hold began announces grip_lost
     squeeze_timeout: float = 3.0  # [s]
     transition_timeout: float = 3.0  # [s]
     release_timeout: float = 2.0  # [s]
@@ -148,7 +159,7 @@ class GraspConfig:
             raise exc.renamed(f"grasp.{exc.field}") from None
 
 
-_MAY_BE_ZERO = ("open_slack", "finger_gap_min", "tendon_compliance")
+_MAY_BE_ZERO = ("open_slack", "finger_gap_min", "tendon_compliance", "hold_torque_gain")
 
 
 class _StillWindow:
@@ -232,6 +243,8 @@ class GraspSequencer(HandController):
         self._stage_time = math.inf  # [s] longest time of the transition stage running
         self._wrap_capped = False  # ... and stopped short of the other finger
         self._probing = False  # approach: tips met in front of room for an object (_probe)
+        self._hold_grip = 0.0  # [N] grip force when the hold began
+        self._grip_lost = False  # grip_lost announced in this hold
         self._still = _StillWindow(self.config.touch_dwell)
         self._release_at_open = 0.0
         self._tick = 0
@@ -571,7 +584,7 @@ class GraspSequencer(HandController):
             self._next_stage()
         elif self._settled(sensed, dt) and not self._next_stage():
             self._finish(Outcome.HOLDING, None)
-            self._set_phase(Phase.HOLD)
+            self._begin_hold(sensed)
             return cmd
         timeout = cfg.squeeze_timeout if squeezing else cfg.transition_timeout
         if self._phase_t > timeout:
@@ -579,7 +592,7 @@ class GraspSequencer(HandController):
             reason = f"torques did not settle within {timeout:.1f} s of {what}"
             # keep the object: the hand is not empty (the test above) and still holds it
             self._finish(Outcome.TIMEOUT, reason)
-            self._set_phase(Phase.HOLD)
+            self._begin_hold(sensed)
         return cmd
 
     def _start_stage(self) -> None:
@@ -613,8 +626,33 @@ class GraspSequencer(HandController):
             ramp = self.config.mimo.ramp_time
         return still and self._phase_t >= ramp
 
+    def _begin_hold(self, sensed: Sequence[list[float]]) -> None:
+        """Hold the squeeze where the grasp put it, and remember its grip force."""
+        if isinstance(self._controller, MimoController) and self.config.hold_torque_gain > 0:
+            self._controller.hold(self._current_sense(), self.config.hold_torque_gain)
+        self._hold_grip = self._grip_force(sensed)
+        self._grip_lost = False
+        self._set_phase(Phase.HOLD)
+
+    def _grip_force(self, sensed: Sequence[list[float]]) -> float:
+        """[N] the squeeze between the pads, estimated from the measured joint torques (on the
+        underactuated hand from the proximal torques, the distal ones being ratio x those)."""
+        q, tau = self._joint_poses(sensed)[0], list(sensed[4])
+        return grip_force(self.params, q, tau, fingertips(self.params, q))
+
+    def _watch_grip(self, sensed: Sequence[list[float]]) -> None:
+        if self._grip_lost or self._hold_grip <= 0 or self._tick % 25:
+            return
+        now = self._grip_force(sensed)
+        if now < self.config.grip_lost_fraction * self._hold_grip:
+            self._grip_lost = True
+            details = {"t": self._t, "grip_force": now, "hold_grip_force": self._hold_grip}
+            self._events.append(Event(EventKind.GRIP_LOST, details))
+
     def _hold(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         cmd = self._controller.step_floats(sensed, dt)
+        if self.uses_joint_angles:
+            self._watch_grip(sensed)
         if self._empty_hand(sensed):
             self._stage = "hold"
             self._fail(Outcome.FAILED, "object lost during hold: no room left between the fingers")

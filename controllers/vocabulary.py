@@ -105,6 +105,7 @@ class EventKind(StrEnum):
     REQUEST = "request"  # an accepted request, with its verb
     STARTED = "started"
     OBJECT_LOST = "object_lost"  # it was grasped and is no longer
+    GRIP_LOST = "grip_lost"  # a hold's grip force fell below a share of where the grasp put it
     STALLED = "stalled"  # the fingers stopped short of where they were sent
     POSE_REACHED = "pose_reached"  # the open controller reached its pose (after release, move)
     RESET = "reset"  # the sim scene was set up again

@@ -371,6 +371,35 @@ def test_the_underactuated_hand_is_judged_on_every_pose_its_tendons_allow():
     assert seq._could_hold([pulley, pulley, pulley, pulley, [0.0] * 4], 0.039)
 
 
+def _hold_torques(hold_torque_gain: float, seconds: float):
+    """A MIMO grasp of the scripted plant, then ``seconds`` of hold: (torques at the start of
+    the hold, torques at its end, the events of the hold)."""
+    plant = JointPlant(object_sum=-0.6, distal_walls=0.03)
+    config = GraspConfig(hold_torque_gain=hold_torque_gain)
+    seq = GraspSequencer(DEFAULT_PARAMS, GraspRequest("fingertip", "mimo"), config)
+    run(seq, plant, 5.0, until=lambda s: s.phase is Phase.HOLD)
+    start = plant.sense().tau.copy()
+    seq.drain_events()
+    events = run(seq, plant, seconds, until=lambda s: s.phase is not Phase.HOLD)
+    assert seq.phase is Phase.HOLD
+    return start, plant.sense().tau, events
+
+
+def test_the_hold_keeps_the_squeeze_where_the_grasp_put_it():
+    start, end, events = _hold_torques(1.0, 20.0)
+    assert np.linalg.norm(end) >= 0.95 * np.linalg.norm(start)
+    assert not kinds(events, "grip_lost")
+
+
+def test_the_papers_hold_winds_the_squeeze_out_and_grip_lost_says_so():
+    """With the hold's torque integral off, eq. 2's angle integral regulates the touch pose: the
+    squeeze the grasp added past it drains away, and ``grip_lost`` is announced once."""
+    start, end, events = _hold_torques(0.0, 20.0)
+    assert np.linalg.norm(end) < 0.5 * np.linalg.norm(start)
+    (lost,) = kinds(events, "grip_lost")
+    assert lost["grip_force"] < 0.5 * lost["hold_grip_force"]
+
+
 def test_sea_modes_follow_the_phases():
     """What drives each actuator, tick by tick: SEA modes, or ``mimo`` while MIMO commands."""
     plant = JointPlant(object_sum=-0.6, distal_walls=math.radians(30) + 0.02)
