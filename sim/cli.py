@@ -160,7 +160,15 @@ def _experiment_run(args: argparse.Namespace) -> int:
         if unknown:
             raise ConfigError("--only", f"{sorted(unknown)} not in {scenario.labels}")
         specs = [s for s in specs if s.controller.label in wanted]
-    config = RunnerConfig(grasp=grasp, noise=not args.no_noise, control_period=1.0 / args.rate)
+    disturbance = scenario.disturbance
+    if args.disturbance and disturbance is None:
+        from .disturbance import DisturbanceConfig
+
+        disturbance = DisturbanceConfig()
+    config = RunnerConfig(
+        grasp=grasp, noise=not args.no_noise, control_period=1.0 / args.rate,
+        disturbance=disturbance,
+    )  # fmt: skip
     labels = [c for c in scenario.labels if any(s.controller.label == c for s in specs)]
     with _executor_options(args) as executor:
         bar = None if args.quiet else ProgressBar(f"{scenario.name} ({len(specs)} trials)")
@@ -306,6 +314,12 @@ def build_experiment_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--rate", type=float, default=250.0,
         help="control rate [Hz] of the simulated loop (default 250; the daemon runs 500)",
+    )  # fmt: skip
+    run.add_argument(
+        "--disturbance", action="store_true",
+        help="after the hold, push each held object direction by direction (pull-out, lateral, "
+        "torque) and record the loads it takes (the scenario's [disturbance] table, else its "
+        "defaults)",
     )  # fmt: skip
     run.add_argument("--only", default=None, help="comma-separated controller labels to run")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

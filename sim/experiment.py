@@ -38,6 +38,8 @@ from seagrip.controllers.vocabulary import (
     TransitionRequest,
 )
 
+from .disturbance import METRICS as DISTURBANCE_METRICS
+from .disturbance import DisturbanceConfig, disturb
 from .nuisance import COLUMNS as NUISANCE_COLUMNS
 from .nuisance import Nuisance
 from .objects import ObjectSpec
@@ -97,6 +99,8 @@ class RunnerConfig:
     squeeze_torque: float | None = None  # [N*m] override of the request torque
     envelop_mimo_ratio: float = 0.3  # distal/proximal reference torques of enveloping MIMO
     params: GripperParams = DEFAULT_PARAMS  # the gripper (what-if studies change it here)
+    disturbance: DisturbanceConfig | None = None  # the disturbance stage after a successful
+    # hold (sim/disturbance.py); None: not run
 
 
 @dataclass
@@ -129,17 +133,23 @@ class TrialResult:
     sim_s: float
     wall_s: float
     nuisance: dict[str, float | int] | None = None
+    disturbance: dict[str, float] | None = None  # METRICS of the disturbance stage, if it ran
 
     def row(self) -> dict[str, Any]:
-        """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns."""
+        """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns and
+        the disturbance figures into theirs (empty where the stage did not run)."""
         out = asdict(self)
         drawn = out.pop("nuisance") or {}
         out.update({name: drawn.get(name) for name in NUISANCE_COLUMNS})
+        pushed = out.pop("disturbance") or {}
+        out.update({name: pushed.get(name) for name in DISTURBANCE_METRICS})
         return out
 
 
-CSV_FIELDS = [f for f in TrialResult.__dataclass_fields__ if f != "nuisance"] + list(
-    NUISANCE_COLUMNS
+CSV_FIELDS = (
+    [f for f in TrialResult.__dataclass_fields__ if f not in ("nuisance", "disturbance")]
+    + list(NUISANCE_COLUMNS)
+    + list(DISTURBANCE_METRICS)
 )
 
 
@@ -191,6 +201,9 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         score = run.score()
         final_tau = run.log.measured_torques(run.state.tau)
         sim_s = driver.evaluator.time
+        pushed = None
+        if cfg.disturbance is not None and score.success:
+            pushed = disturb(run, cfg.disturbance)
     log = run.log
     return TrialResult(
         index=spec.index,
@@ -220,6 +233,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
+        disturbance=pushed,
     )
 
 
@@ -406,11 +420,13 @@ def write_outputs(
         "cpu_count": os.cpu_count(),
     }
     if figures:
+        from .disturbance_figure import write_disturbance_figures
         from .report import write_figures
 
         paths = write_figures(
             out_dir / "figures", results, labels, summary=summary, title=scenario_name
         )
+        paths += write_disturbance_figures(out_dir / "figures", summary, labels)
         summary["figures"] = [str(p.relative_to(out_dir)) for p in paths]
     with open(out_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=2)

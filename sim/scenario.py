@@ -57,12 +57,16 @@ from typing import Any
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
 
+from .disturbance import DisturbanceConfig
 from .experiment import ControllerLabel, TrialSpec
 from .nuisance import Nuisance, NuisanceConfig, condition_seed
 from .objects import PAPER_OBJECTS, SHAPES, ObjectSpec
 
 EXPERIMENTS: tuple[str, ...] = ("fingertip", "envelop", "transition")
-TOP_KEYS = {"experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance"}
+TOP_KEYS = {
+    "experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance",
+    "disturbance",
+}  # fmt: skip
 OBJECT_KEYS = {"name", "shape", "sides", "diameter", "size_x", "size_y", "mass", "yaw_deg"}
 SWEEP_KEYS = {"locations", "distal_angles_deg", "friction", "replicates"}
 MAX_REPLICATES = 1000
@@ -85,6 +89,7 @@ class Scenario:
     grasp: GraspConfig = field(default_factory=GraspConfig)
     replicates: int = 1
     nuisance: NuisanceConfig = field(default_factory=NuisanceConfig)
+    disturbance: DisturbanceConfig | None = None  # the [disturbance] table: the stage runs
 
     @property
     def labels(self) -> list[str]:
@@ -310,6 +315,9 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
         grasp=grasp,
         replicates=replicates,
         nuisance=nuisance,
+        disturbance=(
+            DisturbanceConfig.from_mapping(data["disturbance"]) if "disturbance" in data else None
+        ),
     )
 
 

@@ -24,6 +24,10 @@ Per controller:
   opened the hand on its own (it found the hand empty, or timed out), and in which it did so
   while ground truth had the object between the fingers (a wrong verdict). Success is judged
   by ground truth either way.
+* ``disturbance`` (when the disturbance stage ran, :mod:`seagrip.sim.disturbance`): per
+  figure (``pullout_loss_N``, ``lateral_5mm_N``, ``lateral_loss_N``, ``torque_5deg_Nm``,
+  ``torque_loss_Nm``) its ``median``, ``iqr`` (``[25th, 75th]`` percentiles) and ``n`` over the
+  successful trials.
 * transition trials only: ``held_before_transition``, the fraction of trials whose object was
   held at rest between the fingers when the transition began, and ``enveloped_given_held``,
   the fraction of those that ended enveloped (``None`` without any).
@@ -42,6 +46,11 @@ fraction above 0 beats a 0). So the unit is then the cell with one reference tri
 it: the touch pose rotates from cell to cell (cells in sorted order), every pair is one trial
 against one trial, each of the other side's trials is used once, and the reference's other
 poses count as ``unpaired`` (``unit`` says which pairing was used).
+
+With the disturbance stage, each comparison adds ``disturbance[figure]`` = ``pairs`` (the pairs
+in which both trials succeeded and were pushed), ``median_ratio`` (the median over those pairs
+of a's load over b's) and ``p_value`` (the exact two-sided Wilcoxon signed-rank test,
+:func:`~seagrip.sim.signed_rank.wilcoxon_signed_rank`).
 """
 
 from __future__ import annotations
@@ -52,7 +61,9 @@ from collections.abc import Iterable, Sequence
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.statistics import mcnemar_exact, percentile, wilson_interval
 
+from .disturbance import METRICS
 from .scoring import KINDS
+from .signed_rank import wilcoxon_signed_rank
 
 
 def _replicate(row) -> int:
@@ -114,7 +125,10 @@ def summarize(results: Iterable, labels: Sequence[str]) -> dict[str, dict]:
             "gave_up": _fraction(rows, "gave_up"),
             "gave_up_while_held": _fraction(rows, "gave_up_while_held"),
         }
-        before = [r for r in rows if getattr(r, "held_before_transition", None) is not None]
+        pushed = _disturbance_stats(wins)
+        if pushed:
+            out[label]["disturbance"] = pushed
+        before = [r for r in rows if _present_flag(getattr(r, "held_before_transition", None))]
         if before:
             held_first = [r for r in before if _truthy(r.held_before_transition)]
             out[label]["held_before_transition"] = len(held_first) / len(before)
@@ -122,6 +136,54 @@ def summarize(results: Iterable, labels: Sequence[str]) -> dict[str, dict]:
                 sum(1 for r in held_first if r.success) / len(held_first) if held_first else None
             )
     return out
+
+
+def metric(row, name: str) -> float | None:
+    """A trial's disturbance figure ``name`` (:data:`~seagrip.sim.disturbance.METRICS`), from
+    a ``TrialResult`` or a ``trials.csv`` row; None where the stage did not run."""
+    pushed = getattr(row, "disturbance", None)
+    value = pushed.get(name) if isinstance(pushed, dict) else getattr(row, name, None)
+    if value is None or value == "":
+        return None
+    return float(value)
+
+
+def _disturbance_stats(wins: list) -> dict[str, dict]:
+    out = {}
+    for name in METRICS:
+        values = sorted(v for v in (metric(r, name) for r in wins) if v is not None)
+        if values:
+            out[name] = {
+                "median": percentile(values, 50.0),
+                "iqr": [percentile(values, 25.0), percentile(values, 75.0)],
+                "n": len(values),
+            }
+    return out
+
+
+def _disturbance_comparison(pairs: list) -> dict[str, dict]:
+    out = {}
+    for name in METRICS:
+        a_values, b_values = [], []
+        for xs, ys in pairs:
+            x, y = metric(xs[0], name), metric(ys[0], name)
+            if x is not None and y is not None:
+                a_values.append(x)
+                b_values.append(y)
+        if not a_values:
+            continue
+        ratios = sorted(x / y for x, y in zip(a_values, b_values, strict=True) if y > 0)
+        out[name] = {
+            "pairs": len(a_values),
+            "median_ratio": percentile(ratios, 50.0) if ratios else None,
+            "p_value": wilcoxon_signed_rank(a_values, b_values),
+        }
+    return out
+
+
+def _present_flag(value) -> bool:
+    """A ``held_before_transition`` that was recorded (not None, not an empty CSV cell)."""
+    return value is not None and value != ""
 
 
 def _truthy(value) -> bool:
@@ -211,6 +273,7 @@ def compare(a_rows: list, b_rows: list, a: str, b: str) -> dict:
         "a_torque_final_mean": _mean([r.torque_final for r in a_wins]),
         "b_torque_final_mean": _mean([r.torque_final for r in b_wins]),
         "unpaired": (len(a_trials) - paired_a) + (len(b_trials) - paired_b),
+        **({"disturbance": pushed} if (pushed := _disturbance_comparison(pairs)) else {}),
     }
 
 
