@@ -60,6 +60,7 @@ from .sea import SeaModel, open_pose_motor
 from .sea_modes import SeaGains, SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
 from .touch_geometry import could_hold, fingers_closed
+from .transition import TransitionStages
 from .vocabulary import (
     DISTAL,
     PROXIMAL,
@@ -119,7 +120,9 @@ class GraspConfig:
     grip_lost_fraction: float = 0.5  # a hold whose grip force falls below this share of its
     # value when the hold began announces grip_lost
     squeeze_timeout: float = 3.0  # [s]
-    transition_timeout: float = 3.0  # [s]
+    transition_timeout: float = 3.0  # [s] of each transition stage
+    transition_regrasps: int = 2  # re-grasps after a pull-in that stops on the open stops
+    # (controllers/transition.py); 0: none
     release_timeout: float = 2.0  # [s]
     release_dwell: float = 0.1  # [s] time at the open command before idle
     limit_margin: float = 0.03  # [rad] a joint this close to a mechanical limit is at it
@@ -159,7 +162,9 @@ class GraspConfig:
             raise exc.renamed(f"grasp.{exc.field}") from None
 
 
-_MAY_BE_ZERO = ("open_slack", "finger_gap_min", "tendon_compliance", "hold_torque_gain")
+_MAY_BE_ZERO = (
+    "open_slack", "finger_gap_min", "tendon_compliance", "hold_torque_gain", "transition_regrasps",
+)  # fmt: skip
 
 
 class _StillWindow:
@@ -197,7 +202,7 @@ def _moved(values: list[float], ref: list[float], bands: list[float]) -> bool:
 _ACTIVE = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.RELEASE)
 
 
-class GraspSequencer(HandController):
+class GraspSequencer(TransitionStages, HandController):
     """One grasp, from the open pose back to idle. See the module docstring for the phases.
 
     params: the gripper's parameter set; request: what to grasp; config: thresholds and gains.
@@ -243,6 +248,9 @@ class GraspSequencer(HandController):
         self._stage_time = math.inf  # [s] longest time of the transition stage running
         self._wrap_capped = False  # ... and stopped short of the other finger
         self._probing = False  # approach: tips met in front of room for an object (_probe)
+        self._regrasping = False  # a transition's re-grasp: opening or approaching again
+        self._regrasps_left = 0
+        self._ratio = 0.5  # the transition's requested distal/proximal ratio
         self._hold_grip = 0.0  # [N] grip force when the hold began
         self._grip_lost = False  # grip_lost announced in this hold
         self._still = _StillWindow(self.config.touch_dwell)
@@ -295,25 +303,6 @@ class GraspSequencer(HandController):
             )
 
     # --- public requests ----------------------------------------------------------------------
-    def request_transition(self, ratio: float) -> None:
-        """From ``hold``: joint torque control ending at distal = ``ratio`` x proximal, after a
-        pull-in stage (module docstring) that brings the object onto the proximal links."""
-        ratio = RATIO.check(ratio)
-        self._require("request_transition", (Phase.HOLD,))
-        if not self.uses_joint_angles:
-            raise InvalidPhase("request_transition (underactuated gripper)", self.phase, ())
-        cfg = self.config
-        ratio = float(ratio)
-        # (ratio, proximal torque [N*m], longest time [s]): pull the object in, then grasp it
-        self._stages_left = [
-            (max(ratio, cfg.transition_pull_ratio), cfg.transition_pull_torque,
-             cfg.transition_pull_time),
-            (ratio, cfg.transition_torque, math.inf),
-        ]  # fmt: skip
-        self._start_stage()
-        self._stage = "transition"
-        self._set_phase(Phase.TRANSITION, ratio=float(ratio))
-
     def request_release(self) -> None:
         """Open the hand. An unfinished grasp ends ``aborted``."""
         allowed = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.STOPPED)
@@ -396,7 +385,9 @@ class GraspSequencer(HandController):
         return self._sense
 
     # --- approach and touch -------------------------------------------------------------------
-    def _begin_approach(self, sense: Proprioception) -> None:
+    def _begin_approach(self, sense: Proprioception, regrasp: bool = False) -> None:
+        """The approach from the last command; ``regrasp``: a transition's re-grasp, which
+        keeps the phase ``transition``."""
         self._modes.reset(sense, self._last_cmd)
         distal_pulley = float(self.model.pulley_angle(np.full(4, self.request.distal_angle))[1])
         for i in DISTAL:
@@ -410,7 +401,10 @@ class GraspSequencer(HandController):
         self._wrap_capped = False
         self._probing = False
         self._still = _StillWindow(self.config.touch_dwell)
-        self._set_phase(Phase.APPROACH)
+        if regrasp:
+            self._handler, self._phase_t = type(self)._approach, 0.0
+        else:
+            self._set_phase(Phase.APPROACH)
 
     def _position(self, sensed: Sequence[list[float]]) -> list[float]:
         """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys
@@ -432,7 +426,7 @@ class GraspSequencer(HandController):
         enveloping = self.request.type is GraspType.ENVELOP
         if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
             return False
-        if self._stage == "transition" or self.phase is Phase.TRANSITION:
+        if self._stage == "transition" and not self._regrasping:
             return False
         return not self._could_hold(sensed, self.params.smallest_object)
 
@@ -513,7 +507,10 @@ class GraspSequencer(HandController):
         self._touch(q, tau)
         self._last_cmd = cmd
         self._start_controller(self._make_squeeze_controller())
-        self._set_phase(Phase.SQUEEZE, controller=self.request.controller)
+        if self._regrasping:
+            self._regrasped()
+        else:
+            self._set_phase(Phase.SQUEEZE, controller=self.request.controller)
         return cmd
 
     def _cap_wrap(self, q: list[float]) -> None:
@@ -581,8 +578,8 @@ class GraspSequencer(HandController):
             self._fail(Outcome.FAILED, "object lost: fingers closed with no room between them")
             return cmd
         if self._stages_left and (self._phase_t > self._stage_time):
-            self._next_stage()
-        elif self._settled(sensed, dt) and not self._next_stage():
+            self._next_stage(sensed)
+        elif self._settled(sensed, dt) and not self._next_stage(sensed):
             self._finish(Outcome.HOLDING, None)
             self._begin_hold(sensed)
             return cmd
@@ -594,24 +591,6 @@ class GraspSequencer(HandController):
             self._finish(Outcome.TIMEOUT, reason)
             self._begin_hold(sensed)
         return cmd
-
-    def _start_stage(self) -> None:
-        """The next transition stage: its torque ratio controller, from the present torques."""
-        ratio, torque, self._stage_time = self._stages_left.pop(0)
-        cfg = self.config
-        ctrl = TorqueRatioController(
-            self.model, torque, ratio, cfg.torque_ramp_time, cfg.sea, start_at_ratio=True
-        )
-        self._start_controller(ctrl)
-        self._phase_t = 0.0
-
-    def _next_stage(self) -> bool:
-        """Transition: the stage that ran settled (or its time is up): start the next one.
-        False when none is left."""
-        if not self._stages_left:
-            return False
-        self._start_stage()
-        return True
 
     def _settled(self, sensed: Sequence[list[float]], dt: float) -> bool:
         values = self._position(sensed)
@@ -666,6 +645,16 @@ class GraspSequencer(HandController):
 
     def _release(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         """Motor position control to the open pose at the servo's speed limit."""
+        cmd = self._toward_open(dt)
+        if self._release_at_open >= self.config.release_dwell:
+            self._set_phase(Phase.IDLE)
+        elif self._phase_t > self.config.release_timeout:
+            self._set_phase(Phase.IDLE, reason="release timed out")
+        return cmd
+
+    def _toward_open(self, dt: float) -> list[float]:
+        """One step of the motor commands toward the open pose at the servo's speed limit
+        (``_release_at_open``: how long they have been there [s])."""
         max_step = self.config.sea.max_command_rate * dt
         low = -max_step
         cmd = []
@@ -678,10 +667,6 @@ class GraspSequencer(HandController):
             at_open = at_open and abs(c - target) < 1e-9
         if at_open:
             self._release_at_open += dt
-        if self._release_at_open >= self.config.release_dwell:
-            self._set_phase(Phase.IDLE)
-        elif self._phase_t > self.config.release_timeout:
-            self._set_phase(Phase.IDLE, reason="release timed out")
         return cmd
 
     def _hold_last(self, sensed: Sequence[list[float]], dt: float) -> list[float]:

@@ -255,7 +255,10 @@ class _TrialRun:
         self.state = None
         self.gave_up = False
         self.gave_up_while_held = False
-        self.held_before_transition: bool | None = None
+        # a transition trial whose fingertip grasp never held counts as not held before it
+        self.held_before_transition: bool | None = (
+            False if spec.controller.kind == "transition" else None
+        )
         supervisor.start(driver.read(), self.now)
         reply = supervisor.apply(_request(spec, cfg), self.now)
         if not reply.ok:

@@ -100,9 +100,19 @@ _RANGES: dict[str, tuple[float, bool, float | None]] = {
     "settle_angle_band": (3.0, True, None),  # [rad] ... angles within this ...
     "settle_dwell": (3.0, True, None),  # [s] ... for this long
 }
+_TRANSITION_RANGES: dict[str, tuple[float, bool, float | None]] = {
+    "transition_pull_ratio": (2.0, False, 1.0),  # distal/proximal ratio of the pull-in
+    "transition_pull_torque": (2.0, True, None),  # [N*m] its proximal torque
+    "transition_pull_time": (2.0, True, None),  # [s] its longest time
+    "transition_torque": (2.0, True, None),  # [N*m] proximal torque of the final grasp
+}
+_RANGES.update(_TRANSITION_RANGES)
 GROUPS: dict[str, tuple[str, ...]] = {
     "mimo": tuple(n for n in _RANGES if n.startswith("mimo.")),
-    "thresholds": tuple(n for n in _RANGES if not n.startswith("mimo.")),
+    "thresholds": tuple(
+        n for n in _RANGES if not n.startswith("mimo.") and n not in _TRANSITION_RANGES
+    ),
+    "transition": tuple(_TRANSITION_RANGES),
 }
 
 

@@ -55,3 +55,18 @@ def test_transition_envelops_on_the_randomised_bench():
     )  # fmt: skip
     kinds = [run_trial(s, RunnerConfig(grasp=scenario.grasp)).kind for s in scenario.trials()]
     assert kinds == ["enveloping"] * 3
+
+
+BOX = ObjectSpec("box_52x60", "box", size_x=0.052, size_y=0.060, mass=0.14)
+
+
+def test_a_pull_in_that_stops_on_the_open_stops_regrasps_and_envelops():
+    """The far box: the pull-in ends with both proximal joints on their open stops, the object
+    short of the proximal links, and a grasp at 0.5 from there pushes it back out. The ratchet
+    opens, grasps it again where it now is, pulls again, and envelops it."""
+    spec = TrialSpec(0, "transition", THEN_HALF, BOX, 0.125, math.radians(40), 0.5, 3)
+    without = run_trial(spec, RunnerConfig(grasp=GraspConfig(transition_regrasps=0)))
+    assert without.held_before_transition and without.kind != "enveloping"
+    ratchet = run_trial(spec, RunnerConfig(grasp=GraspConfig()))
+    assert ratchet.held_before_transition and ratchet.kind == "enveloping" and ratchet.success
+    assert not ratchet.gave_up
