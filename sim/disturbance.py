@@ -31,8 +31,8 @@ import numpy as np
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.vocabulary import Phase
+from seagrip.drivers.mujoco.scene import OBJECT_BODY
 
-from .scene import OBJECT_BODY
 from .scoring import finger_contacts
 
 METRICS: tuple[str, ...] = (

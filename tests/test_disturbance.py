@@ -14,13 +14,14 @@ import pytest
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.supervisor import Supervisor
-from seagrip.drivers.sim import SimDriver
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+from seagrip.drivers.mujoco.scene import SceneSpec
 from seagrip.sim.cli import main as sim_main
 from seagrip.sim.disturbance import METRICS, DisturbanceConfig, held_copy, push
-from seagrip.sim.experiment import ControllerLabel, RunnerConfig, TrialSpec, _TrialRun
-from seagrip.sim.objects import PAPER_OBJECTS
-from seagrip.sim.scene import SceneSpec
+from seagrip.sim.experiment import _TrialRun
 from seagrip.sim.summary import comparisons, summarize
+from seagrip.sim.trial import ControllerLabel, RunnerConfig, TrialSpec
 
 QUICK = DisturbanceConfig(max_force=8.0, max_torque=0.3, torque_rate=0.05)
 
