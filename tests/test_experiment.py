@@ -97,7 +97,7 @@ def test_trial_without_object_fails_cleanly(distal_deg):
     in front of room for an object; the distal joints yield, the links fold, and the hand is
     found empty within a second."""
     spec = TrialSpec(
-        0, "fingertip", ControllerLabel("mimo", "mimo"), PAPER_OBJECTS["big_box"], 0.19,
+        0, "fingertip", ControllerLabel("mimo", "mimo"), PAPER_OBJECTS["small_box"], 0.2,
         math.radians(distal_deg), 1.2, 1,
     )  # fmt: skip
     result = run_trial(spec)

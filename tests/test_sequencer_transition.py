@@ -19,7 +19,7 @@ THEN_HALF = ControllerLabel("mimo-then-0.5", "transition", 0.5)
 
 
 def transition_trial(config: GraspConfig, seed: int = 0):
-    spec = TrialSpec(0, "transition", THEN_HALF, CYLINDER, 0.11, math.radians(20), 0.5, seed)
+    spec = TrialSpec(0, "transition", THEN_HALF, CYLINDER, 0.122, math.radians(20), 0.5, seed)
     return run_trial(spec, RunnerConfig(grasp=config))
 
 
@@ -64,7 +64,7 @@ def test_a_pull_in_that_stops_on_the_open_stops_regrasps_and_envelops():
     """The far box: the pull-in ends with both proximal joints on their open stops, the object
     short of the proximal links, and a grasp at 0.5 from there pushes it back out. The ratchet
     opens, grasps it again where it now is, pulls again, and envelops it."""
-    spec = TrialSpec(0, "transition", THEN_HALF, BOX, 0.125, math.radians(40), 0.5, 3)
+    spec = TrialSpec(0, "transition", THEN_HALF, BOX, 0.137, math.radians(40), 0.5, 3)
     without = run_trial(spec, RunnerConfig(grasp=GraspConfig(transition_regrasps=0)))
     assert without.held_before_transition and without.kind != "enveloping"
     ratchet = run_trial(spec, RunnerConfig(grasp=GraspConfig()))

@@ -246,7 +246,7 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
     palm_half_x = g.base_offset_x + g.link_width
     ET.SubElement(
         world, "geom", name="palm", type="box", size=f"{palm_half_x} 0.015 {g.link_height / 2}",
-        pos=f"0 {g.base_y - 0.015 - 0.012} 0", material="finger",
+        pos=f"0 {g.palm_face_y - 0.015} 0", material="finger",
     )  # fmt: skip
 
     r_prox, r_dist = joint_pulley_radii(params, scene)
@@ -255,7 +255,7 @@ def build_xml(params: GripperParams = DEFAULT_PARAMS, scene: SceneSpec | None = 
         _add_finger(world, params, scene, finger)
     for i, name in enumerate(JOINT_NAMES):
         _add_motor(world, params, name, index=i)
-    _add_object(world, scene)
+    _add_object(world, scene, g.palm_face_y)
 
     tendons = ET.SubElement(root, "tendon")
     for finger in (0, 1):
@@ -347,13 +347,15 @@ def _add_motor(world: ET.Element, params: GripperParams, name: str, index: int) 
     )  # fmt: skip
 
 
-def _add_object(world: ET.Element, scene: SceneSpec) -> None:
+def _add_object(world: ET.Element, scene: SceneSpec, palm_face_y: float) -> None:
+    """The object, its centre ``scene.location`` [m] from the palm's inner face (at y =
+    ``palm_face_y`` [m]) on the centre line."""
     obj = scene.obj
     if obj is None:
         return
     x = f"{scene.lateral_offset}" if scene.lateral_offset else "0"
     body = ET.SubElement(
-        world, "body", name=OBJECT_BODY, pos=f"{x} {scene.location} 0",
+        world, "body", name=OBJECT_BODY, pos=f"{x} {palm_face_y + scene.location} 0",
         euler=f"0 0 {obj.yaw}",
     )  # fmt: skip
     dofs = [("object_x", "slide", "1 0 0"), ("object_y", "slide", "0 1 0"),

@@ -1,0 +1,34 @@
+"""Locations are measured from the palm's inner face, in a running sim daemon's scene as in the
+docs: a daemon with ``[sim] location = 0.12`` has the object's centre 120 mm from the palm face."""
+
+from __future__ import annotations
+
+import msgpack
+import mujoco
+import pytest
+
+from seagrip.clients.launch import DaemonProcess
+
+
+def _scene(daemon: DaemonProcess) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    with daemon.session() as session:
+        replies = [r for r in session.get(f"seagrip/{daemon.gripper_id}/scene", timeout=5.0)]
+    reply = msgpack.unpackb(replies[0].ok.payload.to_bytes())
+    assert reply["ok"], reply
+    model = mujoco.MjModel.from_xml_string(reply["scene"]["mjcf"])
+    data = mujoco.MjData(model)
+    data.qpos[:] = reply["scene"]["qpos"]
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+@pytest.mark.parametrize("location", [0.10, 0.14])
+def test_the_object_centre_is_the_configured_distance_from_the_palm_face(tmp_path, location):
+    config = tmp_path / "seagripd.toml"
+    config.write_text(f'[sim]\nobject = "big_cylinder"\nlocation = {location}\n')
+    with DaemonProcess("--config", str(config), gripper_id="palmface") as daemon:
+        model, data = _scene(daemon)
+    palm = model.geom("palm")
+    palm_face_y = float(data.geom_xpos[palm.id][1] + palm.size[1])  # its inner (+y) face
+    centre_y = float(data.xpos[model.body("object").id][1])
+    assert centre_y - palm_face_y == pytest.approx(location, abs=0.001)
