@@ -59,6 +59,8 @@ class MimoGains:
     max_command_rate: float = 6.0  # [rad/s] slew limit of each motor command (servo speed)
     motor_min: float | None = None  # [rad] command limits (anti-windup bounds);
     motor_max: float | None = None  # [rad] None: the servo's limits from the parameter set
+    yield_band: float | None = None  # [rad] the pose may yield (MimoController docstring):
+    # a joint held off its reference by more than this drags the reference along; None: eq. 2
 
     def __post_init__(self) -> None:
         _check_vector("mimo.baselines", self.baselines, 6)
@@ -69,11 +71,16 @@ class MimoGains:
             raise ConfigError("mimo.max_command_rate", "must be > 0 rad/s")
         if None not in (self.motor_min, self.motor_max) and not self.motor_min < self.motor_max:
             raise ConfigError("mimo.motor_min", "must be below mimo.motor_max")
+        band = self.yield_band
+        if band is not None and not (
+            isinstance(band, int | float) and math.isfinite(band) and 0 < band <= 1.0
+        ):
+            raise ConfigError("mimo.yield_band", f"must be in (0, 1] rad, got {band!r}")
 
     @classmethod
     def from_mapping(cls, section: dict) -> MimoGains:
         """From a config section ``{"b": [6], "w": [4], "ramp_time": s, ...}``."""
-        known = {"b", "w", "ramp_time", "max_command_rate", "motor_min", "motor_max"}
+        known = {"b", "w", "ramp_time", "max_command_rate", "motor_min", "motor_max", "yield_band"}
         for key in section:
             if key not in known:
                 raise ConfigError(f"mimo.{key}", f"unknown key; valid: {sorted(known)}")
@@ -82,7 +89,7 @@ class MimoGains:
             if key in section:
                 _check_vector(f"mimo.{key}", section[key], n)
                 kwargs[name] = tuple(section[key])
-        for key in ("ramp_time", "max_command_rate", "motor_min", "motor_max"):
+        for key in ("ramp_time", "max_command_rate", "motor_min", "motor_max", "yield_band"):
             if key in section:
                 value = section[key]
                 if isinstance(value, bool) or not isinstance(value, int | float):
@@ -146,6 +153,15 @@ class MimoController(HandController):
     ``tendon_compliance`` [m/N]: the stretch of the tendons between SEA pulley and joint per
     newton; the joint angles fed back are the pulley readings less that stretch under the
     measured torques (:func:`tendon_stretch`; 0: the readings as they are).
+
+    **A pose that yields** (``gains.yield_band``; None: eq. 2 exactly, the paper's MIMO). When
+    the pose held admits no equilibrium (a touch outside the friction cone), the object slips
+    and drags the joints away from ``q_des`` while the angle integral winds up against it. With
+    a band, a joint that is held off its reference by more than the band drags the reference
+    along, so that it stays within the band of the joint: the pose lets go only as far as the
+    object moves it, and the integral gives back what it wound up against that motion
+    (bumplessly: the command continues from the last one). Where the pose is feasible the
+    errors stay inside the band and the controller is eq. 2.
     """
 
     def __init__(
@@ -183,6 +199,9 @@ class MimoController(HandController):
         self._last_cmd_l: list[float] | None = None
         self._hold_tau_l: list[float] | None = None  # [N*m] the torques held (hold())
         self._hold_gain = 0.0
+        self._yield = self.gains.yield_band
+        self._motor_per_joint = (1.0 / model.joint_per_pulley).tolist()  # F u per joint rad
+        self._kp_angle = self.kp[:, :4].T.tolist()  # [j][i]: column j of Kp's angle half
 
     @property
     def tau_ref(self) -> np.ndarray:
@@ -229,6 +248,27 @@ class MimoController(HandController):
         self._hold_gain = float(torque_gain)
         e = self._error(sense)
         self._integral_l = (np.array(self._last_cmd_l) - (self._ff + self.kp @ e)).tolist()
+
+    def _drag_reference(self, q: tuple[float, float, float, float]) -> None:
+        """A yielding pose: each joint more than the band off its reference drags it along,
+        and the integral takes back what the move of the reference adds to the command."""
+        band = self._yield
+        q_des, ff, integral = self._q_des_l, self._ff_l, self._integral_l
+        moved = False
+        for j in range(4):
+            off = q_des[j] - q[j]
+            if -band <= off <= band:
+                continue
+            shift = (q[j] + (band if off > 0 else -band)) - q_des[j]  # [rad] of the reference
+            q_des[j] += shift
+            ff[j] += self._motor_per_joint[j] * shift
+            integral[j] -= self._motor_per_joint[j] * shift
+            for i, gain in enumerate(self._kp_angle[j]):
+                integral[i] -= gain * shift
+            moved = True
+        if moved:
+            self.q_des = np.array(q_des)
+            self._ff = np.array(ff)
 
     def _hold_increments(self, e: np.ndarray, tau: list[float]) -> list[float]:
         """[motor rad/s] the integral's rate in hold (:meth:`hold`)."""
@@ -297,6 +337,8 @@ class MimoController(HandController):
         q1 -= k1 * t1
         q2 -= k2 * t2
         q3 -= k3 * t3
+        if self._yield is not None and self._hold_tau_l is None:
+            self._drag_reference((q0, q1, q2, q3))
         d0, d1, d2, d3 = self._q_des_l
         s0, s1, s2, s3 = self._tau_start_l  # tau_ref = tau_start + frac * (tau_des - tau_start)
         r0, r1, r2, r3 = self._tau_span_l

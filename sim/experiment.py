@@ -79,7 +79,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
             driver.motor_limits[0],
             driver.motor_limits[1],
             driver.control_period,
-            grasp=_calibrated(cfg.grasp, nuisance),
+            grasp=_calibrated(_for_label(cfg.grasp, ctrl), nuisance),
             open_pose=driver.open_pose_motor(),
             underactuated_ratio=ctrl.ratio if ua else None,
         )
@@ -208,6 +208,13 @@ class _TrialRun:
         )  # fmt: skip
 
 
+def _for_label(grasp: GraspConfig, ctrl: ControllerLabel) -> GraspConfig:
+    """``grasp`` as the label runs it: ``mimo-paper`` is eq. 2-4 exactly (no yielding pose)."""
+    if ctrl.kind != "mimo-paper" or grasp.mimo.yield_band is None:
+        return grasp
+    return replace(grasp, mimo=replace(grasp.mimo, yield_band=None))
+
+
 def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:
     """``grasp`` with the bench's calibrated tendon compliance where it leaves it open: a
     calibrated bench knows its nominal cable stretch (0 on the ideal bench, which has none)."""
@@ -253,7 +260,7 @@ def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     ctrl = spec.controller
     grasp_type = GraspType.ENVELOP if spec.experiment == "envelop" else GraspType.FINGERTIP
     distal = spec.distal_angle or 0.0
-    if ctrl.kind in ("mimo", "transition"):
+    if ctrl.kind in ("mimo", "mimo-paper", "transition"):
         ratio = cfg.envelop_mimo_ratio if grasp_type is GraspType.ENVELOP else 0.5
         return GraspRequest(grasp_type, Controller.MIMO, ratio, None, distal)
     return GraspRequest(grasp_type, Controller.TORQUE_RATIO, ctrl.ratio, cfg.squeeze_torque, distal)

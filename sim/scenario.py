@@ -157,13 +157,13 @@ def _check_replicates(where: str, value: Any) -> int:
 
 
 def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel:
-    """``mimo`` | ``ftr-R`` | ``ua-R`` | ``mimo-then-R``."""
+    """``mimo`` | ``mimo-paper`` | ``ftr-R`` | ``ua-R`` | ``mimo-then-R``."""
     if not isinstance(label, str):
         raise ConfigError(where, f"must be a string, got {label!r}")
-    if label == "mimo":
+    if label in ("mimo", "mimo-paper"):
         if experiment == "transition":
             raise ConfigError(where, "a transition experiment needs 'mimo-then-R'")
-        return ControllerLabel("mimo", "mimo")
+        return ControllerLabel(label, label)
     for prefix, kind, low, high in (
         ("mimo-then-", "transition", 0.05, 3.0),
         ("ftr-", "ftr", 0.05, 3.0),
@@ -185,7 +185,9 @@ def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel
             if kind == "ua" and experiment != "fingertip":
                 raise ConfigError(where, "ua-R controllers run fingertip experiments only")
             return ControllerLabel(label, kind, ratio)
-    raise ConfigError(where, f"unknown controller {label!r}; valid: mimo, ftr-R, ua-R, mimo-then-R")
+    raise ConfigError(
+        where, f"unknown controller {label!r}; valid: mimo, mimo-paper, ftr-R, ua-R, mimo-then-R"
+    )
 
 
 def _number_list(data: dict, key: str, where: str, low: float, high: float) -> tuple[float, ...]:

@@ -233,3 +233,30 @@ def test_stretching_tendons_bleed_the_squeeze_unless_corrected(corrected):
         assert final > 0.9 * peak
     else:
         assert final < 0.5 * peak
+
+
+def test_a_yielding_pose_drags_its_reference_bumplessly():
+    """With ``yield_band``, joints moved further than the band off the reference (an object
+    slipping away under a pose that admits no equilibrium) drag it along, and the command goes
+    on from the last one; without it (the paper's eq. 2) the reference stays."""
+    model = SeaModel(DEFAULT_PARAMS)
+    q_touch = np.array([0.1, 0.5, 0.12, 0.48])
+    pulley = model.pulley_angle(q_touch)
+    motor = pulley + 0.05
+    moved = model.pulley_angle(q_touch + np.array([0.1, 0.0, 0.1, 0.0]))  # proximal closed on
+    commands = {}
+    for band in (None, 0.03):
+        ctrl = MimoController(model, q_touch, np.full(4, 1.0), MimoGains(yield_band=band))
+        ctrl.reset(_sense(model, motor, pulley), motor)
+        ctrl.step(_sense(model, motor, pulley), 0.0)
+        commands[band] = ctrl.step(_sense(model, motor, moved), 0.0)
+        if band is None:
+            np.testing.assert_allclose(ctrl.q_des, q_touch)
+        else:
+            np.testing.assert_allclose(ctrl.q_des[[0, 2]], q_touch[[0, 2]] + 0.1 - 0.03)
+            np.testing.assert_allclose(ctrl.q_des[[1, 3]], q_touch[[1, 3]])
+    # bumpless: the tick that drags the reference commands what eq. 2 would have
+    np.testing.assert_allclose(commands[0.03], commands[None], atol=1e-12)
+    with pytest.raises(ConfigError, match="yield_band"):
+        MimoGains(yield_band=0.0)
+    assert MimoGains.from_mapping({"yield_band": 0.04}).yield_band == 0.04

@@ -241,6 +241,9 @@ def test_missing_sections():
 def test_controller_labels():
     assert parse_controller("ua-0.3", "c", "fingertip").ratio == 0.3
     assert parse_controller("mimo-then-0.7", "c", "transition").kind == "transition"
+    assert parse_controller("mimo-paper", "c", "fingertip").kind == "mimo-paper"
+    with pytest.raises(ConfigError, match="mimo-then-R"):
+        parse_controller("mimo-paper", "c", "transition")
     with pytest.raises(ConfigError):
         parse_controller("ua-0.3", "c", "envelop")
     with pytest.raises(ConfigError):
