@@ -28,6 +28,8 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     on_shutdown = "hold"         # hold | open | torque_off: what SIGTERM leaves the servos doing
     adopt_torque = 0.1           # [N*m] above the spring's torque at start: adopt a grasp
     open_speed = 1.5             # speed of the return to the open pose [rad/s]
+    clock_skew_s = 0.25          # [s] how far a client's clock may be behind this host's: a
+                                 # request applied later than its `expires` plus this is refused
 
     [sim]                        # passed to SimDriver
     seed = 0
@@ -41,13 +43,15 @@ Every section and key, with its default (``deploy/seagrip.toml`` is the annotate
     [hardware]                   # passed verbatim to the hardware driver
     [hil]                        # passed verbatim to the hil driver factory
     [grasp]                      # grasp sequencer thresholds, timeouts and gains
-                                 # (controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO)
+                                 # (controllers.sequencer.GraspConfig; [grasp.mimo] for MIMO;
+                                 # [grasp.<name>] the config of plugin controller <name>)
     [recorder]                   # the flight recorder; see seagrip.daemon.ecosystem_config
     [ros2]                       # ROS 2 over rmw_zenoh (--ros2); seagrip.daemon.ecosystem_config
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -57,6 +61,8 @@ from typing import Any
 
 from seagrip.clients import protocol
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.plugin_squeeze import check_plugin_tables
 from seagrip.controllers.safety import SafetyConfig
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.vocabulary import LEASE
@@ -131,6 +137,7 @@ class DaemonConfig:
         _range("safety.joint_margin", s.joint_margin, 0.0, 0.5)
         _range("safety.stale_ticks", s.stale_ticks, 1, 1000)
         _range("safety.open_speed", s.open_speed, 0.05, s.max_motor_speed)
+        _range("safety.clock_skew_s", s.clock_skew_s, 0.0, 60.0)
         if not self.zenoh.listen and not self.zenoh.connect and not self.zenoh.config_file:
             raise ConfigError("zenoh.listen", "no listen or connect endpoint and no config_file")
         for name, endpoints in (
@@ -140,7 +147,8 @@ class DaemonConfig:
             for ep in endpoints:
                 if not isinstance(ep, str) or "/" not in ep:
                     raise ConfigError(name, f"{ep!r} is not an endpoint like tcp/127.0.0.1:7447")
-        GraspConfig.from_mapping(dict(self.grasp))  # raises ConfigError("grasp.<key>", ...)
+        grasp = GraspConfig.from_mapping(dict(self.grasp))  # raises ConfigError("grasp.<key>")
+        check_plugin_tables(DEFAULT_PARAMS, grasp.plugins)  # [grasp.<plugin>] tables too
         self.recorder.validate()  # raises ConfigError("recorder.<key>", ...)
         self.ros2.validate(self.loop.rate_hz)  # raises ConfigError("ros2.<key>", ...)
         if self.zenoh.config_file and not Path(self.zenoh.config_file).is_file():
@@ -162,7 +170,9 @@ def _section(cls: type, name: str, data: Any):
     values = {}
     for k, v in data.items():
         if k not in known:
-            raise ConfigError(f"{name}.{k}", f"unknown key (known: {', '.join(known)})")
+            close = difflib.get_close_matches(str(k), list(known), n=1)
+            hint = f"did you mean {close[0]}? " if close else ""
+            raise ConfigError(f"{name}.{k}", f"unknown key ({hint}known: {', '.join(known)})")
         default = getattr(cls(), k)
         if isinstance(default, tuple):
             if not isinstance(v, list) or not all(isinstance(x, str) for x in v):

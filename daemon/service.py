@@ -33,10 +33,11 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, Key
-from seagrip.clients.transport import use_receive_workers, zenoh_config
-from seagrip.controllers.errors import ConfigError, RequestRejected
-from seagrip.controllers.vocabulary import Request
+from seagrip.clients.transport import first_line, use_receive_workers, zenoh_config
+from seagrip.controllers.errors import ConfigError, RequestRejected, SeagripError
+from seagrip.controllers.vocabulary import Request, Verb
 
+from . import journal
 from .config import ZenohConfig
 
 log = logging.getLogger("seagripd.service")
@@ -48,7 +49,14 @@ MAX_PENDING = 64  # queued requests beyond this are refused with `busy`
 MAX_TELEMETRY = 256  # events and stats waiting for the publisher thread; beyond: oldest dropped
 MAX_REPLIES = 4 * MAX_PENDING  # replies waiting for the reply thread; beyond: oldest dropped
 DROP = zenoh.CongestionControl.DROP
-__all__ = ["MAX_PENDING", "MAX_REQUEST_BYTES", "PendingRequest", "ZenohService", "session_config"]
+__all__ = [
+    "MAX_PENDING",
+    "MAX_REQUEST_BYTES",
+    "EndpointBusy",
+    "PendingRequest",
+    "ZenohService",
+    "session_config",
+]
 
 
 class Outbox:
@@ -98,6 +106,25 @@ class Outbox:
             self._cond.notify_all()
 
 
+class EndpointBusy(SeagripError):
+    """A listen endpoint of the daemon is in use (another seagripd?)."""
+
+
+def bind_error(cfg: ZenohConfig, exc: zenoh.ZError) -> SeagripError:
+    """What a failed ``zenoh.open`` of the daemon means, in one line without zenoh's source
+    paths: a busy endpoint, or the ``zenoh`` setting it could not use."""
+    why = first_line(exc)
+    endpoints = ", ".join(cfg.listen) or "(the config file's)"
+    if "in use" in why.lower():
+        cause = "address already in use" if "already in use" in why.lower() else why
+        return EndpointBusy(
+            f"zenoh endpoint {endpoints} is busy ({cause}): another seagripd listens there? "
+            "Nothing was opened; pass --listen with a free endpoint"
+        )
+    field = "zenoh.config_file" if cfg.config_file and not cfg.listen else "zenoh.listen"
+    return ConfigError(field, f"zenoh cannot open a session on {endpoints}: {why}")
+
+
 def session_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
     """The daemon's zenoh config (:func:`seagrip.clients.transport.zenoh_config`): the
     ``[zenoh]`` section's endpoints, config file and shared memory flag; errors name the
@@ -121,23 +148,49 @@ class PendingRequest:
     reply_key: str
     received: float  # [s] monotonic
     on_reply: Callable[[dict[str, Any]], None] | None = None  # internal: gets the reply map
+    expires: float | None = None  # [s] UNIX time: not to be applied after this (+ clock skew)
+
+
+def expiry_refusal(
+    pending: PendingRequest, clock_skew_s: float, wall_now: float, monotonic_now: float
+) -> RequestRejected | None:
+    """The ``expired`` refusal of a request applied at ``wall_now`` [s, UNIX time], or None if
+    it may be applied: it has no ``expires``, it is a ``stop`` (always applied), or
+    ``wall_now <= expires + clock_skew_s``. The message says how late it is, and whether it was
+    late already when it arrived (the sender's clock is behind this host's by about that much,
+    or the network held it up) or became late waiting for the loop (this host stalled)."""
+    if pending.expires is None or pending.request.verb is Verb.STOP:
+        return None
+    late = wall_now - (pending.expires + clock_skew_s)
+    if late <= 0.0:
+        return None
+    waited = monotonic_now - pending.received
+    on_arrival = late - waited
+    if on_arrival > 0.0:
+        why = (
+            f"it had expired {on_arrival:.3f} s before seagripd received it: the sender's clock is "
+            f"at least {on_arrival + clock_skew_s:.3f} s behind this host's (at most "
+            f"{clock_skew_s:g} s allowed), or the network or this host held it up that long"
+        )
+    else:
+        why = f"seagripd was held up {waited:.3f} s before it could apply it"
+    return RequestRejected(
+        Code.EXPIRED,
+        f"expires: {pending.request.verb} not applied, {late:.3f} s past its expires "
+        f"(+ {clock_skew_s:g} s clock skew allowed): {why}; nothing changed",
+    )
 
 
 class ZenohService:
     """Declares the v1 keys of one gripper and moves data between zenoh and the loop."""
 
-    def __init__(
-        self,
-        gripper_id: str,
-        cfg: ZenohConfig,
-        info: dict[str, Any],
-        complete_state: Callable[[dict[str, Any]], None] | None = None,
-    ):
-        """complete_state: adds derived fields to each state map on the publisher thread."""
-        self._complete_state = complete_state
+    def __init__(self, gripper_id: str, cfg: ZenohConfig, clock_skew_s: float = 0.25):
+        """clock_skew_s: how far past its ``expires`` a request is still applied [s]."""
+        self._complete_state: Callable[[dict[str, Any]], None] | None = None
+        self.clock_skew_s = clock_skew_s
         self.gripper_id = gripper_id
         self.cfg = cfg
-        self._info_payload = protocol.encode(info)
+        self._info_payload = b""
         self.requests: queue.SimpleQueue[PendingRequest] = queue.SimpleQueue()
         self.scene_requests: queue.SimpleQueue[queue.SimpleQueue] = queue.SimpleQueue()
         self._outbox = Outbox(MAX_TELEMETRY)  # telemetry: ("state",) ("event", m) ("stats", m)
@@ -154,11 +207,31 @@ class ZenohService:
         self._lock = threading.Lock()
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def open(self) -> None:
-        gid = self.gripper_id
+    def bind(self) -> None:
+        """Open the zenoh session: its listen endpoints are bound, nothing is declared yet.
+        Raises :class:`EndpointBusy` (a listen endpoint is in use) or :class:`ConfigError`
+        (``zenoh.*``: an endpoint that cannot be resolved or bound, a file the zenoh config
+        names), before any device is opened."""
         # peers that go unreachable together must not stall the others' commands (transport.py)
         use_receive_workers()
-        self._session = s = zenoh.open(session_config(self.cfg))
+        conf = session_config(self.cfg)
+        try:
+            self._session = zenoh.open(conf)
+        except zenoh.ZError as exc:
+            raise bind_error(self.cfg, exc) from None
+
+    def serve(
+        self,
+        info: dict[str, Any],
+        complete_state: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
+        """Declare the keys (``info`` is what ``seagrip/<id>/info`` answers) and start the
+        sender threads. complete_state: adds derived fields to each state map on the
+        publisher thread."""
+        gid = self.gripper_id
+        self._info_payload = protocol.encode(info)
+        self._complete_state = complete_state
+        s = self.session
         # every publication uses congestion control drop: a peer whose queue is full loses
         # samples, nobody waits for it (docs/protocol.md, "Delivery")
         self._pub_state = s.declare_publisher(
@@ -311,18 +384,27 @@ class ZenohService:
                 raise RequestRejected(
                     Code.TOO_LARGE, f"payload: {len(payload)} bytes, more than {MAX_REQUEST_BYTES}"
                 )
-            request = protocol.parse_request(verb, None if payload is None else payload.to_bytes())
+            request, expires = protocol.parse_command(
+                verb, None if payload is None else payload.to_bytes()
+            )
             if (busy := self._backlog()) is not None:
                 raise RequestRejected(Code.BUSY, busy)
         except RequestRejected as exc:
             self._refuse(query, reply_key, exc)
             return
-        self.requests.put(PendingRequest(request, query, reply_key, time.monotonic()))
+        pending = PendingRequest(request, query, reply_key, time.monotonic(), expires=expires)
+        # not raised: a traceback held in a local would keep the query alive until the cyclic
+        # collector runs, and zenoh ends a query (its final reply) only when it is dropped
+        late = expiry_refusal(pending, self.clock_skew_s, time.time(), pending.received)
+        if late is not None:
+            self._refuse(query, reply_key, late)
+            return
+        self.requests.put(pending)
 
     def _refuse(self, query: zenoh.Query, reply_key: str, exc: RequestRejected) -> None:
         with self._lock:
             self.rejected += 1
-        log.info("refused %s: %s: %s", reply_key.rsplit("/", 1)[-1], exc.code, exc.message)
+        journal.refused(reply_key.rsplit("/", 1)[-1], exc.code, exc.message)
         query.reply(
             reply_key,
             protocol.encode(protocol.error_reply(exc.code, exc.message)),

@@ -28,6 +28,7 @@ from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.controllers.supervisor import Supervisor, run_tick
 from seagrip.controllers.vocabulary import (
+    Code,
     Controller,
     EventKind,
     GraspRequest,
@@ -109,7 +110,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         gave_up=run.gave_up,
         gave_up_while_held=run.gave_up_while_held,
         held_before_transition=run.held_before_transition,
-        success=score.success,
+        success=score.success and log.fault is None,
         held=score.held,
         kind=score.kind,
         score_reason=score.reason,
@@ -121,6 +122,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
         disturbance=pushed,
+        error="" if log.fault is None else f"{log.fault['code']}: {log.fault['message']}",
     )
 
 
@@ -147,8 +149,12 @@ class _TrialRun:
             False if spec.controller.kind == "transition" else None
         )
         supervisor.start(driver.read(), self.now)
+        self.state = supervisor.snapshot(self.now)
         reply = supervisor.apply(_request(spec, cfg), self.now)
-        if not reply.ok:
+        self.ticks = int(round(cfg.max_time / driver.control_period))
+        if reply.code == Code.CONTROLLER_ERROR:  # a plugin that fails to build: an error row
+            self.log.fault, self.ticks = {"code": reply.code, "message": reply.message}, 0
+        elif not reply.ok:
             raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
 
     def tick(self):
@@ -168,7 +174,7 @@ class _TrialRun:
         cfg = self.cfg
         holding_since: float | None = None
         transition_done = self.spec.controller.kind != "transition"
-        for _ in range(int(round(cfg.max_time / self.driver.control_period))):
+        for _ in range(self.ticks):
             phase = self.tick().state.phase
             if phase == Phase.HOLD:
                 if holding_since is None:
@@ -233,6 +239,7 @@ class _TrialLog:
         self.touch_t: float | None = None  # [s]
         self.outcome: str | None = None
         self.reason: str | None = None
+        self.fault: dict[str, str] | None = None  # the supervisor's fault: code, message
 
     def record(self, events, state) -> bool:
         """Take this tick's events; True on the tick of the touch."""
@@ -245,6 +252,8 @@ class _TrialLog:
             elif event.kind == EventKind.GRASP_DONE:
                 self.outcome = event.details.get("outcome")
                 self.reason = event.details.get("reason")
+            elif event.kind == EventKind.FAULT and self.fault is None:
+                self.fault = {k: str(event.details.get(k, "")) for k in ("code", "message")}
         return touched
 
     def measured_torques(self, tau) -> np.ndarray:
@@ -260,6 +269,8 @@ def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     ctrl = spec.controller
     grasp_type = GraspType.ENVELOP if spec.experiment == "envelop" else GraspType.FINGERTIP
     distal = spec.distal_angle or 0.0
+    if ctrl.kind == "plugin":
+        return GraspRequest(grasp_type, ctrl.label, 0.5, None, distal)
     if ctrl.kind in ("mimo", "mimo-paper", "transition"):
         ratio = cfg.envelop_mimo_ratio if grasp_type is GraspType.ENVELOP else 0.5
         return GraspRequest(grasp_type, Controller.MIMO, ratio, None, distal)
