@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -60,7 +60,8 @@ class MimoGains:
     motor_min: float | None = None  # [rad] command limits (anti-windup bounds);
     motor_max: float | None = None  # [rad] None: the servo's limits from the parameter set
     yield_band: float | None = None  # [rad] the pose may yield (MimoController docstring):
-    # a joint held off its reference by more than this drags the reference along; None: eq. 2
+    # a joint held off its reference by more than this drags the reference along; None or 0:
+    # eq. 2 exactly (the grasp sequencer's default is YIELD_BAND; the label mimo-paper runs None)
 
     def __post_init__(self) -> None:
         _check_vector("mimo.baselines", self.baselines, 6)
@@ -73,13 +74,14 @@ class MimoGains:
             raise ConfigError("mimo.motor_min", "must be below mimo.motor_max")
         band = self.yield_band
         if band is not None and not (
-            isinstance(band, int | float) and math.isfinite(band) and 0 < band <= 1.0
+            isinstance(band, int | float) and math.isfinite(band) and 0 <= band <= 1.0
         ):
-            raise ConfigError("mimo.yield_band", f"must be in (0, 1] rad, got {band!r}")
+            raise ConfigError("mimo.yield_band", f"must be in [0, 1] rad (0: off), got {band!r}")
 
     @classmethod
-    def from_mapping(cls, section: dict) -> MimoGains:
-        """From a config section ``{"b": [6], "w": [4], "ramp_time": s, ...}``."""
+    def from_mapping(cls, section: dict, base: MimoGains | None = None) -> MimoGains:
+        """From a config section ``{"b": [6], "w": [4], "ramp_time": s, ...}``; keys it
+        leaves out keep their values in ``base`` (default: these defaults)."""
         known = {"b", "w", "ramp_time", "max_command_rate", "motor_min", "motor_max", "yield_band"}
         for key in section:
             if key not in known:
@@ -95,7 +97,12 @@ class MimoGains:
                 if isinstance(value, bool) or not isinstance(value, int | float):
                     raise ConfigError(f"mimo.{key}", f"must be a number, got {value!r}")
                 kwargs[key] = value
-        return cls(**kwargs)
+        return replace(base, **kwargs) if base is not None else cls(**kwargs)
+
+
+YIELD_BAND = 0.03
+"""[rad] the grasp sequencer's MIMO yields its pose beyond this band (chosen on the
+development set, fingertip grasps: 0.015, 0.02, 0.03 and 0.05 rad tried; 0.03 the best)."""
 
 
 def _check_vector(field: str, values: object, n: int) -> None:
@@ -199,7 +206,7 @@ class MimoController(HandController):
         self._last_cmd_l: list[float] | None = None
         self._hold_tau_l: list[float] | None = None  # [N*m] the torques held (hold())
         self._hold_gain = 0.0
-        self._yield = self.gains.yield_band
+        self._yield = self.gains.yield_band or None  # 0 and None: eq. 2 exactly
         self._motor_per_joint = (1.0 / model.joint_per_pulley).tolist()  # F u per joint rad
         self._kp_angle = self.kp[:, :4].T.tolist()  # [j][i]: column j of Kp's angle half
 
@@ -401,6 +408,7 @@ __all__ = [
     "DEFAULT_BASELINES",
     "PAPER_BASELINES",
     "PAPER_WEIGHTS",
+    "YIELD_BAND",
     "MimoController",
     "MimoGains",
     "gain_matrices",

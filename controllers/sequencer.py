@@ -54,7 +54,7 @@ import numpy as np
 from .base import Event, HandController, Proprioception
 from .errors import ConfigError, InvalidPhase, RequestRejected
 from .hand_state import fingertips, grip_force
-from .mimo import MimoController, MimoGains, tendon_stretch
+from .mimo import YIELD_BAND, MimoController, MimoGains, tendon_stretch
 from .params import GripperParams
 from .plugin_squeeze import PluginSqueeze, plugin_squeeze
 from .registry import default_registry
@@ -112,7 +112,7 @@ class GraspConfig:
     # joint: angles read through the pulleys are corrected by it (MIMO, the empty-hand test);
     # None: the bench's calibrated value where the runner knows one, else 0
     torque_ramp_time: float = 0.3  # [s] torque ratio setpoint ramp
-    mimo: MimoGains = field(default_factory=MimoGains)
+    mimo: MimoGains = field(default_factory=lambda: MimoGains(yield_band=YIELD_BAND))
     settle_torque_band: float = 0.02  # [N*m] torques stay within this ...
     settle_angle_band: float = 0.006  # [rad] ... and angles within this ...
     settle_dwell: float = 0.12  # [s] ... for this long: settled
@@ -156,7 +156,7 @@ class GraspConfig:
             if key == "mimo":
                 if not isinstance(value, dict):
                     raise ConfigError("grasp.mimo", "must be a table")
-                kwargs["mimo"] = MimoGains.from_mapping(value)
+                kwargs["mimo"] = MimoGains.from_mapping(value, base=cls().mimo)
             else:
                 kwargs[key] = value
         try:

@@ -11,6 +11,7 @@ from seagrip.controllers.base import Proprioception
 from seagrip.controllers.mimo import (
     PAPER_BASELINES,
     PAPER_WEIGHTS,
+    YIELD_BAND,
     MimoController,
     MimoGains,
     gain_matrices,
@@ -18,6 +19,7 @@ from seagrip.controllers.mimo import (
 )
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import SeaModel
+from seagrip.controllers.sequencer import GraspConfig
 
 
 def paper_matrices(b, w):
@@ -258,5 +260,9 @@ def test_a_yielding_pose_drags_its_reference_bumplessly():
     # bumpless: the tick that drags the reference commands what eq. 2 would have
     np.testing.assert_allclose(commands[0.03], commands[None], atol=1e-12)
     with pytest.raises(ConfigError, match="yield_band"):
-        MimoGains(yield_band=0.0)
+        MimoGains(yield_band=-0.01)
     assert MimoGains.from_mapping({"yield_band": 0.04}).yield_band == 0.04
+    # the sequencer's MIMO yields by default; a [grasp.mimo] table without the key keeps it
+    assert GraspConfig().mimo.yield_band == YIELD_BAND
+    assert GraspConfig.from_mapping({"mimo": {"ramp_time": 0.3}}).mimo.yield_band == YIELD_BAND
+    assert GraspConfig.from_mapping({"mimo": {"yield_band": 0}}).mimo.yield_band == 0
