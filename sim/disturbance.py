@@ -58,7 +58,7 @@ class DisturbanceConfig:
     """The ``[disturbance]`` table: ramps, limits and thresholds (SI units unless named)."""
 
     force_rate: float = 1.0  # [N/s] ramp of the pull-out and lateral forces
-    torque_rate: float = 0.02  # [N*m/s] ramp of the torque about the grasp plane's normal
+    torque_rate: float = 0.05  # [N*m/s] ramp of the torque about the grasp plane's normal
     max_force: float = 20.0  # [N] a force ramp stops here (a lower bound is recorded)
     max_torque: float = 0.4  # [N*m] a torque ramp stops here
     moved_mm: float = 5.0  # [mm] the object has moved: its centre this far from where it was held
@@ -106,7 +106,13 @@ def disturb(held, config: DisturbanceConfig) -> dict[str, float]:
     ``held``: the trial's run at the end of its hold (:class:`~seagrip.sim.experiment._TrialRun`
     or anything with ``driver``, ``supervisor``, ``evaluator``, ``state`` and ``tick()``); it is
     copied for each direction and left as it is."""
-    pushes = {name: push(held_copy(held), name, config) for name in DIRECTIONS}
+    pushes: dict[str, Push] = {}
+    for name in DIRECTIONS:
+        # the second way of a direction need not ramp past the load at which the first was
+        # lost: the weaker of the two is already known there
+        first = pushes.get({"lateral-": "lateral+", "torque-": "torque+"}.get(name, ""))
+        stop = None if first is None else first.lost
+        pushes[name] = push(held_copy(held), name, config, stop)
 
     def at(p: Push, attr: str, limit: float) -> float:
         value = getattr(p, attr)
@@ -146,13 +152,15 @@ def held_copy(held):
     return twin
 
 
-def push(run, direction: str, config: DisturbanceConfig) -> Push:
+def push(run, direction: str, config: DisturbanceConfig, stop: float | None = None) -> Push:
     """Ramp the load of ``direction`` on the object of ``run`` (a copy of the held trial, ticked
-    on) until it is lost or the load reaches its limit."""
+    on) until it is lost or the load reaches its limit (or ``stop``, if lower)."""
     axis, sign = DIRECTIONS[direction]
     is_torque = axis >= 3
     rate = config.torque_rate if is_torque else config.force_rate
     limit = config.max_torque if is_torque else config.max_force
+    if stop is not None:
+        limit = min(limit, stop)
     data = run.driver.mj_data
     body = mujoco.mj_name2id(run.driver.mj_model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
     if body < 0:
