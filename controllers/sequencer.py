@@ -45,20 +45,19 @@ for the last three), announced by a ``grasp_done`` event.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
-from .base import Event, HandController, Proprioception
+from .base import HandController, Proprioception, SequencerEvent
 from .errors import ConfigError, InvalidPhase, RequestRejected
 from .hand_state import fingertips, grip_force
-from .mimo import YIELD_BAND, MimoController, MimoGains, tendon_stretch
+from .mimo import MimoController, MimoGains, tendon_stretch
 from .params import GripperParams
 from .plugin_squeeze import PluginSqueeze, plugin_squeeze
 from .registry import default_registry
-from .sea import SeaModel, open_pose_motor
+from .sea import SeaModel, nominal_open_pose
 from .sea_modes import SeaGains, SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
 from .touch_geometry import could_hold, fingers_closed
@@ -112,7 +111,7 @@ class GraspConfig:
     # joint: angles read through the pulleys are corrected by it (MIMO, the empty-hand test);
     # None: the bench's calibrated value where the runner knows one, else 0
     torque_ramp_time: float = 0.3  # [s] torque ratio setpoint ramp
-    mimo: MimoGains = field(default_factory=lambda: MimoGains(yield_band=YIELD_BAND))
+    mimo: MimoGains = field(default_factory=MimoGains)
     settle_torque_band: float = 0.02  # [N*m] torques stay within this ...
     settle_angle_band: float = 0.006  # [rad] ... and angles within this ...
     settle_dwell: float = 0.12  # [s] ... for this long: settled
@@ -236,19 +235,14 @@ class GraspSequencer(TransitionStages, HandController):
         self.reason: str | None = None
         self.touch_q: np.ndarray | None = None  # [rad] joint angles at touch
         self.touch_tau: np.ndarray | None = None  # [N*m] joint torques at touch
-        self._events: list[Event] = []
+        self._events: list[SequencerEvent] = []
         self._modes = SeaModes(self.model, self.config.sea)
         self._controller: JointTorqueController | MimoController | PluginSqueeze | None = None
         # a plugin's squeeze, built with the request (a refusal comes back as the reply)
-        self._plugin = plugin_squeeze(
-            params, request, self.config.plugins, self._current_sense, self.uses_joint_angles
-        )
-        self._open_cmd = open_pose_motor(params, self.config.open_slack)
+        self._plugin = plugin_squeeze(params, request, self.config.plugins, self.uses_joint_angles)
+        self._open_cmd = nominal_open_pose(params, self.config.open_slack).tolist()  # [rad]
         self._last_cmd: list[float] | None = None  # [rad]
-        # the tick's sensing as Proprioception: given, or built only when asked for (a
-        # controller starting) by the callable that step_floats got
-        self._sense: Proprioception | None = None
-        self._sense_of: Callable[[], Proprioception] | None = None
+        self._sense: Proprioception | None = None  # the tick's sensing
         self._t = 0.0  # [s] time since reset
         self._phase_t = 0.0  # [s] time in the current phase
         self._stage = "grasp"
@@ -272,9 +266,9 @@ class GraspSequencer(TransitionStages, HandController):
         self._handler = _HANDLERS[self.phase]  # the phase's tick (see _set_phase)
 
     @property
-    def open_command(self) -> np.ndarray:
-        """Motor commands [rad] of the open pose that release returns to."""
-        return self._open_cmd.copy()
+    def open_command(self) -> list[float]:
+        """Motor commands [rad] of the open pose that release returns to (a new list)."""
+        return list(self._open_cmd)
 
     @property
     def sea_modes(self) -> tuple[str, str, str, str]:
@@ -334,7 +328,7 @@ class GraspSequencer(TransitionStages, HandController):
         """:meth:`drain_events` would return some."""
         return bool(self._events)
 
-    def drain_events(self) -> list[Event]:
+    def drain_events(self) -> list[SequencerEvent]:
         events, self._events = self._events, []
         return events
 
@@ -343,7 +337,7 @@ class GraspSequencer(TransitionStages, HandController):
         """Start the grasp from ``sense`` and the last command sent (normally the open pose)."""
         if self.phase is not Phase.IDLE:
             raise InvalidPhase("reset", self.phase, (Phase.IDLE,))
-        self._last_cmd = np.asarray(motor_cmd, dtype=float).tolist()
+        self._last_cmd = [float(c) for c in motor_cmd]
         self._sense = sense
         self._t = 0.0
         self.outcome = None
@@ -353,53 +347,24 @@ class GraspSequencer(TransitionStages, HandController):
         self._stage = "grasp"
         self._begin_approach(sense)
 
-    def step(self, sense: Proprioception, dt: float) -> np.ndarray:
+    def step(self, sense: Proprioception, dt: float) -> list[float]:
+        """One tick of ``dt`` [s] on ``sense``; the motor commands [rad] as a new list. The
+        first step without a :meth:`reset` starts from the measured motor angles."""
         if self._last_cmd is None:
             self.reset(sense, sense.motor)
         self._sense = sense
-        sensed = (
-            sense.motor.tolist(),
-            sense.pulley.tolist(),
-            sense.q.tolist(),
-            sense.qd.tolist(),
-            sense.tau.tolist(),
-        )
-        return np.array(self._step(sensed, dt))
-
-    def step_floats(
-        self,
-        sensed: Sequence[list[float]],
-        dt: float,
-        proprioception: Callable[[], Proprioception],
-    ) -> list[float]:
-        """:meth:`step` on lists of floats: ``sensed`` is ``(motor, pulley, q, qd, tau)`` as in
-        :attr:`ProprioceptionFilter.lists` (read, not kept); ``proprioception()`` returns the
-        same sample as a :class:`Proprioception`, called only when one is needed (a controller
-        starting: the tick itself builds no arrays). Returns the motor commands [rad]."""
-        self._sense, self._sense_of = None, proprioception
-        if self._last_cmd is None:
-            self.reset(proprioception(), sensed[0])
-        return list(self._step(sensed, dt))
-
-    def _step(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
         self._t += dt
         self._phase_t += dt
         self._tick += 1
-        cmd = self._handler(self, sensed, dt)
+        cmd = self._handler(self, sense, dt)
         self._last_cmd = cmd
-        return cmd
-
-    def _current_sense(self) -> Proprioception:
-        """The last tick's sensing as :class:`Proprioception`."""
-        if self._sense is None:
-            self._sense = self._sense_of()
-        return self._sense
+        return list(cmd)
 
     # --- approach and touch -------------------------------------------------------------------
     def _begin_approach(self, sense: Proprioception, regrasp: bool = False) -> None:
         """The approach from the last command; ``regrasp``: a transition's re-grasp, which
         keeps the phase ``transition``."""
-        self._modes.reset(sense, self._last_cmd)
+        self._modes.reset(self._last_cmd)
         distal_pulley = float(self.model.pulley_angle(np.full(4, self.request.distal_angle))[1])
         for i in DISTAL:
             if self.uses_joint_angles:
@@ -417,15 +382,15 @@ class GraspSequencer(TransitionStages, HandController):
         else:
             self._set_phase(Phase.APPROACH)
 
-    def _position(self, sensed: Sequence[list[float]]) -> list[float]:
+    def _position(self, sense: Proprioception) -> list[float]:
         """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys
         [rad], as a new list."""
         if self.uses_joint_angles:
-            return list(sensed[2])
-        pulley = sensed[1]
+            return list(sense.q)
+        pulley = sense.pulley
         return [pulley[i] for i in PROXIMAL]
 
-    def _empty_hand(self, sensed: Sequence[list[float]]) -> bool:
+    def _empty_hand(self, sense: Proprioception) -> bool:
         """Nothing can be in the hand: the fingers have closed onto each other and the region
         they enclose with the palm has no room for the smallest specified object
         (:meth:`_could_hold`). Judged every 10th tick, on proprioception only.
@@ -439,26 +404,26 @@ class GraspSequencer(TransitionStages, HandController):
             return False
         if self._stage == "transition" and not self._regrasping:
             return False
-        return not self._could_hold(sensed, self.params.smallest_object)
+        return not self._could_hold(sense, self.params.smallest_object)
 
-    def _joint_poses(self, sensed: Sequence[list[float]]) -> list[list[float]]:
+    def _joint_poses(self, sense: Proprioception) -> list[list[float]]:
         """The joint angles [rad] the hand may be at, given what it measures: the pulley
         readings less the tendons' stretch under the measured torques (one pose)."""
-        q, tau, k = sensed[2], sensed[4], self._stretch
+        q, tau, k = sense.q, sense.tau, self._stretch
         # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
         return [[q[0] - k[0] * tau[0], q[1] - k[1] * tau[1], q[2] - k[2] * tau[2],
                  q[3] - k[3] * tau[3]]]  # fmt: skip
 
-    def _could_hold(self, sensed: Sequence[list[float]], width: float) -> bool:
+    def _could_hold(self, sense: Proprioception, width: float) -> bool:
         """Whether an object ``width`` [m] wide could be in the hand in some pose that the
         measurements allow (:meth:`_joint_poses`; :func:`~.touch_geometry.could_hold`)."""
         gap = self.config.finger_gap_min
-        return any(could_hold(self.params, q, width, gap) for q in self._joint_poses(sensed))
+        return any(could_hold(self.params, q, width, gap) for q in self._joint_poses(sense))
 
-    def _tips_meet(self, sensed: Sequence[list[float]]) -> bool:
+    def _tips_meet(self, sense: Proprioception) -> bool:
         """The fingers touch each other in every pose the measurements allow."""
         gap = self.config.finger_gap_min
-        return all(fingers_closed(self.params, q, gap) for q in self._joint_poses(sensed))
+        return all(fingers_closed(self.params, q, gap) for q in self._joint_poses(sense))
 
     def _probe(self) -> None:
         """The tips meet in front of room for an object: the distal joints yield so that the
@@ -468,14 +433,14 @@ class GraspSequencer(TransitionStages, HandController):
         self._probing = True
         self._still = _StillWindow(self.config.touch_dwell)
 
-    def _approach(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _approach(self, sense: Proprioception, dt: float) -> list[float]:
         cfg = self.config
-        motor, pulley, q, _, tau = sensed
-        cmd = self._modes.step_floats(motor, pulley, tau, dt)
+        q, tau = sense.q, sense.tau
+        cmd = self._modes.step(sense, dt)
         if self._phase_t > cfg.approach_timeout:
             self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
-        if self._empty_hand(sensed):
+        if self._empty_hand(sense):
             self._fail(Outcome.FAILED, "nothing held: the fingers closed with no room between them")
             return cmd
         if (
@@ -483,13 +448,13 @@ class GraspSequencer(TransitionStages, HandController):
             and not self._wrapping
             and self.uses_joint_angles
             and self._every(10)
-            and self._tips_meet(sensed)
+            and self._tips_meet(sense)
         ):
             self._probe()
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
             self._cap_wrap(q)
-        still = self._still.update(self._position(sensed), self._touch_bands, dt)
+        still = self._still.update(self._position(sense), self._touch_bands, dt)
         if self._phase_t < cfg.min_approach_time or not still:
             return cmd
         pulling = cfg.touch_torque_fraction * cfg.approach_torque
@@ -540,7 +505,7 @@ class GraspSequencer(TransitionStages, HandController):
         self.touch_q = np.array(q)
         self.touch_tau = np.array(tau)
         self._events.append(
-            Event(
+            SequencerEvent(
                 EventKind.TOUCH,
                 {"t": self._t, "q": self.touch_q.tolist(), "tau": self.touch_tau.tolist()},
             )
@@ -581,22 +546,22 @@ class GraspSequencer(TransitionStages, HandController):
     def _start_controller(
         self, ctrl: JointTorqueController | MimoController | PluginSqueeze
     ) -> None:
-        ctrl.reset(self._current_sense(), self._last_cmd)
+        ctrl.reset(self._sense, self._last_cmd)
         self._controller = ctrl
         self._still = _StillWindow(self.config.settle_dwell)
 
-    def _squeeze(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _squeeze(self, sense: Proprioception, dt: float) -> list[float]:
         cfg = self.config
-        cmd = self._controller.step_floats(sensed, dt)
+        cmd = self._controller.step(sense, dt)
         squeezing = self.phase is _SQUEEZE
-        if self._empty_hand(sensed):
+        if self._empty_hand(sense):
             self._fail(Outcome.FAILED, "object lost: fingers closed with no room between them")
             return cmd
         if self._stages_left and (self._phase_t > self._stage_time):
-            self._next_stage(sensed)
-        elif self._settled(sensed, dt) and not self._next_stage(sensed):
+            self._next_stage(sense)
+        elif self._settled(sense, dt) and not self._next_stage(sense):
             self._finish(Outcome.HOLDING, None)
-            self._begin_hold(sensed)
+            self._begin_hold(sense)
             return cmd
         timeout = cfg.squeeze_timeout if squeezing else cfg.transition_timeout
         if self._phase_t > timeout:
@@ -604,12 +569,12 @@ class GraspSequencer(TransitionStages, HandController):
             reason = f"torques did not settle within {timeout:.1f} s of {what}"
             # keep the object: the hand is not empty (the test above) and still holds it
             self._finish(Outcome.TIMEOUT, reason)
-            self._begin_hold(sensed)
+            self._begin_hold(sense)
         return cmd
 
-    def _settled(self, sensed: Sequence[list[float]], dt: float) -> bool:
-        values = self._position(sensed)
-        tau = sensed[4]
+    def _settled(self, sense: Proprioception, dt: float) -> bool:
+        values = self._position(sense)
+        tau = sense.tau
         if self.uses_joint_angles:
             values += tau
         else:
@@ -620,34 +585,34 @@ class GraspSequencer(TransitionStages, HandController):
             ramp = self.config.mimo.ramp_time
         return still and self._phase_t >= ramp
 
-    def _begin_hold(self, sensed: Sequence[list[float]]) -> None:
+    def _begin_hold(self, sense: Proprioception) -> None:
         """Hold the squeeze where the grasp put it, and remember its grip force."""
         if isinstance(self._controller, MimoController) and self.config.hold_torque_gain > 0:
-            self._controller.hold(self._current_sense(), self.config.hold_torque_gain)
-        self._hold_grip = self._grip_force(sensed)
+            self._controller.hold(self._sense, self.config.hold_torque_gain)
+        self._hold_grip = self._grip_force(sense)
         self._grip_lost = False
         self._set_phase(Phase.HOLD)
 
-    def _grip_force(self, sensed: Sequence[list[float]]) -> float:
+    def _grip_force(self, sense: Proprioception) -> float:
         """[N] the squeeze between the pads, estimated from the measured joint torques (on the
         underactuated hand from the proximal torques, the distal ones being ratio x those)."""
-        q, tau = self._joint_poses(sensed)[0], list(sensed[4])
+        q, tau = self._joint_poses(sense)[0], list(sense.tau)
         return grip_force(self.params, q, tau, fingertips(self.params, q))
 
-    def _watch_grip(self, sensed: Sequence[list[float]]) -> None:
+    def _watch_grip(self, sense: Proprioception) -> None:
         if self._grip_lost or self._hold_grip <= 0 or self._tick % 25:
             return
-        now = self._grip_force(sensed)
+        now = self._grip_force(sense)
         if now < self.config.grip_lost_fraction * self._hold_grip:
             self._grip_lost = True
             details = {"t": self._t, "grip_force": now, "hold_grip_force": self._hold_grip}
-            self._events.append(Event(EventKind.GRIP_LOST, details))
+            self._events.append(SequencerEvent(EventKind.GRIP_LOST, details))
 
-    def _hold(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
-        cmd = self._controller.step_floats(sensed, dt)
+    def _hold(self, sense: Proprioception, dt: float) -> list[float]:
+        cmd = self._controller.step(sense, dt)
         if self.uses_joint_angles:
-            self._watch_grip(sensed)
-        if self._empty_hand(sensed):
+            self._watch_grip(sense)
+        if self._empty_hand(sense):
             self._stage = "hold"
             self._fail(Outcome.FAILED, "object lost during hold: no room left between the fingers")
         return cmd
@@ -658,7 +623,7 @@ class GraspSequencer(TransitionStages, HandController):
         self._release_at_open = 0.0
         self._set_phase(Phase.RELEASE)
 
-    def _release(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _release(self, sense: Proprioception, dt: float) -> list[float]:
         """Motor position control to the open pose at the servo's speed limit."""
         cmd = self._toward_open(dt)
         if self._release_at_open >= self.config.release_dwell:
@@ -674,7 +639,7 @@ class GraspSequencer(TransitionStages, HandController):
         low = -max_step
         cmd = []
         at_open = True  # every |cmd - open| < 1e-9 (False for NaN, as np.max's would be)
-        for last, target in zip(self._last_cmd, self._open_cmd.tolist(), strict=True):
+        for last, target in zip(self._last_cmd, self._open_cmd, strict=True):
             move = target - last  # clipped into [-max_step, max_step] (NaN stays NaN)
             move = low if move < low else (max_step if move > max_step else move)
             c = last + move
@@ -684,7 +649,7 @@ class GraspSequencer(TransitionStages, HandController):
             self._release_at_open += dt
         return cmd
 
-    def _hold_last(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _hold_last(self, sense: Proprioception, dt: float) -> list[float]:
         """Idle and stopped: keep the last motor command."""
         return list(self._last_cmd)
 
@@ -698,7 +663,7 @@ class GraspSequencer(TransitionStages, HandController):
         self.outcome = outcome
         self.reason = reason
         details = {"t": self._t, "outcome": outcome, "reason": reason, "stage": self._stage}
-        self._events.append(Event(EventKind.GRASP_DONE, details))
+        self._events.append(SequencerEvent(EventKind.GRASP_DONE, details))
 
     def _set_phase(self, phase: Phase, **details: Any) -> None:
         previous = self.phase
@@ -706,7 +671,7 @@ class GraspSequencer(TransitionStages, HandController):
         self._handler = _HANDLERS[phase]
         self._phase_t = 0.0
         info = {"t": self._t, "phase": phase.value, "previous": previous.value, **details}
-        self._events.append(Event(EventKind.PHASE, info))
+        self._events.append(SequencerEvent(EventKind.PHASE, info))
 
     def _require(self, action: str, allowed: tuple[Phase, ...]) -> None:
         if self.phase not in allowed:

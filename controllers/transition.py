@@ -23,8 +23,8 @@ settles back to ``hold``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
+from .base import Proprioception
 from .errors import InvalidPhase
 from .mimo import MimoController
 from .torque_ratio import TorqueRatioController
@@ -68,21 +68,21 @@ class TransitionStages:
         self._start_controller(ctrl)
         self._phase_t = 0.0
 
-    def _next_stage(self, sensed: Sequence[list[float]]) -> bool:
+    def _next_stage(self, sense: Proprioception) -> bool:
         """Transition: the stage that ran settled (or its time is up): start the next one, or
         a re-grasp after a pull-in that stopped on the open stops. False when none is left."""
         if not self._stages_left:
             return False
         pulled = len(self._stages_left) == 1 and not isinstance(self._controller, MimoController)
-        if pulled and self._regrasps_left > 0 and self._on_open_stops(sensed):
+        if pulled and self._regrasps_left > 0 and self._on_open_stops(sense):
             self._begin_regrasp()
             return True
         self._start_stage()
         return True
 
-    def _on_open_stops(self, sensed: Sequence[list[float]]) -> bool:
+    def _on_open_stops(self, sense: Proprioception) -> bool:
         """Both proximal joints at their open (lower) stop."""
-        q = self._joint_poses(sensed)[0]
+        q = self._joint_poses(sense)[0]
         stop = self.params.proximal.lower + self.config.limit_margin
         return q[0] <= stop and q[2] <= stop
 
@@ -94,12 +94,12 @@ class TransitionStages:
         self._phase_t = 0.0
         self._handler = TransitionStages._regrasp_open
 
-    def _regrasp_open(self, sensed: Sequence[list[float]], dt: float) -> list[float]:
+    def _regrasp_open(self, sense: Proprioception, dt: float) -> list[float]:
         """The re-grasp's opening: to the open pose, then the approach again."""
         cmd = self._toward_open(dt)
         if self._release_at_open >= self.config.release_dwell:
             self._last_cmd = cmd
-            self._begin_approach(self._current_sense(), regrasp=True)
+            self._begin_approach(self._sense, regrasp=True)
         return cmd
 
     def _regrasped(self) -> None:

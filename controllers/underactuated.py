@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
+from .base import Proprioception
 from .params import GripperParams
 from .sequencer import GraspConfig, GraspSequencer
 from .vocabulary import RATIO, GraspRequest
@@ -34,14 +33,14 @@ class UnderactuatedGraspSequencer(GraspSequencer):
         # one tendon over both joint pulleys: it is just slack with both joints open
         r_sea, r_p = params.sea.pulley_radius, params.proximal.pulley_radius
         taut = (r_p * params.proximal.lower + r_p * self.ua_ratio * params.distal.lower) / r_sea
-        self._open_cmd = np.array([taut, 0.0, taut, 0.0]) - np.array([1, 0, 1, 0]) * (
-            self.config.open_slack
-        )
+        slack = self.config.open_slack
+        self._open_cmd = [taut - slack, 0.0, taut - slack, 0.0]  # [rad]
+
         # the distal angles each finger's poses are sampled at [rad] (_joint_poses)
         lower, upper = params.distal.lower, params.distal.upper
         self._distal_samples = np.linspace(lower, upper, _POSE_SAMPLES).tolist()
 
-    def _joint_poses(self, sensed: Sequence[list[float]]) -> list[list[float]]:
+    def _joint_poses(self, sense: Proprioception) -> list[list[float]]:
         """Every pose the hand may be at: a proximal pulley measures one finger's tendon, the
         sum ``q_p + ua_ratio * q_d`` [rad], not its two joints. Each finger's poses are that
         sum's split at :data:`_POSE_SAMPLES` distal angles across the distal range, with the
@@ -50,7 +49,7 @@ class UnderactuatedGraspSequencer(GraspSequencer):
         r = p.sea.pulley_radius / p.proximal.pulley_radius
         fingers = []
         for i in (0, 2):
-            excursion = sensed[1][i] * r  # [rad] q_p + ua_ratio * q_d
+            excursion = sense.pulley[i] * r  # [rad] q_p + ua_ratio * q_d
             poses = [
                 (excursion - self.ua_ratio * qd, qd)
                 for qd in self._distal_samples

@@ -30,10 +30,11 @@ import mujoco
 import numpy as np
 
 from seagrip.controllers.errors import ConfigError
+from seagrip.controllers.shell import run_for
 from seagrip.controllers.vocabulary import Phase
 from seagrip.drivers.mujoco.scene import OBJECT_BODY
 
-from .scoring import finger_contacts
+from .scoring import ScoringConfig, finger_contacts
 
 METRICS: tuple[str, ...] = (
     "pullout_loss_N",
@@ -100,12 +101,20 @@ class Push:
     lost: float | None
 
 
-def disturb(held, config: DisturbanceConfig) -> dict[str, float]:
-    """The disturbance figures (:data:`METRICS`) of a held trial.
+@dataclass
+class Held:
+    """A trial at the end of its hold: its sim driver and supervisor, the time ``now`` [s] of
+    its last tick, and the scoring thresholds (the contact force that counts)."""
 
-    ``held``: the trial's run at the end of its hold (:class:`~seagrip.sim.experiment._TrialRun`
-    or anything with ``driver``, ``supervisor``, ``evaluator``, ``state`` and ``tick()``); it is
-    copied for each direction and left as it is."""
+    driver: Any
+    supervisor: Any
+    now: float
+    scoring: ScoringConfig
+
+
+def disturb(held: Held, config: DisturbanceConfig) -> dict[str, float]:
+    """The disturbance figures (:data:`METRICS`) of a held trial; ``held`` is copied for each
+    direction (:func:`held_copy`) and left as it is."""
     pushes: dict[str, Push] = {}
     for name in DIRECTIONS:
         # the second way of a direction need not ramp past the load at which the first was
@@ -130,7 +139,7 @@ def disturb(held, config: DisturbanceConfig) -> dict[str, float]:
     }
 
 
-def held_copy(held):
+def held_copy(held: Held) -> Held:
     """A copy of the held trial to rerun from: its MuJoCo data, its driver and supervisor.
 
     A deep copy, with one repair: a driver that keeps numpy views into its ``MjData`` (fast
@@ -138,10 +147,9 @@ def held_copy(held):
     bound again to the copied ``MjData``'s own arrays."""
     twin = copy.deepcopy(held)
     data, twin_data = held.driver.mj_data, twin.driver.mj_data
-    fields_ = [f for f in dir(data) if not f.startswith("_")]
     arrays = {}
-    for name in fields_:
-        value = getattr(data, name, None)
+    for name in dir(data):
+        value = None if name.startswith("_") else getattr(data, name, None)
         if isinstance(value, np.ndarray) and value.size:
             arrays[(value.ctypes.data, value.shape)] = name
     for attr, value in vars(held.driver).items():
@@ -152,49 +160,79 @@ def held_copy(held):
     return twin
 
 
-def push(run, direction: str, config: DisturbanceConfig, stop: float | None = None) -> Push:
-    """Ramp the load of ``direction`` on the object of ``run`` (a copy of the held trial, ticked
-    on) until it is lost or the load reaches its limit (or ``stop``, if lower)."""
+def push(held: Held, direction: str, config: DisturbanceConfig, stop: float | None = None) -> Push:
+    """Ramp the load of ``direction`` on the object of ``held`` (a copy of the held trial,
+    ticked on through :func:`~seagrip.controllers.shell.run_for`) until it is lost or the load
+    reaches its limit (or ``stop``, if lower)."""
     axis, sign = DIRECTIONS[direction]
     is_torque = axis >= 3
     rate = config.torque_rate if is_torque else config.force_rate
     limit = config.max_torque if is_torque else config.max_force
     if stop is not None:
         limit = min(limit, stop)
-    data = run.driver.mj_data
-    body = mujoco.mj_name2id(run.driver.mj_model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+    body = mujoco.mj_name2id(held.driver.mj_model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
     if body < 0:
         raise ConfigError("disturbance", "the scene has no object to push")
-    evaluator = run.evaluator
-    x0, y0, yaw0 = evaluator.object_pose().tolist()
-    dt = run.driver.control_period
-    moved = lost = None
-    untouched = 0.0
-    load, step = 0.0, 0
-    while load < limit:
-        step += 1
-        load = min(limit, step * rate * dt)
-        data.xfrc_applied[body, :] = 0.0
-        data.xfrc_applied[body, axis] = sign * load
-        run.tick()
-        x, y, yaw = evaluator.object_pose().tolist()
+    ramp = _Ramp(held, body, axis, sign, rate, limit, config)
+    period = held.driver.control_period
+    run_for(held.supervisor, held.driver, limit / rate + 2 * period, held.now, until=ramp)
+    return Push(ramp.moved, ramp.lost)
+
+
+class _Ramp:
+    """The ``until`` of a push: sets the load for the next tick and watches the object."""
+
+    def __init__(self, held: Held, body: int, axis: int, sign: float, rate: float,
+                 limit: float, config: DisturbanceConfig):  # fmt: skip
+        self.evaluator, self.scoring, self.config = held.driver.evaluator, held.scoring, config
+        self.force = held.driver.mj_data.xfrc_applied[body]
+        self.axis, self.sign, self.limit = axis, sign, limit
+        self.per_tick = rate * held.driver.control_period  # [N or N*m] the ramp's step
+        self.is_torque = axis >= 3
+        self.start = self.evaluator.object_pose().tolist()
+        self.step = 1
+        self.moved: float | None = None
+        self.lost: float | None = None
+        self.untouched = 0.0  # [s]
+        self.period = held.driver.control_period
+        self._apply()
+
+    def _load(self) -> float:
+        return min(self.limit, self.step * self.per_tick)
+
+    def _apply(self) -> None:
+        self.force[:] = 0.0
+        self.force[self.axis] = self.sign * self._load()
+
+    def __call__(self, out, now: float) -> bool:
+        cfg, load = self.config, self._load()  # the load this tick ran under
+        x0, y0, yaw0 = self.start
+        x, y, yaw = self.evaluator.object_pose().tolist()
         shift = math.hypot(x - x0, y - y0) * 1000.0  # [mm]
         turn = abs(math.degrees(yaw - yaw0))
-        if moved is None and (turn >= config.moved_deg if is_torque else shift >= config.moved_mm):
-            moved = load
-        touched = finger_contacts(evaluator, run.cfg.scoring.min_contact_force)
-        untouched = 0.0 if (touched["finger1"] or touched["finger2"]) else untouched + dt
+        moved = turn >= cfg.moved_deg if self.is_torque else shift >= cfg.moved_mm
+        if self.moved is None and moved:
+            self.moved = load
+        touched = finger_contacts(self.evaluator, self.scoring.min_contact_force)
+        touching = touched["finger1"] or touched["finger2"]
+        self.untouched = 0.0 if touching else self.untouched + self.period
         if (
-            untouched >= config.contact_gap_s
-            or run.state.phase != Phase.HOLD
-            or shift >= config.lost_mm
-            or turn >= config.lost_deg
+            self.untouched >= cfg.contact_gap_s
+            or out.state.phase != Phase.HOLD
+            or shift >= cfg.lost_mm
+            or turn >= cfg.lost_deg
         ):
-            lost = load
-            break
-    if lost is not None and moved is None:
-        moved = lost  # lost before it had visibly moved: it moved at that load
-    return Push(moved, lost)
+            self.lost = load
+            if self.moved is None:
+                self.moved = load  # lost before it had visibly moved: it moved at that load
+            return True
+        if load >= self.limit:
+            return True
+        self.step += 1
+        self._apply()
+        return False
 
 
-__all__ = ["DIRECTIONS", "METRICS", "DisturbanceConfig", "Push", "disturb", "held_copy", "push"]
+__all__ = [
+    "DIRECTIONS", "METRICS", "DisturbanceConfig", "Held", "Push", "disturb", "held_copy", "push",
+]  # fmt: skip

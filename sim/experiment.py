@@ -26,7 +26,8 @@ import numpy as np
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
-from seagrip.controllers.supervisor import Supervisor, run_tick
+from seagrip.controllers.shell import run_for, start_from_driver
+from seagrip.controllers.supervisor import Supervisor
 from seagrip.controllers.vocabulary import (
     Code,
     Controller,
@@ -39,7 +40,7 @@ from seagrip.controllers.vocabulary import (
 from seagrip.drivers.mujoco.driver import SimDriver
 from seagrip.drivers.mujoco.scene import SceneSpec
 
-from .disturbance import disturb
+from .disturbance import Held, disturb
 from .nuisance import Nuisance
 from .scoring import LimitWatch, between_fingers, score_grasp, smallest_width, torque_magnitude
 from .trial import CSV_FIELDS, ControllerLabel, RunnerConfig, TrialResult, TrialSpec
@@ -75,24 +76,36 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise,
         params=params, imperfections=imperfections,
     ) as driver:  # fmt: skip
+        dt = driver.control_period
         supervisor = Supervisor(
             params,
             driver.motor_limits[0],
             driver.motor_limits[1],
-            driver.control_period,
+            dt,
             grasp=_calibrated(_for_label(cfg.grasp, ctrl), nuisance),
             open_pose=driver.open_pose_motor(),
             underactuated_ratio=ctrl.ratio if ua else None,
         )
-        run = _TrialRun(spec, cfg, driver, supervisor)
-        run.grasp()
-        score = run.score()
-        final_tau = run.log.measured_torques(run.state.tau)
-        sim_s = driver.evaluator.time
+        evaluator = driver.evaluator
+        start_from_driver(supervisor, driver, 0.0)
+        reply = supervisor.apply(_request(spec, cfg), 0.0)
+        trial = _TrialLog(ctrl)
+        seconds = cfg.max_time
+        if not reply.ok:
+            if reply.code != Code.CONTROLLER_ERROR:
+                raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
+            # a plugin that fails to build: an error row
+            trial.fault, seconds = {"code": reply.code, "message": reply.message}, 0.0
+        watch = _TrialWatch(supervisor, evaluator, trial, LimitWatch(params, cfg.scoring), cfg,
+                            smallest_width(spec.obj), spec.experiment)  # fmt: skip
+        run = run_for(supervisor, driver, seconds, until=watch)
+        state = supervisor.snapshot(0.0) if run.last is None else run.last.state
+        score = watch.score()
+        final_tau = trial.measured_torques(state.tau)
+        sim_s = evaluator.time
         pushed = None
         if cfg.disturbance is not None and score.success:
-            pushed = disturb(run, cfg.disturbance)
-    log = run.log
+            pushed = disturb(Held(driver, supervisor, run.now, cfg.scoring), cfg.disturbance)
     return TrialResult(
         index=spec.index,
         experiment=spec.experiment,
@@ -105,113 +118,25 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         friction=spec.friction,
         replicate=spec.replicate,
         seed=spec.seed,
-        outcome=log.outcome or "none",
-        reason=log.reason or "",
-        gave_up=run.gave_up,
-        gave_up_while_held=run.gave_up_while_held,
-        held_before_transition=run.held_before_transition,
-        success=score.success and log.fault is None,
+        outcome=trial.outcome or "none",
+        reason=trial.reason or "",
+        gave_up=watch.gave_up,
+        gave_up_while_held=watch.gave_up_while_held,
+        held_before_transition=watch.held_before_transition,
+        success=score.success and trial.fault is None,
         held=score.held,
         kind=score.kind,
         score_reason=score.reason,
         pose_change_deg=score.pose_change_deg,
-        torque_initial=None if log.touch_tau is None else torque_magnitude(log.touch_tau),
+        torque_initial=None if trial.touch_tau is None else torque_magnitude(trial.touch_tau),
         torque_final=torque_magnitude(final_tau),
-        touch_time_s=log.touch_t,
+        touch_time_s=trial.touch_t,
         sim_s=sim_s,
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
+        error="" if trial.fault is None else f"{trial.fault['code']}: {trial.fault['message']}",
         disturbance=pushed,
-        error="" if log.fault is None else f"{log.fault['code']}: {log.fault['message']}",
     )
-
-
-_ENDED = (Phase.IDLE, Phase.STOPPED, Phase.FAULT)
-
-
-class _TrialRun:
-    """One trial's ticks: the grasp, the hold, the transition, and what ground truth saw when
-    the sequencer gave up (``gave_up``, ``gave_up_while_held``) or a transition began
-    (``held_before_transition``)."""
-
-    def __init__(self, spec: TrialSpec, cfg: RunnerConfig, driver, supervisor: Supervisor):
-        self.spec, self.cfg, self.driver, self.supervisor = spec, cfg, driver, supervisor
-        self.evaluator = driver.evaluator
-        self.log = _TrialLog(spec.controller)
-        self.limits = LimitWatch(cfg.params, cfg.scoring)
-        self.width = smallest_width(spec.obj)
-        self.now = 0.0
-        self.state = None
-        self.gave_up = False
-        self.gave_up_while_held = False
-        # a transition trial whose fingertip grasp never held counts as not held before it
-        self.held_before_transition: bool | None = (
-            False if spec.controller.kind == "transition" else None
-        )
-        supervisor.start(driver.read(), self.now)
-        self.state = supervisor.snapshot(self.now)
-        reply = supervisor.apply(_request(spec, cfg), self.now)
-        self.ticks = int(round(cfg.max_time / driver.control_period))
-        if reply.code == Code.CONTROLLER_ERROR:  # a plugin that fails to build: an error row
-            self.log.fault, self.ticks = {"code": reply.code, "message": reply.message}, 0
-        elif not reply.ok:
-            raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
-
-    def tick(self):
-        """One control tick; returns the supervisor's output."""
-        self.now += self.driver.control_period
-        out = run_tick(self.supervisor, self.driver, self.now)
-        self.state = out.state
-        if self.log.record(out.events, out.state) and self.log.touch_q is None:
-            self.log.touch_q = self.evaluator.joint_angles()
-        if self.log.touch_q is not None:  # from the touch on: did a joint bear on a limit?
-            self.limits.observe(self.evaluator)
-        return out
-
-    def grasp(self) -> None:
-        """Tick until the grasp (and a transition) has held ``hold_time``, the hand has opened
-        again, or ``max_time`` is up."""
-        cfg = self.cfg
-        holding_since: float | None = None
-        transition_done = self.spec.controller.kind != "transition"
-        for _ in range(self.ticks):
-            phase = self.tick().state.phase
-            if phase == Phase.HOLD:
-                if holding_since is None:
-                    holding_since = self.now
-                if self.now - holding_since < cfg.hold_time:
-                    continue
-                if transition_done:
-                    return
-                self.held_before_transition = self._held_at_rest()
-                request = TransitionRequest(self.spec.controller.ratio)
-                reply = self.supervisor.apply(request, self.now)
-                if not reply.ok:
-                    raise ConfigError(
-                        "trial", f"the transition request was refused: {reply.message}"
-                    )
-                transition_done = True
-                holding_since = None
-            elif phase == Phase.RELEASE:
-                if not self.gave_up:  # the runner never asks for a release: the sequencer gave up
-                    self.gave_up = True
-                    self.gave_up_while_held = between_fingers(
-                        self.evaluator, self.cfg.params, self.width, self.cfg.scoring
-                    )
-            elif phase in _ENDED:
-                return
-            else:
-                holding_since = None
-
-    def _held_at_rest(self) -> bool:
-        return self.score().kind in ("fingertip", "enveloping", "joint_limit")
-
-    def score(self):
-        """The ground-truth score of the hand as it is now."""
-        return score_grasp(
-            self.evaluator, self.cfg.params, self.log.touch_q, self.cfg.scoring, self.width,
-            experiment=self.spec.experiment, bore_on_limit=self.limits.bore,
-        )  # fmt: skip
 
 
 def _for_label(grasp: GraspConfig, ctrl: ControllerLabel) -> GraspConfig:
@@ -227,6 +152,71 @@ def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:
     if grasp.tendon_compliance is not None:
         return grasp
     return replace(grasp, tendon_compliance=0.0 if nuisance is None else nuisance.cable_stretch)
+
+
+class _TrialWatch:
+    """What a trial looks at after every tick (the ``until`` of :func:`run_for`): the touch
+    and the outcome (``trial``), whether a joint bears on a limit from the touch on
+    (``limits``), the transition to request after ``hold_time`` of holding, and what ground
+    truth saw when the sequencer gave up (``gave_up``, ``gave_up_while_held``) or a transition
+    began (``held_before_transition``); True ends the trial (held long enough, the hand open
+    again, stopped or in fault)."""
+
+    def __init__(self, supervisor, evaluator, trial: _TrialLog, limits: LimitWatch, cfg,
+                 width: float, experiment: str):  # fmt: skip
+        self.supervisor, self.evaluator = supervisor, evaluator
+        self.trial, self.limits, self.cfg = trial, limits, cfg
+        self.width, self.experiment = width, experiment  # [m] the object's smallest width
+        self.holding_since: float | None = None
+        self.transition_done = trial.ctrl.kind != "transition"
+        self.gave_up = False
+        self.gave_up_while_held = False
+        # a transition trial whose fingertip grasp never held counts as not held before it
+        self.held_before_transition: bool | None = None if self.transition_done else False
+
+    def __call__(self, out, now: float) -> bool:
+        state, trial = out.state, self.trial
+        if trial.record(out.events, state) and trial.touch_q is None:
+            trial.touch_q = self.evaluator.joint_angles()
+        if trial.touch_q is not None:  # from the touch on: did a joint bear on a limit?
+            self.limits.observe(self.evaluator)
+        phase = state.phase
+        if phase == Phase.RELEASE:
+            if not self.gave_up:  # the runner never asks for a release: the sequencer gave up
+                self.gave_up = True
+                self.gave_up_while_held = between_fingers(
+                    self.evaluator, self.cfg.params, self.width, self.cfg.scoring
+                )
+            return False
+        if phase in _ENDS:
+            return True
+        if phase != Phase.HOLD:
+            self.holding_since = None
+            return False
+        if self.holding_since is None:
+            self.holding_since = now
+        if now - self.holding_since < self.cfg.hold_time:
+            return False
+        if self.transition_done:
+            return True
+        self.held_before_transition = self.score().kind in _HELD_AT_REST
+        reply = self.supervisor.apply(TransitionRequest(trial.ctrl.ratio), now)
+        if not reply.ok:
+            raise ConfigError("trial", f"the transition request was refused: {reply.message}")
+        self.transition_done = True
+        self.holding_since = None
+        return False
+
+    def score(self):
+        """The ground-truth score of the hand as it is now."""
+        return score_grasp(
+            self.evaluator, self.cfg.params, self.trial.touch_q, self.cfg.scoring, self.width,
+            experiment=self.experiment, bore_on_limit=self.limits.bore,
+        )  # fmt: skip
+
+
+_HELD_AT_REST = ("fingertip", "enveloping", "joint_limit")
+_ENDS = (Phase.IDLE, Phase.STOPPED, Phase.FAULT)
 
 
 class _TrialLog:

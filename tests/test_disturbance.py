@@ -13,31 +13,42 @@ import pytest
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.controllers.shell import run_for, start_from_driver
 from seagrip.controllers.supervisor import Supervisor
+from seagrip.controllers.vocabulary import GraspRequest, Phase
 from seagrip.drivers.mujoco.driver import SimDriver
 from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
 from seagrip.drivers.mujoco.scene import SceneSpec
 from seagrip.sim.cli import main as sim_main
-from seagrip.sim.disturbance import METRICS, DisturbanceConfig, held_copy, push
-from seagrip.sim.experiment import _TrialRun
+from seagrip.sim.disturbance import METRICS, DisturbanceConfig, Held, held_copy, push
 from seagrip.sim.summary import comparisons, summarize
 from seagrip.sim.trial import ControllerLabel, RunnerConfig, TrialSpec
 
 QUICK = DisturbanceConfig(max_force=8.0, max_torque=0.3, torque_rate=0.05)
 
 
-def _held_mimo_grasp(driver: SimDriver) -> _TrialRun:
+def _held_mimo_grasp(driver: SimDriver) -> Held:
+    """A MIMO fingertip grasp of the big cylinder, held 0.5 s."""
     spec = TrialSpec(
         0, "fingertip", ControllerLabel("mimo", "mimo"), PAPER_OBJECTS["big_cylinder"], 0.12,
         math.radians(30), 1.2, 1,
     )  # fmt: skip
-    cfg = RunnerConfig(hold_time=0.5)
+    cfg = RunnerConfig()
     low, high = driver.motor_limits
     sup = Supervisor(DEFAULT_PARAMS, low, high, driver.control_period, grasp=cfg.grasp,
                      open_pose=driver.open_pose_motor())  # fmt: skip
-    run = _TrialRun(spec, cfg, driver, sup)
-    run.grasp()
-    return run
+    start_from_driver(sup, driver, 0.0)
+    assert sup.apply(GraspRequest("fingertip", "mimo", 0.5, None, spec.distal_angle), 0.0).ok
+    held_since = []
+
+    def held_half_a_second(out, now):
+        if out.state.phase == Phase.HOLD and not held_since:
+            held_since.append(now)
+        return bool(held_since) and now - held_since[0] >= 0.5
+
+    run = run_for(sup, driver, 8.0, until=held_half_a_second)
+    assert sup.phase is Phase.HOLD
+    return Held(driver, sup, run.now, cfg.scoring)
 
 
 def test_a_rerun_from_the_held_state_is_the_trial_itself_pushed():

@@ -15,9 +15,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from seagrip.controllers.base import Proprioception
 from seagrip.controllers.errors import ConfigError, InvalidPhase, RequestRejected
 from seagrip.controllers.params import DEFAULT_PARAMS
-from seagrip.controllers.sea import SeaModel, open_pose_motor
+from seagrip.controllers.sea import SeaModel, nominal_open_pose
 from seagrip.controllers.sensing import ProprioceptionFilter
 from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
 from seagrip.controllers.touch_geometry import could_hold, enclosed_room, fingers_closed
@@ -52,7 +53,7 @@ class JointPlant:
         self.damping = 0.01  # [N*m*s/rad]
         self.q = self.lower.copy()
         self.qd = np.zeros(4)
-        self.motor = open_pose_motor(params)
+        self.motor = nominal_open_pose(params)
         self.cmd = self.motor.copy()
         self.t = 0.0
         self.filter = ProprioceptionFilter(self.model)
@@ -273,7 +274,7 @@ def test_underactuated_sequence_uses_proximal_only():
     seq = UnderactuatedGraspSequencer(
         DEFAULT_PARAMS, GraspRequest("fingertip", "torque_ratio", ratio=0.4), ua_ratio=0.4
     )
-    start_cmd = open_pose_motor(DEFAULT_PARAMS)
+    start_cmd = nominal_open_pose(DEFAULT_PARAMS)
     run(seq, plant, 4.0, until=lambda s: s.phase is Phase.HOLD)
     assert seq.outcome == "holding"
     np.testing.assert_allclose(plant.cmd[[1, 3]], start_cmd[[1, 3]])  # distal SEAs untouched
@@ -363,13 +364,14 @@ def test_the_underactuated_hand_is_judged_on_every_pose_its_tendons_allow():
     r = DEFAULT_PARAMS.sea.pulley_radius / DEFAULT_PARAMS.proximal.pulley_radius
     excursion = 0.3  # [rad] q_p + 0.4 q_d of each finger
     pulley = [excursion / r, 0.0, excursion / r, 0.0]
-    poses = seq._joint_poses([pulley, pulley, pulley, pulley, [0.0] * 4])
+    sense = Proprioception(0.0, pulley, pulley, pulley, [0.0] * 4, [0.0] * 4)
+    poses = seq._joint_poses(sense)
     assert len(poses) > 1
     for q in poses:
         assert q[0] + 0.4 * q[1] == pytest.approx(excursion)
         assert q[2] + 0.4 * q[3] == pytest.approx(excursion)
     # some of those poses leave room for an object: not empty
-    assert seq._could_hold([pulley, pulley, pulley, pulley, [0.0] * 4], 0.039)
+    assert seq._could_hold(sense, 0.039)
 
 
 def _hold_torques(hold_torque_gain: float, seconds: float):

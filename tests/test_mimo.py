@@ -11,7 +11,6 @@ from seagrip.controllers.base import Proprioception
 from seagrip.controllers.mimo import (
     PAPER_BASELINES,
     PAPER_WEIGHTS,
-    YIELD_BAND,
     MimoController,
     MimoGains,
     gain_matrices,
@@ -164,7 +163,7 @@ def test_anti_windup_at_the_command_limit():
     ctrl.reset(sense, motor)
     for _ in range(2000):
         motor = ctrl.step(sense, DT)
-    assert np.all(motor <= 0.3 + 1e-12)
+    assert np.all(np.array(motor) <= 0.3 + 1e-12)
     wound = ctrl.integral.copy()
     for _ in range(2000):
         ctrl.step(sense, DT)
@@ -172,7 +171,7 @@ def test_anti_windup_at_the_command_limit():
     # the reference comes back below: the command leaves the limit at once (no unwinding)
     ctrl.set_reference(q_des=q - 0.1, tau_des=sense.tau)
     leaving = [ctrl.step(sense, DT) for _ in range(20)]
-    assert np.all(leaving[-1] < 0.3 - 0.05)
+    assert np.all(np.array(leaving[-1]) < 0.3 - 0.05)
 
 
 class StretchyPlant(JointPlant):
@@ -255,14 +254,15 @@ def test_a_yielding_pose_drags_its_reference_bumplessly():
         if band is None:
             np.testing.assert_allclose(ctrl.q_des, q_touch)
         else:
-            np.testing.assert_allclose(ctrl.q_des[[0, 2]], q_touch[[0, 2]] + 0.1 - 0.03)
-            np.testing.assert_allclose(ctrl.q_des[[1, 3]], q_touch[[1, 3]])
+            np.testing.assert_allclose(np.array(ctrl.q_des)[[0, 2]], q_touch[[0, 2]] + 0.1 - 0.03)
+            np.testing.assert_allclose(np.array(ctrl.q_des)[[1, 3]], q_touch[[1, 3]])
     # bumpless: the tick that drags the reference commands what eq. 2 would have
     np.testing.assert_allclose(commands[0.03], commands[None], atol=1e-12)
     with pytest.raises(ConfigError, match="yield_band"):
         MimoGains(yield_band=-0.01)
     assert MimoGains.from_mapping({"yield_band": 0.04}).yield_band == 0.04
-    # the sequencer's MIMO yields by default; a [grasp.mimo] table without the key keeps it
-    assert GraspConfig().mimo.yield_band == YIELD_BAND
-    assert GraspConfig.from_mapping({"mimo": {"ramp_time": 0.3}}).mimo.yield_band == YIELD_BAND
-    assert GraspConfig.from_mapping({"mimo": {"yield_band": 0}}).mimo.yield_band == 0
+    # the sequencer's MIMO is eq. 2 unless a [grasp.mimo] table sets a band; another key of
+    # the table keeps the band of the base it is applied over
+    assert GraspConfig().mimo.yield_band is None
+    banded = GraspConfig.from_mapping({"mimo": {"yield_band": 0.03}}).mimo
+    assert MimoGains.from_mapping({"ramp_time": 0.3}, base=banded).yield_band == 0.03
