@@ -8,7 +8,8 @@ live with their code and are imported only when called, so the client stays thin
 * ``demo`` -> :mod:`seagrip.clients.demo` (starts seagripd as a subprocess; imports no daemon code)
 * ``record``, ``dump`` -> :mod:`seagrip.clients.record_cli` (MCAP recordings; needs mcap)
 * ``foxglove`` -> :mod:`seagrip.clients.foxglove_bridge` (live view; the foxglove extra)
-* ``plot`` -> :mod:`seagrip.sim.recording_plot` (a figure of a recording; matplotlib)
+* ``plot`` -> :mod:`seagrip.clients.recording_plot` (a figure of a recording; matplotlib)
+* ``doctor`` -> :mod:`seagrip.clients.doctor` (what a first run needs)
 
 Each of those modules exposes ``main(argv: list[str]) -> int`` with its own argparse.
 """
@@ -55,7 +56,10 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
         "seagrip.clients.record_cli", "save the daemon's flight recorder to an MCAP file"
     ),
     "foxglove": LazyCommand("seagrip.clients.foxglove_bridge", "live view in Foxglove"),
-    "plot": LazyCommand("seagrip.sim.recording_plot", "a figure of a recording"),
+    "plot": LazyCommand("seagrip.clients.recording_plot", "a figure of a recording"),
+    "doctor": LazyCommand(
+        "seagrip.clients.doctor", "check what a first run needs, one line per check with its fix"
+    ),
 }
 
 SIGPIPE_STATUS = 141  # 128 + SIGPIPE, what a shell shows for a command ended by SIGPIPE
@@ -78,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:  # `seagrip` alone: the command list
+        argv = ["--help"]
     if argv and argv[0] in LAZY_COMMANDS:
         module = importlib.import_module(LAZY_COMMANDS[argv[0]].module)
         try:

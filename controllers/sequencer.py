@@ -311,7 +311,7 @@ class GraspSequencer(TransitionStages, HandController):
     def request_release(self) -> None:
         """Open the hand. An unfinished grasp ends ``aborted``."""
         allowed = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.STOPPED)
-        self._require("request_release", allowed)
+        self._require("release", allowed)
         if self.phase in (Phase.APPROACH, Phase.SQUEEZE, Phase.TRANSITION):
             self._finish(Outcome.ABORTED, "released on request")
         self._begin_release()

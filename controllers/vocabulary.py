@@ -74,7 +74,7 @@ class Controller(StrEnum):
     TORQUE_RATIO = "torque_ratio"
     SEA = "sea"
     OPEN = "open"
-    HALTED = "halted"
+    HALTED = "hold"  # the wire value of protocol v1 (the halt of stopped and fault)
     ADOPTED = "adopted"
 
 
@@ -130,6 +130,7 @@ class EventKind(StrEnum):
     POSE_REACHED = "pose_reached"  # the open controller reached its pose (after release, move)
     RESET = "reset"  # the sim scene was set up again
     SLOW_LOOP = "slow_loop"  # the loop ran under its minimum rate for a window
+    RECORDER_FAILED = "recorder_failed"  # the daemon's flight recorder could not write a file
 
 
 class Code(StrEnum):
@@ -158,6 +159,7 @@ class Code(StrEnum):
     TIMEOUT = "timeout"  # no reply, state or outcome in time
     USAGE = "usage"  # the command line is wrong
     NOT_HOLDING = "not_holding"  # a grasp or transition ended without holding
+    STALLED = "stalled"  # a move or release stopped short of its pose (an object in the way)
     ERROR = "error"  # any other failure of a command
     CONTROLLER_ERROR = "controller_error"  # a plugin controller failed (to load, or to start)
 

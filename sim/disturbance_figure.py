@@ -22,7 +22,7 @@ TITLES = {
     "torque_loss_Nm": ("torque: load at loss", "N*m"),
 }
 CAPTION = (
-    "disturbance.png: after the hold, each held object pushed by a ramped load through its "
+    "After the hold, each held object pushed by a ramped load through its "
     "centre, one direction per rerun from the same held state (pull-out along the fingers, "
     "lateral both ways, torque about the grasp plane's normal both ways; for two ways the "
     "weaker). Per controller: median over its successful trials (dot), interquartile range "
@@ -79,19 +79,24 @@ def disturbance_figure(summary: dict, labels: Sequence[str], out: Path, dpi: int
     return out
 
 
-def write_disturbance_figures(
-    fig_dir: Path, summary: dict, labels: Sequence[str], formats: Sequence[str] = ("png", "pdf")
-) -> list[Path]:
-    """The figure in every format of ``formats`` into ``fig_dir``, and its caption appended to
-    ``fig_dir/README.md``; nothing when no controller has disturbance figures."""
-    if not any(c.get("disturbance") for c in summary["controllers"].values()):
-        return []
-    fig_dir = Path(fig_dir)
-    paths = [disturbance_figure(summary, labels, fig_dir / f"disturbance.{f}") for f in formats]
-    readme = fig_dir / "README.md"
-    with open(readme, "a") as fh:
-        fh.write(f"\n- {CAPTION}\n")
-    return paths
+def has_disturbance(results, labels: Sequence[str]) -> bool:
+    """Whether any trial of ``results`` went through the disturbance stage."""
+    return any(getattr(r, "disturbance", None) for r in results)
 
 
-__all__ = ["CAPTION", "disturbance_figure", "write_disturbance_figures"]
+def draw_disturbance(results, labels: Sequence[str], out: Path, title: str | None) -> Path:
+    """The figure of ``results`` into ``out`` (PNG, and a PDF beside it); the numbers are
+    :func:`~seagrip.sim.summary.summarize`'s and :func:`~seagrip.sim.summary.comparisons`'."""
+    from .summary import comparisons, summarize
+
+    summary = {
+        "scenario": title or "",
+        "controllers": summarize(results, labels),
+        "comparisons": comparisons(results, labels),
+    }
+    out = disturbance_figure(summary, labels, Path(out))
+    disturbance_figure(summary, labels, Path(out).with_suffix(".pdf"))
+    return out
+
+
+__all__ = ["CAPTION", "disturbance_figure", "draw_disturbance", "has_disturbance"]

@@ -50,7 +50,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
     """Run one trial to its end and score it.
 
     The trial is the daemon's tick without the clock: the supervisor of a sim driver, ticked
-    through :func:`~seagrip.controllers.supervisor.run_tick`, with the grasp and the transition
+    through :func:`~seagrip.controllers.shell.run_for`, with the grasp and the transition
     submitted as requests (the path the wire's requests take). Ground truth only scores, and
     it alone judges: a sequencer that gives up opens the hand, the trial runs on until the
     hand is open, and the object is judged where that leaves it.
@@ -59,18 +59,9 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
     params = cfg.params
     ctrl = spec.controller
     ua = ctrl.kind == "ua"
-    scene = SceneSpec(
-        obj=spec.obj,
-        location=spec.location,
-        friction=spec.friction,
-        variant="underactuated" if ua else "sea",
-        ua_ratio=ctrl.ratio if ua else None,
-    )
     nuisance = spec.nuisance
-    imperfections = None
-    if nuisance is not None:
-        scene = nuisance.scene(scene)
-        imperfections = nuisance.imperfections()
+    scene = _scene(spec)
+    imperfections = None if nuisance is None else nuisance.imperfections()
     wall0 = time.perf_counter()
     with SimDriver(
         scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise,
@@ -144,6 +135,21 @@ def _for_label(grasp: GraspConfig, ctrl: ControllerLabel) -> GraspConfig:
     if ctrl.kind != "mimo-paper" or grasp.mimo.yield_band is None:
         return grasp
     return replace(grasp, mimo=replace(grasp.mimo, yield_band=None))
+
+
+def _scene(spec: TrialSpec) -> SceneSpec:
+    """The trial's scene: its object, place and pads, on the variant its controller needs, with
+    the bench's drawn nuisances."""
+    ctrl = spec.controller
+    ua = ctrl.kind == "ua"
+    scene = SceneSpec(
+        obj=spec.obj,
+        location=spec.location,
+        friction=spec.friction,
+        variant="underactuated" if ua else "sea",
+        ua_ratio=ctrl.ratio if ua else None,
+    )
+    return scene if spec.nuisance is None else spec.nuisance.scene(scene)
 
 
 def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:
@@ -318,13 +324,11 @@ def write_outputs(
         "cpu_count": os.cpu_count(),
     }
     if figures:
-        from .disturbance_figure import write_disturbance_figures
         from .report import write_figures
 
         paths = write_figures(
             out_dir / "figures", results, labels, summary=summary, title=scenario_name
         )
-        paths += write_disturbance_figures(out_dir / "figures", summary, labels)
         summary["figures"] = [str(p.relative_to(out_dir)) for p in paths]
     with open(out_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=2)

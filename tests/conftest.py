@@ -5,8 +5,16 @@ from __future__ import annotations
 import os
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# hypothesis profiles, chosen with HYPOTHESIS_PROFILE (default ci): ci runs every fuzzer's full
+# example count on a fixed seed (a red run repeats); dev a few dozen random examples, for a
+# quick local loop. The fuzzers leave max_examples to the profile (helpers.FUZZ).
+settings.register_profile("ci", max_examples=200, derandomize=True, print_blob=True)
+settings.register_profile("dev", max_examples=25)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 class SimLoop:
@@ -90,3 +98,15 @@ def installed_plugins(tmp_path_factory):
     yield site
     sys.path.remove(str(site))
     rediscover()
+
+
+@pytest.fixture(scope="session")
+def sim_daemon():
+    """One seagripd on the sim driver with the default configuration, shared by every test
+    module that needs nothing else (started on first use, stopped at the end of the session).
+    Modules take it through their own fixture, which hands it over restored
+    (``helpers.restore_default_scene``): idle, open, the big cylinder at 120 mm."""
+    from seagrip.clients.launch import DaemonProcess
+
+    with DaemonProcess(gripper_id="shared") as daemon:
+        yield daemon

@@ -8,6 +8,10 @@ import mujoco
 import pytest
 
 from seagrip.clients.launch import DaemonProcess
+from seagrip.controllers.params import DEFAULT_PARAMS
+from seagrip.drivers.mujoco.driver import SimDriver
+from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
+from seagrip.drivers.mujoco.scene import SceneSpec
 
 
 def _scene(daemon: DaemonProcess) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -31,4 +35,18 @@ def test_the_object_centre_is_the_configured_distance_from_the_palm_face(tmp_pat
     palm = model.geom("palm")
     palm_face_y = float(data.geom_xpos[palm.id][1] + palm.size[1])  # its inner (+y) face
     centre_y = float(data.xpos[model.body("object").id][1])
+    assert centre_y - palm_face_y == pytest.approx(location, abs=0.001)
+
+
+@pytest.mark.parametrize("location", [0.10, 0.14])
+def test_the_simulated_physics_puts_the_object_there_too(location):
+    """The sim driver's own model (the one its physics runs: copied from a compiled template)
+    agrees with the scene it publishes: ground truth 12 mm in front of the joint axes' line."""
+    scene = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"], location=location)
+    with SimDriver(scene) as driver:
+        model, data = driver.mj_model, driver.mj_data
+        palm = model.geom("palm")
+        palm_face_y = float(data.geom_xpos[palm.id][1] + palm.size[1])
+        centre_y = float(driver.evaluator.object_pose()[1])
+    assert palm_face_y == pytest.approx(DEFAULT_PARAMS.geometry.palm_face_y, abs=1e-9)
     assert centre_y - palm_face_y == pytest.approx(location, abs=0.001)
