@@ -45,28 +45,26 @@ for the last three), announced by a ``grasp_done`` event.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from .base import HandController, Proprioception, SequencerEvent
-from .errors import ConfigError, InvalidPhase, RequestRejected
-from .hand_state import fingertips, grip_force
-from .mimo import MimoController, MimoGains, tendon_stretch
+from .empty_hand import EmptyHandVerdict
+from .errors import InvalidPhase
+from .grasp_config import GraspConfig, check_request
+from .hold_grip import HoldGrip
+from .mimo import MimoController, tendon_stretch
 from .params import GripperParams
 from .plugin_squeeze import PluginSqueeze, plugin_squeeze
-from .registry import default_registry
 from .sea import SeaModel, nominal_open_pose
-from .sea_modes import SeaGains, SeaModes
+from .sea_modes import SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
-from .touch_geometry import could_hold, fingers_closed
+from .touch_geometry import fingers_closed
 from .transition import TransitionStages
 from .vocabulary import (
     DISTAL,
     PROXIMAL,
-    RATIO,
-    Code,
     Controller,
     EventKind,
     GraspRequest,
@@ -75,100 +73,6 @@ from .vocabulary import (
     Phase,
     SeaMode,
 )
-
-
-def _number(field_name: str, value: Any, low: float, high: float, *, low_open: bool = False):
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(field_name, f"must be a finite number, got {value!r}")
-    if value < low or value > high or (low_open and value == low):
-        lo = "(" if low_open else "["
-        raise ConfigError(field_name, f"must be in {lo}{low}, {high}], got {value}")
-
-
-@dataclass(frozen=True)
-class GraspConfig:
-    """Thresholds, timeouts and gains of the sequencer (SI units)."""
-
-    approach_torque: float = 0.15  # [N*m] proximal joint torque while closing
-    envelop_distal_torque: float = 0.25  # [N*m] distal torque wrapping an enveloping grasp ...
-    envelop_proximal_torque: float = 0.3  # [N*m] ... while the proximal joints hold the object
-    envelop_backoff: float = 0.08  # [rad] distal back-off when the fingertips meet, not the object
-    probe_distal_torque: float = 0.03  # [N*m] distal torque while the tips meet in front of
-    # room for an object: the distal joints yield and the proximal ones close on (module doc)
-    approach_timeout: float = 3.0  # [s]
-    min_approach_time: float = 0.1  # [s] no touch is taken before this
-    distal_tolerance: float = 0.06  # [rad] distal joint near its touch angle
-    touch_band: float = 0.004  # [rad] proximal angles stay within this ...
-    touch_dwell: float = 0.06  # [s] ... for this long: the fingers have stopped
-    touch_torque_fraction: float = 0.8  # ... while pulling at least this x approach_torque
-    squeeze_torque: float = 0.5  # [N*m] default proximal squeeze torque (torque ratio)
-    transition_torque: float = 0.3  # [N*m] proximal torque of the grasp a transition ends in
-    transition_pull_ratio: float = 1.0  # distal/proximal ratio pulling the object in first ...
-    transition_pull_torque: float = 0.3  # [N*m] ... under this proximal torque ...
-    transition_pull_time: float = 1.5  # [s] ... until the fingers stop, at most this long
-    mimo_reference_torque: float | None = None  # [N*m] default tau_des; None = max joint torque
-    tendon_compliance: float | None = None  # [m/N] tendon stretch per newton between SEA and
-    # joint: angles read through the pulleys are corrected by it (MIMO, the empty-hand test);
-    # None: the bench's calibrated value where the runner knows one, else 0
-    torque_ramp_time: float = 0.3  # [s] torque ratio setpoint ramp
-    mimo: MimoGains = field(default_factory=MimoGains)
-    settle_torque_band: float = 0.02  # [N*m] torques stay within this ...
-    settle_angle_band: float = 0.006  # [rad] ... and angles within this ...
-    settle_dwell: float = 0.12  # [s] ... for this long: settled
-    hold_torque_gain: float = 1.0  # [motor rad per N*m*s] MIMO's hold: integral gain on the
-    # squeeze's torque error (MimoController.hold); 0: eq. 2 regulating the touch pose on
-    # (the paper's MIMO, whose squeeze decays as its angle integral winds it out)
-    grip_lost_fraction: float = 0.5  # a hold whose grip force falls below this share of its
-    # value when the hold began announces grip_lost
-    squeeze_timeout: float = 3.0  # [s]
-    transition_timeout: float = 3.0  # [s] of each transition stage
-    transition_regrasps: int = 2  # re-grasps after a pull-in that stops on the open stops
-    # (controllers/transition.py); 0: none
-    release_timeout: float = 2.0  # [s]
-    release_dwell: float = 0.1  # [s] time at the open command before idle
-    limit_margin: float = 0.03  # [rad] a joint this close to a mechanical limit is at it
-    finger_gap_min: float = 0.002  # [m] link surfaces closer: nothing between them (0: off)
-    open_slack: float = 0.005  # [rad] motor below the taut point in the open pose
-    sea: SeaGains = field(default_factory=SeaGains)
-    plugins: dict[str, dict[str, Any]] = field(default_factory=dict)  # [grasp.<name>] tables
-    # of plugin controllers (controllers.registry), by name
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("mimo", "sea", "plugins") or value is None:
-                continue
-            _number(f.name, value, 0.0, 100.0, low_open=f.name not in _MAY_BE_ZERO)
-        if self.tendon_compliance is not None:
-            _number("tendon_compliance", self.tendon_compliance, 0.0, 1e-3)
-        _number("transition_pull_ratio", self.transition_pull_ratio, 0.0, RATIO.high, low_open=True)
-
-    @classmethod
-    def from_mapping(cls, section: dict[str, Any]) -> GraspConfig:
-        """From a config section; ``mimo`` is a sub-section (see :meth:`MimoGains.from_mapping`)."""
-        known = {f.name for f in fields(cls)} - {"sea", "plugins"}
-        section, plugins = default_registry().split_tables(section, known)
-        kwargs: dict[str, Any] = {"plugins": plugins} if plugins else {}
-        for key, value in section.items():
-            if key not in known:
-                raise ConfigError(f"grasp.{key}", f"unknown key; valid: {sorted(known)}")
-            if key == "mimo":
-                if not isinstance(value, dict):
-                    raise ConfigError("grasp.mimo", "must be a table")
-                kwargs["mimo"] = MimoGains.from_mapping(value, base=cls().mimo)
-            else:
-                kwargs[key] = value
-        try:
-            return cls(**kwargs)
-        except ConfigError as exc:
-            if exc.field.startswith(("grasp.", "mimo.")):
-                raise
-            raise exc.renamed(f"grasp.{exc.field}") from None
-
-
-_MAY_BE_ZERO = (
-    "open_slack", "finger_gap_min", "tendon_compliance", "hold_torque_gain", "transition_regrasps",
-)  # fmt: skip
 
 
 class _StillWindow:
@@ -206,7 +110,7 @@ def _moved(values: list[float], ref: list[float], bands: list[float]) -> bool:
 _ACTIVE = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.RELEASE)
 
 
-class GraspSequencer(TransitionStages, HandController):
+class GraspSequencer(EmptyHandVerdict, HoldGrip, TransitionStages, HandController):
     """One grasp, from the open pose back to idle. See the module docstring for the phases.
 
     params: the gripper's parameter set; request: what to grasp; config: thresholds and gains.
@@ -229,7 +133,7 @@ class GraspSequencer(TransitionStages, HandController):
         self.model = SeaModel(params)
         # [rad per N*m] the stretch of each tendon in its joint's angle reading
         self._stretch = tendon_stretch(self.model, self.config.tendon_compliance or 0.0).tolist()
-        self._check_request()
+        check_request(params, request, self.config)
         self.phase: Phase = Phase.IDLE
         self.outcome: str | None = None
         self.reason: str | None = None
@@ -288,24 +192,6 @@ class GraspSequencer(TransitionStages, HandController):
         if isinstance(ctrl, PluginSqueeze):
             return ctrl.sea_modes
         return _MOTOR_MODES  # idle, release, stopped, fault: motor commands held or moving open
-
-    # --- validation ---------------------------------------------------------------------------
-    def _check_request(self) -> None:
-        req, p = self.request, self.params
-        if not p.distal.lower <= req.distal_angle <= p.distal.upper - self.config.limit_margin:
-            raise RequestRejected(
-                Code.OUT_OF_RANGE,
-                f"distal_angle: {req.distal_angle:.3f} rad outside the distal range "
-                f"[{p.distal.lower:.3f}, {p.distal.upper - self.config.limit_margin:.3f}]",
-                "distal_angle",
-            )
-        top = min(p.max_joint_torque)
-        if req.torque is not None and req.torque > top:
-            raise RequestRejected(
-                Code.OUT_OF_RANGE,
-                f"torque: {req.torque:g} N*m exceeds the joint maximum {top:.3f}",
-                "torque",
-            )
 
     # --- public requests ----------------------------------------------------------------------
     def request_release(self) -> None:
@@ -389,41 +275,6 @@ class GraspSequencer(TransitionStages, HandController):
             return list(sense.q)
         pulley = sense.pulley
         return [pulley[i] for i in PROXIMAL]
-
-    def _empty_hand(self, sense: Proprioception) -> bool:
-        """Nothing can be in the hand: the fingers have closed onto each other and the region
-        they enclose with the palm has no room for the smallest specified object
-        (:meth:`_could_hold`). Judged every 10th tick, on proprioception only.
-
-        Not judged once an enveloping grasp wraps its distal joints (there the fingertips may
-        meet around the object), nor during a transition."""
-        if self._tick % 10 or self.config.finger_gap_min == 0:
-            return False
-        enveloping = self.request.type is GraspType.ENVELOP
-        if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
-            return False
-        if self._stage == "transition" and not self._regrasping:
-            return False
-        return not self._could_hold(sense, self.params.smallest_object)
-
-    def _joint_poses(self, sense: Proprioception) -> list[list[float]]:
-        """The joint angles [rad] the hand may be at, given what it measures: the pulley
-        readings less the tendons' stretch under the measured torques (one pose)."""
-        q, tau, k = sense.q, sense.tau, self._stretch
-        # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
-        return [[q[0] - k[0] * tau[0], q[1] - k[1] * tau[1], q[2] - k[2] * tau[2],
-                 q[3] - k[3] * tau[3]]]  # fmt: skip
-
-    def _could_hold(self, sense: Proprioception, width: float) -> bool:
-        """Whether an object ``width`` [m] wide could be in the hand in some pose that the
-        measurements allow (:meth:`_joint_poses`; :func:`~.touch_geometry.could_hold`)."""
-        gap = self.config.finger_gap_min
-        return any(could_hold(self.params, q, width, gap) for q in self._joint_poses(sense))
-
-    def _tips_meet(self, sense: Proprioception) -> bool:
-        """The fingers touch each other in every pose the measurements allow."""
-        gap = self.config.finger_gap_min
-        return all(fingers_closed(self.params, q, gap) for q in self._joint_poses(sense))
 
     def _probe(self) -> None:
         """The tips meet in front of room for an object: the distal joints yield so that the
@@ -584,29 +435,6 @@ class GraspSequencer(TransitionStages, HandController):
         if isinstance(self._controller, MimoController):
             ramp = self.config.mimo.ramp_time
         return still and self._phase_t >= ramp
-
-    def _begin_hold(self, sense: Proprioception) -> None:
-        """Hold the squeeze where the grasp put it, and remember its grip force."""
-        if isinstance(self._controller, MimoController) and self.config.hold_torque_gain > 0:
-            self._controller.hold(self._sense, self.config.hold_torque_gain)
-        self._hold_grip = self._grip_force(sense)
-        self._grip_lost = False
-        self._set_phase(Phase.HOLD)
-
-    def _grip_force(self, sense: Proprioception) -> float:
-        """[N] the squeeze between the pads, estimated from the measured joint torques (on the
-        underactuated hand from the proximal torques, the distal ones being ratio x those)."""
-        q, tau = self._joint_poses(sense)[0], list(sense.tau)
-        return grip_force(self.params, q, tau, fingertips(self.params, q))
-
-    def _watch_grip(self, sense: Proprioception) -> None:
-        if self._grip_lost or self._hold_grip <= 0 or self._tick % 25:
-            return
-        now = self._grip_force(sense)
-        if now < self.config.grip_lost_fraction * self._hold_grip:
-            self._grip_lost = True
-            details = {"t": self._t, "grip_force": now, "hold_grip_force": self._hold_grip}
-            self._events.append(SequencerEvent(EventKind.GRIP_LOST, details))
 
     def _hold(self, sense: Proprioception, dt: float) -> list[float]:
         cmd = self._controller.step(sense, dt)
