@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -60,6 +60,9 @@ class MimoGains:
     max_command_rate: float = 6.0  # [rad/s] slew limit of each motor command (servo speed)
     motor_min: float | None = None  # [rad] command limits (anti-windup bounds);
     motor_max: float | None = None  # [rad] None: the servo's limits from the parameter set
+    yield_band: float | None = None  # [rad] the pose may yield (MimoController docstring):
+    # a joint held off its reference by more than this drags the reference along; None or 0:
+    # eq. 2 exactly (the default; the label mimo-paper runs None whatever the scenario sets)
 
     def __post_init__(self) -> None:
         _check_vector("mimo.baselines", self.baselines, 6)
@@ -70,11 +73,17 @@ class MimoGains:
             raise ConfigError("mimo.max_command_rate", "must be > 0 rad/s")
         if None not in (self.motor_min, self.motor_max) and not self.motor_min < self.motor_max:
             raise ConfigError("mimo.motor_min", "must be below mimo.motor_max")
+        band = self.yield_band
+        if band is not None and not (
+            isinstance(band, int | float) and math.isfinite(band) and 0 <= band <= 1.0
+        ):
+            raise ConfigError("mimo.yield_band", f"must be in [0, 1] rad (0: off), got {band!r}")
 
     @classmethod
-    def from_mapping(cls, section: dict) -> MimoGains:
-        """From a config section ``{"b": [6], "w": [4], "ramp_time": s, ...}``."""
-        known = {"b", "w", "ramp_time", "max_command_rate", "motor_min", "motor_max"}
+    def from_mapping(cls, section: dict, base: MimoGains | None = None) -> MimoGains:
+        """From a config section ``{"b": [6], "w": [4], "ramp_time": s, ...}``; keys it
+        leaves out keep their values in ``base`` (default: these defaults)."""
+        known = {"b", "w", "ramp_time", "max_command_rate", "motor_min", "motor_max", "yield_band"}
         for key in section:
             if key not in known:
                 raise ConfigError(f"mimo.{key}", f"unknown key; valid: {sorted(known)}")
@@ -83,13 +92,13 @@ class MimoGains:
             if key in section:
                 _check_vector(f"mimo.{key}", section[key], n)
                 kwargs[name] = tuple(section[key])
-        for key in ("ramp_time", "max_command_rate", "motor_min", "motor_max"):
+        for key in ("ramp_time", "max_command_rate", "motor_min", "motor_max", "yield_band"):
             if key in section:
                 value = section[key]
                 if isinstance(value, bool) or not isinstance(value, int | float):
                     raise ConfigError(f"mimo.{key}", f"must be a number, got {value!r}")
                 kwargs[key] = value
-        return cls(**kwargs)
+        return replace(base, **kwargs) if base is not None else cls(**kwargs)
 
 
 def _check_vector(field: str, values: object, n: int) -> None:
@@ -147,6 +156,15 @@ class MimoController(HandController):
     ``tendon_compliance`` [m/N]: the stretch of the tendons between SEA pulley and joint per
     newton; the joint angles fed back are the pulley readings less that stretch under the
     measured torques (:func:`tendon_stretch`; 0: the readings as they are).
+
+    **A pose that yields** (``gains.yield_band``; None: eq. 2 exactly, the paper's MIMO). When
+    the pose held admits no equilibrium (a touch outside the friction cone), the object slips
+    and drags the joints away from ``q_des`` while the angle integral winds up against it. With
+    a band, a joint that is held off its reference by more than the band drags the reference
+    along, so that it stays within the band of the joint: the pose lets go only as far as the
+    object moves it, and the integral gives back what it wound up against that motion
+    (bumplessly: the command continues from the last one). Where the pose is feasible the
+    errors stay inside the band and the controller is eq. 2.
     """
 
     def __init__(
@@ -176,6 +194,11 @@ class MimoController(HandController):
         self.error = [0.0] * 8  # last e = u - y (for logging and tests)
         self.integral = [0.0] * 4  # [motor rad] Ki * integral e, with its initial value
         self._last_cmd: list[float] | None = None
+        self._hold_tau: list[float] | None = None  # [N*m] the torques held (hold())
+        self._hold_gain = 0.0
+        self._yield = self.gains.yield_band or None  # 0 and None: eq. 2 exactly
+        self._motor_per_joint = (1.0 / model.joint_per_pulley).tolist()  # F u per joint rad
+        self._kp_angle = self.kp[:, :4].T.tolist()  # [j][i]: column j of Kp's angle half
 
     @property
     def tau_ref(self) -> list[float]:
@@ -209,6 +232,56 @@ class MimoController(HandController):
         # initial condition of the integrator so that c(0) equals the last command sent
         self.integral = [c - (f + t) for c, f, t in zip(last_cmd, self._ff, kp_e, strict=True)]
 
+    def hold(self, sense: Proprioception, torque_gain: float) -> None:
+        """Hold the grasp as the squeeze left it (the sequencer's hold), bumplessly.
+
+        The squeeze compressed pads and object past the touch pose, and an object can creep
+        along the pads; an angle integral regulating every joint's angle trades the squeeze
+        away for the pose (the grip decays to nothing over a minute). From now on the integral
+        splits each mirror pair of joints (p1/p2, d1/d2): on their *difference*, which moves
+        the object across the fingers, it keeps integrating the angle error about the pose
+        held now (the stiffness that keeps the object in place); on their *sum*, the squeeze,
+        it integrates the torque error about the torques measured now, ``torque_gain`` [motor
+        rad per N*m*s]. Kp and the feed-forward stay as in eq. 2."""
+        self.set_reference(q_des=self.corrected_angles(sense.q, sense.tau))
+        self._hold_tau = [float(t) for t in sense.tau]
+        self._hold_gain = float(torque_gain)
+        kp_e = self._terms(sense.q, sense.tau)[:4]
+        self.integral = [
+            c - (f + t) for c, f, t in zip(self._last_cmd, self._ff, kp_e, strict=True)
+        ]
+
+    def _hold_rates(self, tau: list[float]) -> list[float]:
+        """[motor rad/s] the integral's rate in hold (:meth:`hold`), from :attr:`error`."""
+        e = self.error
+        anti = [0.0] * 8
+        for i, j in ((0, 2), (1, 3)):
+            half = 0.5 * (e[i] - e[j])
+            anti[i], anti[j] = half, -half
+        rate = self.ki.dot(anti).tolist()
+        held = self._hold_tau
+        for i, j in ((0, 2), (1, 3)):
+            squeeze = 0.5 * ((held[i] - tau[i]) + (held[j] - tau[j])) * self._hold_gain
+            rate[i] += squeeze
+            rate[j] += squeeze
+        return rate
+
+    def _drag_reference(self, q: list[float]) -> None:
+        """A yielding pose: each joint more than the band off its reference drags it along,
+        and the integral takes back what the move of the reference adds to the command."""
+        band = self._yield
+        q_des, ff, integral = self.q_des, self._ff, self.integral
+        for j in range(4):
+            off = q_des[j] - q[j]
+            if -band <= off <= band:
+                continue
+            shift = (q[j] + (band if off > 0 else -band)) - q_des[j]  # [rad] of the reference
+            q_des[j] += shift
+            ff[j] += self._motor_per_joint[j] * shift
+            integral[j] -= self._motor_per_joint[j] * shift
+            for i, gain in enumerate(self._kp_angle[j]):
+                integral[i] -= gain * shift
+
     def _set_angles(self, q_des: Sequence[float]) -> None:
         self.q_des = four("q_des", q_des)
         self._ff = self.model.pulley_angle(np.array(self.q_des)).tolist()
@@ -224,7 +297,11 @@ class MimoController(HandController):
         if self._last_cmd is None:
             raise ConfigError("sense", "MimoController.step before reset()")
         self._elapsed += dt
+        if self._yield is not None and self._hold_tau is None:
+            self._drag_reference(self.corrected_angles(sense.q, sense.tau))
         terms = self._terms(sense.q, sense.tau)
+        if self._hold_tau is not None:
+            terms[4:] = self._hold_rates(sense.tau)
         ff = self._ff
         base = [ff[0] + terms[0], ff[1] + terms[1], ff[2] + terms[2], ff[3] + terms[3]]
         increment = [terms[4] * dt, terms[5] * dt, terms[6] * dt, terms[7] * dt]

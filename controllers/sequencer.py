@@ -19,7 +19,14 @@ Phases (``Phase`` values, as on the wire)::
   between them: outcome ``failed``.
 * **squeeze**: the chosen controller (MIMO or fixed torque ratio) raises the torques until they
   and the joint angles settle (inside ``settle_*_band`` for ``settle_dwell``): outcome ``holding``.
-* **hold**: the squeeze controller keeps running; a lost object (fingers closed) fails the grasp.
+* **hold**: the squeeze controller keeps running, holding the squeeze where the grasp put it
+  (MIMO's integral keeps the object's place across the fingers but holds the squeeze on the
+  torques the grasp reached, so it cannot wind the squeeze back out:
+  :meth:`~.mimo.MimoController.hold`). If the grip force (estimated from the joint
+  torques) falls below ``grip_lost_fraction`` of its value at the start of the hold, a
+  ``grip_lost`` event says so, once per hold. A lost object (fingers closed with no room
+  left between them) fails the grasp. A squeeze that does not settle in time holds on
+  (outcome ``timeout``) unless the hand is empty.
 * **transition**: joint torque control turns a fingertip grasp into an enveloping one, in two
   stages. The pull-in runs at the top of the paper's ratio range (``transition_pull_ratio``,
   1.0; never below the requested ratio) under a low proximal torque: the distal joints out-pull
@@ -38,26 +45,26 @@ for the last three), announced by a ``grasp_done`` event.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from .base import HandController, Proprioception, SequencerEvent
-from .errors import ConfigError, InvalidPhase, RequestRejected
-from .mimo import MimoController, MimoGains, tendon_stretch
+from .empty_hand import EmptyHandVerdict
+from .errors import InvalidPhase
+from .grasp_config import GraspConfig, check_request
+from .hold_grip import HoldGrip
+from .mimo import MimoController, tendon_stretch
 from .params import GripperParams
 from .plugin_squeeze import PluginSqueeze, plugin_squeeze
-from .registry import default_registry
 from .sea import SeaModel, nominal_open_pose
-from .sea_modes import SeaGains, SeaModes
+from .sea_modes import SeaModes
 from .torque_ratio import JointTorqueController, ProximalTorqueController, TorqueRatioController
 from .touch_geometry import fingers_closed
+from .transition import TransitionStages
 from .vocabulary import (
     DISTAL,
     PROXIMAL,
-    RATIO,
-    Code,
     Controller,
     EventKind,
     GraspRequest,
@@ -66,89 +73,6 @@ from .vocabulary import (
     Phase,
     SeaMode,
 )
-
-
-def _number(field_name: str, value: Any, low: float, high: float, *, low_open: bool = False):
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(field_name, f"must be a finite number, got {value!r}")
-    if value < low or value > high or (low_open and value == low):
-        lo = "(" if low_open else "["
-        raise ConfigError(field_name, f"must be in {lo}{low}, {high}], got {value}")
-
-
-@dataclass(frozen=True)
-class GraspConfig:
-    """Thresholds, timeouts and gains of the sequencer (SI units)."""
-
-    approach_torque: float = 0.15  # [N*m] proximal joint torque while closing
-    envelop_distal_torque: float = 0.25  # [N*m] distal torque wrapping an enveloping grasp ...
-    envelop_proximal_torque: float = 0.3  # [N*m] ... while the proximal joints hold the object
-    envelop_backoff: float = 0.08  # [rad] distal back-off when the fingertips meet, not the object
-    approach_timeout: float = 3.0  # [s]
-    min_approach_time: float = 0.1  # [s] no touch is taken before this
-    distal_tolerance: float = 0.06  # [rad] distal joint near its touch angle
-    touch_band: float = 0.004  # [rad] proximal angles stay within this ...
-    touch_dwell: float = 0.06  # [s] ... for this long: the fingers have stopped
-    touch_torque_fraction: float = 0.8  # ... while pulling at least this x approach_torque
-    squeeze_torque: float = 0.5  # [N*m] default proximal squeeze torque (torque ratio)
-    transition_torque: float = 0.3  # [N*m] proximal torque of the grasp a transition ends in
-    transition_pull_ratio: float = 1.0  # distal/proximal ratio pulling the object in first ...
-    transition_pull_torque: float = 0.3  # [N*m] ... under this proximal torque ...
-    transition_pull_time: float = 1.5  # [s] ... until the fingers stop, at most this long
-    mimo_reference_torque: float | None = None  # [N*m] default tau_des; None = max joint torque
-    tendon_compliance: float | None = None  # [m/N] tendon stretch per newton between SEA and
-    # joint: angles read through the pulleys are corrected by it (MIMO, the empty-hand test);
-    # None: the bench's calibrated value where the runner knows one, else 0
-    torque_ramp_time: float = 0.3  # [s] torque ratio setpoint ramp
-    mimo: MimoGains = field(default_factory=MimoGains)
-    settle_torque_band: float = 0.02  # [N*m] torques stay within this ...
-    settle_angle_band: float = 0.006  # [rad] ... and angles within this ...
-    settle_dwell: float = 0.12  # [s] ... for this long: settled
-    squeeze_timeout: float = 3.0  # [s]
-    transition_timeout: float = 3.0  # [s]
-    release_timeout: float = 2.0  # [s]
-    release_dwell: float = 0.1  # [s] time at the open command before idle
-    limit_margin: float = 0.03  # [rad] a joint this close to a mechanical limit is at it
-    finger_gap_min: float = 0.002  # [m] link surfaces closer: nothing between them (0: off)
-    open_slack: float = 0.005  # [rad] motor below the taut point in the open pose
-    sea: SeaGains = field(default_factory=SeaGains)
-    plugins: dict[str, dict[str, Any]] = field(default_factory=dict)  # [grasp.<name>] tables
-    # of plugin controllers (controllers.registry), by name
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("mimo", "sea", "plugins") or value is None:
-                continue
-            _number(f.name, value, 0.0, 100.0, low_open=f.name not in _MAY_BE_ZERO)
-        if self.tendon_compliance is not None:
-            _number("tendon_compliance", self.tendon_compliance, 0.0, 1e-3)
-        _number("transition_pull_ratio", self.transition_pull_ratio, 0.0, RATIO.high, low_open=True)
-
-    @classmethod
-    def from_mapping(cls, section: dict[str, Any]) -> GraspConfig:
-        """From a config section; ``mimo`` is a sub-section (see :meth:`MimoGains.from_mapping`)."""
-        known = {f.name for f in fields(cls)} - {"sea", "plugins"}
-        section, plugins = default_registry().split_tables(section, known)
-        kwargs: dict[str, Any] = {"plugins": plugins} if plugins else {}
-        for key, value in section.items():
-            if key not in known:
-                raise ConfigError(f"grasp.{key}", f"unknown key; valid: {sorted(known)}")
-            if key == "mimo":
-                if not isinstance(value, dict):
-                    raise ConfigError("grasp.mimo", "must be a table")
-                kwargs["mimo"] = MimoGains.from_mapping(value)
-            else:
-                kwargs[key] = value
-        try:
-            return cls(**kwargs)
-        except ConfigError as exc:
-            if exc.field.startswith(("grasp.", "mimo.")):
-                raise
-            raise exc.renamed(f"grasp.{exc.field}") from None
-
-
-_MAY_BE_ZERO = ("open_slack", "finger_gap_min", "tendon_compliance")
 
 
 class _StillWindow:
@@ -186,7 +110,7 @@ def _moved(values: list[float], ref: list[float], bands: list[float]) -> bool:
 _ACTIVE = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.RELEASE)
 
 
-class GraspSequencer(HandController):
+class GraspSequencer(EmptyHandVerdict, HoldGrip, TransitionStages, HandController):
     """One grasp, from the open pose back to idle. See the module docstring for the phases.
 
     params: the gripper's parameter set; request: what to grasp; config: thresholds and gains.
@@ -209,7 +133,7 @@ class GraspSequencer(HandController):
         self.model = SeaModel(params)
         # [rad per N*m] the stretch of each tendon in its joint's angle reading
         self._stretch = tendon_stretch(self.model, self.config.tendon_compliance or 0.0).tolist()
-        self._check_request()
+        check_request(params, request, self.config)
         self.phase: Phase = Phase.IDLE
         self.outcome: str | None = None
         self.reason: str | None = None
@@ -230,6 +154,12 @@ class GraspSequencer(HandController):
         self._stages_left: list[tuple[float, float, float]] = []  # transition stages to come
         self._stage_time = math.inf  # [s] longest time of the transition stage running
         self._wrap_capped = False  # ... and stopped short of the other finger
+        self._probing = False  # approach: tips met in front of room for an object (_probe)
+        self._regrasping = False  # a transition's re-grasp: opening or approaching again
+        self._regrasps_left = 0
+        self._ratio = 0.5  # the transition's requested distal/proximal ratio
+        self._hold_grip = 0.0  # [N] grip force when the hold began
+        self._grip_lost = False  # grip_lost announced in this hold
         self._still = _StillWindow(self.config.touch_dwell)
         self._release_at_open = 0.0
         self._tick = 0
@@ -263,44 +193,7 @@ class GraspSequencer(HandController):
             return ctrl.sea_modes
         return _MOTOR_MODES  # idle, release, stopped, fault: motor commands held or moving open
 
-    # --- validation ---------------------------------------------------------------------------
-    def _check_request(self) -> None:
-        req, p = self.request, self.params
-        if not p.distal.lower <= req.distal_angle <= p.distal.upper - self.config.limit_margin:
-            raise RequestRejected(
-                Code.OUT_OF_RANGE,
-                f"distal_angle: {req.distal_angle:.3f} rad outside the distal range "
-                f"[{p.distal.lower:.3f}, {p.distal.upper - self.config.limit_margin:.3f}]",
-                "distal_angle",
-            )
-        top = min(p.max_joint_torque)
-        if req.torque is not None and req.torque > top:
-            raise RequestRejected(
-                Code.OUT_OF_RANGE,
-                f"torque: {req.torque:g} N*m exceeds the joint maximum {top:.3f}",
-                "torque",
-            )
-
     # --- public requests ----------------------------------------------------------------------
-    def request_transition(self, ratio: float) -> None:
-        """From ``hold``: joint torque control ending at distal = ``ratio`` x proximal, after a
-        pull-in stage (module docstring) that brings the object onto the proximal links."""
-        ratio = RATIO.check(ratio)
-        self._require("transition", (Phase.HOLD,))
-        if not self.uses_joint_angles:
-            raise InvalidPhase("request_transition (underactuated gripper)", self.phase, ())
-        cfg = self.config
-        ratio = float(ratio)
-        # (ratio, proximal torque [N*m], longest time [s]): pull the object in, then grasp it
-        self._stages_left = [
-            (max(ratio, cfg.transition_pull_ratio), cfg.transition_pull_torque,
-             cfg.transition_pull_time),
-            (ratio, cfg.transition_torque, math.inf),
-        ]  # fmt: skip
-        self._start_stage()
-        self._stage = "transition"
-        self._set_phase(Phase.TRANSITION, ratio=float(ratio))
-
     def request_release(self) -> None:
         """Open the hand. An unfinished grasp ends ``aborted``."""
         allowed = (Phase.APPROACH, Phase.SQUEEZE, Phase.HOLD, Phase.TRANSITION, Phase.STOPPED)
@@ -354,7 +247,9 @@ class GraspSequencer(HandController):
         return list(cmd)
 
     # --- approach and touch -------------------------------------------------------------------
-    def _begin_approach(self, sense: Proprioception) -> None:
+    def _begin_approach(self, sense: Proprioception, regrasp: bool = False) -> None:
+        """The approach from the last command; ``regrasp``: a transition's re-grasp, which
+        keeps the phase ``transition``."""
         self._modes.reset(self._last_cmd)
         distal_pulley = float(self.model.pulley_angle(np.full(4, self.request.distal_angle))[1])
         for i in DISTAL:
@@ -366,8 +261,12 @@ class GraspSequencer(HandController):
             self._modes.set(i, SeaMode.TORQUE, self.config.approach_torque)
         self._wrapping = False
         self._wrap_capped = False
+        self._probing = False
         self._still = _StillWindow(self.config.touch_dwell)
-        self._set_phase(Phase.APPROACH)
+        if regrasp:
+            self._handler, self._phase_t = type(self)._approach, 0.0
+        else:
+            self._set_phase(Phase.APPROACH)
 
     def _position(self, sense: Proprioception) -> list[float]:
         """What shows the fingers moving: joint angles, or (underactuated) proximal pulleys
@@ -377,25 +276,13 @@ class GraspSequencer(HandController):
         pulley = sense.pulley
         return [pulley[i] for i in PROXIMAL]
 
-    def _empty_hand(self, q: list[float], tau: list[float]) -> bool:
-        """Fingers closed onto each other with nothing between them (proprioception only: the
-        joint angles ``q`` [rad] read through the pulleys, less the tendons' stretch under the
-        torques ``tau`` [N*m]).
-
-        Not judged once an enveloping grasp wraps its distal joints: there the fingertips may
-        meet around the object."""
-        # judged every 10th tick (self._every(10), inlined)
-        if self._tick % 10 or not self.uses_joint_angles or self.config.finger_gap_min == 0:
-            return False
-        enveloping = self.request.type is GraspType.ENVELOP
-        if enveloping and (self._wrapping or self.phase is not Phase.APPROACH):
-            return False
-        if self._stage == "transition" or self.phase is Phase.TRANSITION:
-            return False
-        k = self._stretch
-        q = [q[0] - k[0] * tau[0], q[1] - k[1] * tau[1], q[2] - k[2] * tau[2], q[3] - k[3] * tau[3]]
-        # plain floats: the kinematics' scalar math is cheaper on them than on numpy scalars
-        return fingers_closed(self.params, q, self.config.finger_gap_min)
+    def _probe(self) -> None:
+        """The tips meet in front of room for an object: the distal joints yield so that the
+        proximal ones close on, onto the object or, on an empty hand, until no room is left."""
+        for i in DISTAL:
+            self._modes.set(i, SeaMode.TORQUE, self.config.probe_distal_torque)
+        self._probing = True
+        self._still = _StillWindow(self.config.touch_dwell)
 
     def _approach(self, sense: Proprioception, dt: float) -> list[float]:
         cfg = self.config
@@ -404,8 +291,17 @@ class GraspSequencer(HandController):
         if self._phase_t > cfg.approach_timeout:
             self._fail(Outcome.TIMEOUT, f"no touch within {cfg.approach_timeout:.1f} s")
             return cmd
-        if self._empty_hand(q, tau):
-            self._fail(Outcome.FAILED, "fingers closed on each other: nothing held between them")
+        if self._empty_hand(sense):
+            self._fail(Outcome.FAILED, "nothing held: the fingers closed with no room between them")
+            return cmd
+        if (
+            not self._probing
+            and not self._wrapping
+            and self.uses_joint_angles
+            and self._every(10)
+            and self._tips_meet(sense)
+        ):
+            self._probe()
             return cmd
         if self._wrapping and not self._wrap_capped and self._every(5):
             self._cap_wrap(q)
@@ -419,7 +315,7 @@ class GraspSequencer(HandController):
         if self._wrapping and not self._wrap_capped and (tau[1] < wrap_pull or tau[3] < wrap_pull):
             return cmd
         if self.uses_joint_angles:
-            if not self._wrapping and any(
+            if not (self._wrapping or self._probing) and any(
                 abs(q[i] - self.request.distal_angle) > cfg.distal_tolerance for i in DISTAL
             ):
                 return cmd
@@ -427,7 +323,7 @@ class GraspSequencer(HandController):
             if q[0] >= upper or q[2] >= upper:
                 self._fail(Outcome.FAILED, "a finger closed to its joint limit: nothing to grasp")
                 return cmd
-            if self.request.type is GraspType.ENVELOP and not self._wrapping:
+            if self.request.type is GraspType.ENVELOP and not (self._wrapping or self._probing):
                 for i in DISTAL:
                     self._modes.set(i, SeaMode.TORQUE, cfg.envelop_distal_torque)
                 for i in PROXIMAL:
@@ -438,7 +334,10 @@ class GraspSequencer(HandController):
         self._touch(q, tau)
         self._last_cmd = cmd
         self._start_controller(self._make_squeeze_controller())
-        self._set_phase(Phase.SQUEEZE, controller=self.request.controller)
+        if self._regrasping:
+            self._regrasped()
+        else:
+            self._set_phase(Phase.SQUEEZE, controller=self.request.controller)
         return cmd
 
     def _cap_wrap(self, q: list[float]) -> None:
@@ -506,43 +405,23 @@ class GraspSequencer(HandController):
         cfg = self.config
         cmd = self._controller.step(sense, dt)
         squeezing = self.phase is _SQUEEZE
-        if self._empty_hand(sense.q, sense.tau):
-            self._fail(Outcome.FAILED, "object lost: fingers closed on each other")
+        if self._empty_hand(sense):
+            self._fail(Outcome.FAILED, "object lost: fingers closed with no room between them")
             return cmd
         if self._stages_left and (self._phase_t > self._stage_time):
-            self._next_stage()
-        elif self._settled(sense, dt) and not self._next_stage():
+            self._next_stage(sense)
+        elif self._settled(sense, dt) and not self._next_stage(sense):
             self._finish(Outcome.HOLDING, None)
-            self._set_phase(Phase.HOLD)
+            self._begin_hold(sense)
             return cmd
         timeout = cfg.squeeze_timeout if squeezing else cfg.transition_timeout
         if self._phase_t > timeout:
             what = "squeeze" if squeezing else "transition"
             reason = f"torques did not settle within {timeout:.1f} s of {what}"
-            if squeezing:
-                self._fail(Outcome.TIMEOUT, reason)
-            else:  # keep the object: the hand still holds it under torque control
-                self._finish(Outcome.TIMEOUT, reason)
-                self._set_phase(Phase.HOLD)
+            # keep the object: the hand is not empty (the test above) and still holds it
+            self._finish(Outcome.TIMEOUT, reason)
+            self._begin_hold(sense)
         return cmd
-
-    def _start_stage(self) -> None:
-        """The next transition stage: its torque ratio controller, from the present torques."""
-        ratio, torque, self._stage_time = self._stages_left.pop(0)
-        cfg = self.config
-        ctrl = TorqueRatioController(
-            self.model, torque, ratio, cfg.torque_ramp_time, cfg.sea, start_at_ratio=True
-        )
-        self._start_controller(ctrl)
-        self._phase_t = 0.0
-
-    def _next_stage(self) -> bool:
-        """Transition: the stage that ran settled (or its time is up): start the next one.
-        False when none is left."""
-        if not self._stages_left:
-            return False
-        self._start_stage()
-        return True
 
     def _settled(self, sense: Proprioception, dt: float) -> bool:
         values = self._position(sense)
@@ -559,9 +438,11 @@ class GraspSequencer(HandController):
 
     def _hold(self, sense: Proprioception, dt: float) -> list[float]:
         cmd = self._controller.step(sense, dt)
-        if self._empty_hand(sense.q, sense.tau):
+        if self.uses_joint_angles:
+            self._watch_grip(sense)
+        if self._empty_hand(sense):
             self._stage = "hold"
-            self._fail(Outcome.FAILED, "object lost during hold: fingers closed on each other")
+            self._fail(Outcome.FAILED, "object lost during hold: no room left between the fingers")
         return cmd
 
     # --- release ------------------------------------------------------------------------------
@@ -572,6 +453,16 @@ class GraspSequencer(HandController):
 
     def _release(self, sense: Proprioception, dt: float) -> list[float]:
         """Motor position control to the open pose at the servo's speed limit."""
+        cmd = self._toward_open(dt)
+        if self._release_at_open >= self.config.release_dwell:
+            self._set_phase(Phase.IDLE)
+        elif self._phase_t > self.config.release_timeout:
+            self._set_phase(Phase.IDLE, reason="release timed out")
+        return cmd
+
+    def _toward_open(self, dt: float) -> list[float]:
+        """One step of the motor commands toward the open pose at the servo's speed limit
+        (``_release_at_open``: how long they have been there [s])."""
         max_step = self.config.sea.max_command_rate * dt
         low = -max_step
         cmd = []
@@ -584,10 +475,6 @@ class GraspSequencer(HandController):
             at_open = at_open and abs(c - target) < 1e-9
         if at_open:
             self._release_at_open += dt
-        if self._release_at_open >= self.config.release_dwell:
-            self._set_phase(Phase.IDLE)
-        elif self._phase_t > self.config.release_timeout:
-            self._set_phase(Phase.IDLE, reason="release timed out")
         return cmd
 
     def _hold_last(self, sense: Proprioception, dt: float) -> list[float]:

@@ -40,8 +40,9 @@ from seagrip.controllers.vocabulary import (
 from seagrip.drivers.mujoco.driver import SimDriver
 from seagrip.drivers.mujoco.scene import SceneSpec
 
+from .disturbance import Held, disturb
 from .nuisance import Nuisance
-from .scoring import LimitWatch, score_grasp, smallest_width, torque_magnitude
+from .scoring import LimitWatch, between_fingers, score_grasp, smallest_width, torque_magnitude
 from .trial import CSV_FIELDS, ControllerLabel, RunnerConfig, TrialResult, TrialSpec
 
 
@@ -50,7 +51,9 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
 
     The trial is the daemon's tick without the clock: the supervisor of a sim driver, ticked
     through :func:`~seagrip.controllers.shell.run_for`, with the grasp and the transition
-    submitted as requests (the path the wire's requests take). Ground truth only scores.
+    submitted as requests (the path the wire's requests take). Ground truth only scores, and
+    it alone judges: a sequencer that gives up opens the hand, the trial runs on until the
+    hand is open, and the object is judged where that leaves it.
     """
     cfg = config or RunnerConfig()
     params = cfg.params
@@ -70,7 +73,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
             driver.motor_limits[0],
             driver.motor_limits[1],
             dt,
-            grasp=_calibrated(cfg.grasp, nuisance),
+            grasp=_calibrated(_for_label(cfg.grasp, ctrl), nuisance),
             open_pose=driver.open_pose_motor(),
             underactuated_ratio=ctrl.ratio if ua else None,
         )
@@ -84,18 +87,16 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
                 raise ConfigError("trial", f"the grasp request was refused: {reply.message}")
             # a plugin that fails to build: an error row
             trial.fault, seconds = {"code": reply.code, "message": reply.message}, 0.0
-        watch = _TrialWatch(supervisor, evaluator, trial, LimitWatch(params, cfg.scoring), cfg)
+        watch = _TrialWatch(supervisor, evaluator, trial, LimitWatch(params, cfg.scoring), cfg,
+                            smallest_width(spec.obj), spec.experiment)  # fmt: skip
         run = run_for(supervisor, driver, seconds, until=watch)
         state = supervisor.snapshot(0.0) if run.last is None else run.last.state
-        limits = watch.limits
-        # the hand still holds (a transition that timed out keeps holding): judge by ground truth
-        holding = supervisor.phase is Phase.HOLD
-        score = score_grasp(
-            evaluator, params, trial.touch_q, holding, cfg.scoring, smallest_width(spec.obj),
-            experiment=spec.experiment, bore_on_limit=limits.bore,
-        )  # fmt: skip
+        score = watch.score()
         final_tau = trial.measured_torques(state.tau)
         sim_s = evaluator.time
+        pushed = None
+        if cfg.disturbance is not None and score.success:
+            pushed = disturb(Held(driver, supervisor, run.now, cfg.scoring), cfg.disturbance)
     return TrialResult(
         index=spec.index,
         experiment=spec.experiment,
@@ -110,6 +111,9 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         seed=spec.seed,
         outcome=trial.outcome or "none",
         reason=trial.reason or "",
+        gave_up=watch.gave_up,
+        gave_up_while_held=watch.gave_up_while_held,
+        held_before_transition=watch.held_before_transition,
         success=score.success and trial.fault is None,
         held=score.held,
         kind=score.kind,
@@ -122,7 +126,15 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         wall_s=time.perf_counter() - wall0,
         nuisance=None if nuisance is None else nuisance.columns(spec.obj.shape, params),
         error="" if trial.fault is None else f"{trial.fault['code']}: {trial.fault['message']}",
+        disturbance=pushed,
     )
+
+
+def _for_label(grasp: GraspConfig, ctrl: ControllerLabel) -> GraspConfig:
+    """``grasp`` as the label runs it: ``mimo-paper`` is eq. 2-4 exactly (no yielding pose)."""
+    if ctrl.kind != "mimo-paper" or grasp.mimo.yield_band is None:
+        return grasp
+    return replace(grasp, mimo=replace(grasp.mimo, yield_band=None))
 
 
 def _scene(spec: TrialSpec) -> SceneSpec:
@@ -151,14 +163,22 @@ def _calibrated(grasp: GraspConfig, nuisance: Nuisance | None) -> GraspConfig:
 class _TrialWatch:
     """What a trial looks at after every tick (the ``until`` of :func:`run_for`): the touch
     and the outcome (``trial``), whether a joint bears on a limit from the touch on
-    (``limits``), the transition to request after ``hold_time`` of holding; True ends the
-    trial (held long enough, released, idle, stopped or in fault)."""
+    (``limits``), the transition to request after ``hold_time`` of holding, and what ground
+    truth saw when the sequencer gave up (``gave_up``, ``gave_up_while_held``) or a transition
+    began (``held_before_transition``); True ends the trial (held long enough, the hand open
+    again, stopped or in fault)."""
 
-    def __init__(self, supervisor, evaluator, trial: _TrialLog, limits: LimitWatch, cfg):
+    def __init__(self, supervisor, evaluator, trial: _TrialLog, limits: LimitWatch, cfg,
+                 width: float, experiment: str):  # fmt: skip
         self.supervisor, self.evaluator = supervisor, evaluator
         self.trial, self.limits, self.cfg = trial, limits, cfg
+        self.width, self.experiment = width, experiment  # [m] the object's smallest width
         self.holding_since: float | None = None
         self.transition_done = trial.ctrl.kind != "transition"
+        self.gave_up = False
+        self.gave_up_while_held = False
+        # a transition trial whose fingertip grasp never held counts as not held before it
+        self.held_before_transition: bool | None = None if self.transition_done else False
 
     def __call__(self, out, now: float) -> bool:
         state, trial = out.state, self.trial
@@ -167,6 +187,13 @@ class _TrialWatch:
         if trial.touch_q is not None:  # from the touch on: did a joint bear on a limit?
             self.limits.observe(self.evaluator)
         phase = state.phase
+        if phase == Phase.RELEASE:
+            if not self.gave_up:  # the runner never asks for a release: the sequencer gave up
+                self.gave_up = True
+                self.gave_up_while_held = between_fingers(
+                    self.evaluator, self.cfg.params, self.width, self.cfg.scoring
+                )
+            return False
         if phase in _ENDS:
             return True
         if phase != Phase.HOLD:
@@ -178,6 +205,7 @@ class _TrialWatch:
             return False
         if self.transition_done:
             return True
+        self.held_before_transition = self.score().kind in _HELD_AT_REST
         reply = self.supervisor.apply(TransitionRequest(trial.ctrl.ratio), now)
         if not reply.ok:
             raise ConfigError("trial", f"the transition request was refused: {reply.message}")
@@ -185,8 +213,16 @@ class _TrialWatch:
         self.holding_since = None
         return False
 
+    def score(self):
+        """The ground-truth score of the hand as it is now."""
+        return score_grasp(
+            self.evaluator, self.cfg.params, self.trial.touch_q, self.cfg.scoring, self.width,
+            experiment=self.experiment, bore_on_limit=self.limits.bore,
+        )  # fmt: skip
 
-_ENDS = (Phase.RELEASE, Phase.IDLE, Phase.STOPPED, Phase.FAULT)
+
+_HELD_AT_REST = ("fingertip", "enveloping", "joint_limit")
+_ENDS = (Phase.IDLE, Phase.STOPPED, Phase.FAULT)
 
 
 class _TrialLog:
@@ -231,7 +267,7 @@ def _request(spec: TrialSpec, cfg: RunnerConfig) -> GraspRequest:
     distal = spec.distal_angle or 0.0
     if ctrl.kind == "plugin":
         return GraspRequest(grasp_type, ctrl.label, 0.5, None, distal)
-    if ctrl.kind in ("mimo", "transition"):
+    if ctrl.kind in ("mimo", "mimo-paper", "transition"):
         ratio = cfg.envelop_mimo_ratio if grasp_type is GraspType.ENVELOP else 0.5
         return GraspRequest(grasp_type, Controller.MIMO, ratio, None, distal)
     return GraspRequest(grasp_type, Controller.TORQUE_RATIO, ctrl.ratio, cfg.squeeze_torque, distal)

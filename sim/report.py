@@ -37,6 +37,8 @@ import numpy as np
 
 from seagrip.controllers.statistics import Z95, percentile, wilson_interval
 
+from .disturbance_figure import CAPTION as DISTURBANCE_CAPTION
+from .disturbance_figure import draw_disturbance, has_disturbance
 from .scoring import SUCCESS_KINDS
 
 DIMENSIONS: dict[str, tuple[str, Callable]] = {
@@ -537,7 +539,7 @@ FIGURES: list[Figure] = [
            lambda res, lab: not _has_baselines(res, lab), _RESULTS_CAPTION),
     Figure("torque.png", lambda res, lab, out, t: torque_figure(res, lab, out, t),
            lambda res, lab: True, _TORQUE_CAPTION),
-    # the disturbance stage adds its figure here: Figure("disturbance.png", ...)
+    Figure("disturbance.png", draw_disturbance, has_disturbance, DISTURBANCE_CAPTION),
 ]  # fmt: skip
 
 

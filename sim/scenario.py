@@ -64,11 +64,15 @@ from seagrip.controllers.vocabulary import plugin_name_problem
 from seagrip.drivers.mujoco.objects import ObjectSpec, parse_object
 from seagrip.drivers.toml_files import read_toml
 
+from .disturbance import DisturbanceConfig
 from .nuisance import Nuisance, NuisanceConfig, condition_seed
 from .trial import ControllerLabel, TrialSpec
 
 EXPERIMENTS: tuple[str, ...] = ("fingertip", "envelop", "transition")
-TOP_KEYS = {"experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance"}
+TOP_KEYS = {
+    "experiment", "controllers", "objects", "sweep", "grasp", "seed", "name", "nuisance",
+    "disturbance",
+}  # fmt: skip
 SWEEP_KEYS = {"locations", "distal_angles_deg", "friction", "replicates"}
 MAX_REPLICATES = 1000
 LOCATION_RANGE = (0.03, 0.2)  # [m] object centres the scene accepts
@@ -90,6 +94,7 @@ class Scenario:
     grasp: GraspConfig = field(default_factory=GraspConfig)
     replicates: int = 1
     nuisance: NuisanceConfig = field(default_factory=NuisanceConfig)
+    disturbance: DisturbanceConfig | None = None  # the [disturbance] table: the stage runs
 
     @property
     def labels(self) -> list[str]:
@@ -158,13 +163,13 @@ def _check_replicates(where: str, value: Any) -> int:
 
 
 def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel:
-    """``mimo`` | ``ftr-R`` | ``ua-R`` | ``mimo-then-R``."""
+    """``mimo`` | ``mimo-paper`` | ``ftr-R`` | ``ua-R`` | ``mimo-then-R``."""
     if not isinstance(label, str):
         raise ConfigError(where, f"must be a string, got {label!r}")
-    if label == "mimo":
+    if label in ("mimo", "mimo-paper"):
         if experiment == "transition":
             raise ConfigError(where, "a transition experiment needs 'mimo-then-R'")
-        return ControllerLabel("mimo", "mimo")
+        return ControllerLabel(label, label)
     for prefix, kind, low, high in (
         ("mimo-then-", "transition", 0.05, 3.0),
         ("ftr-", "ftr", 0.05, 3.0),
@@ -196,8 +201,8 @@ def parse_controller(label: Any, where: str, experiment: str) -> ControllerLabel
         return ControllerLabel(label, "plugin")
     plugins = ", ".join(n for n in default_registry().names() if default_registry().is_plugin(n))
     raise ConfigError(
-        where, f"unknown controller {label!r}; valid: mimo, ftr-R, ua-R, mimo-then-R, or an "
-        f"installed plugin controller ({plugins or 'none installed'})",
+        where, f"unknown controller {label!r}; valid: mimo, mimo-paper, ftr-R, ua-R, mimo-then-R, "
+        f"or an installed plugin controller ({plugins or 'none installed'})",
     )  # fmt: skip
 
 
@@ -301,6 +306,9 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
         grasp=grasp,
         replicates=replicates,
         nuisance=nuisance,
+        disturbance=(
+            DisturbanceConfig.from_mapping(data["disturbance"]) if "disturbance" in data else None
+        ),
     )
 
 

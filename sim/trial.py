@@ -12,6 +12,8 @@ from seagrip.controllers.params import DEFAULT_PARAMS, GripperParams
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.drivers.mujoco.objects import ObjectSpec
 
+from .disturbance import METRICS as DISTURBANCE_METRICS
+from .disturbance import DisturbanceConfig
 from .nuisance import COLUMNS as NUISANCE_COLUMNS
 from .nuisance import Nuisance
 from .scoring import ScoringConfig
@@ -55,14 +57,17 @@ class RunnerConfig:
 
     control_period: float = 0.004  # [s] one tick (250 Hz; 2 physics steps per tick): results
     # match 500 Hz (docs/experiments.md) at half the Python work per simulated second
-    hold_time: float = 0.3  # [s] hold after the sequencer reports holding, before scoring
-    max_time: float = 8.0  # [s] hard cap of one trial
+    hold_time: float = 3.0  # [s] hold after the sequencer reports holding, before scoring (and
+    # before a transition): long enough to see a grip decay
+    max_time: float = 16.0  # [s] hard cap of one trial
     noise: bool = True  # sensor noise on top of quantisation (seeded per trial)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     scoring: ScoringConfig = field(default_factory=ScoringConfig)
     squeeze_torque: float | None = None  # [N*m] override of the request torque
     envelop_mimo_ratio: float = 0.3  # distal/proximal reference torques of enveloping MIMO
     params: GripperParams = DEFAULT_PARAMS  # the gripper (what-if studies change it here)
+    disturbance: DisturbanceConfig | None = None  # the disturbance stage after a successful
+    # hold (sim/disturbance.py); None: not run
 
 
 @dataclass
@@ -81,6 +86,9 @@ class TrialResult:
     seed: int
     outcome: str  # sequencer outcome
     reason: str
+    gave_up: bool  # the sequencer opened the hand on its own (failed, or timed out)
+    gave_up_while_held: bool  # ... while ground truth had the object between the fingers
+    held_before_transition: bool | None  # transition trials: held at rest when it began
     success: bool  # as the experiment defines it (scoring)
     held: bool  # the object is in the hand at the end
     kind: str  # fingertip | enveloping | joint_limit | caged | failed
@@ -92,16 +100,22 @@ class TrialResult:
     sim_s: float
     wall_s: float
     nuisance: dict[str, float | int] | None = None
+    disturbance: dict[str, float] | None = None  # METRICS of the disturbance stage, if it ran
     error: str = ""  # "<fault code>: <message>" when the trial ended in a fault (never a success)
 
     def row(self) -> dict[str, Any]:
-        """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns."""
+        """The CSV row: every field, the nuisances flattened into their ``nz_*`` columns and
+        the disturbance figures into theirs (empty where the stage did not run)."""
         out = asdict(self)
         drawn = out.pop("nuisance") or {}
         out.update({name: drawn.get(name) for name in NUISANCE_COLUMNS})
+        pushed = out.pop("disturbance") or {}
+        out.update({name: pushed.get(name) for name in DISTURBANCE_METRICS})
         return out
 
 
-CSV_FIELDS = [f for f in TrialResult.__dataclass_fields__ if f != "nuisance"] + list(
-    NUISANCE_COLUMNS
+CSV_FIELDS = (
+    [f for f in TrialResult.__dataclass_fields__ if f not in ("nuisance", "disturbance")]
+    + list(NUISANCE_COLUMNS)
+    + list(DISTURBANCE_METRICS)
 )

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 from helpers import DT, JointPlant
 
+from seagrip.controllers.base import Proprioception
 from seagrip.controllers.errors import ConfigError, InvalidPhase, RequestRejected
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import nominal_open_pose
 from seagrip.controllers.sequencer import GraspConfig, GraspSequencer
-from seagrip.controllers.touch_geometry import fingers_closed
+from seagrip.controllers.touch_geometry import could_hold, enclosed_room, fingers_closed
 from seagrip.controllers.underactuated import UnderactuatedGraspSequencer
 from seagrip.controllers.vocabulary import GraspRequest, Phase
 
@@ -264,6 +265,67 @@ def test_fingers_closed_geometry():
     # proximal -10 deg, distal 20 deg: tips about 41 mm apart (axes at +-20 mm)
     q = np.radians([-10, 20, -10, 20])
     assert not fingers_closed(DEFAULT_PARAMS, q, 0.01)
+
+
+def test_closed_fingers_can_still_enclose_an_object():
+    """Tips that meet in front of the palm can cage an object: the hand is empty only when the
+    room the links and the palm enclose is narrower than the smallest specified object."""
+    smallest = DEFAULT_PARAMS.smallest_object
+    straight = np.radians([5, 0, 5, 0])  # straight fingers crossing: a 22 mm slot between them
+    assert fingers_closed(DEFAULT_PARAMS, straight, 0.002)
+    assert 0.018 < enclosed_room(DEFAULT_PARAMS, straight) < 0.026
+    assert not could_hold(DEFAULT_PARAMS, straight, smallest, 0.002)
+    cage = np.radians([-24, 60, -24, 60])  # distal links at 60 deg, tips meeting far out
+    assert fingers_closed(DEFAULT_PARAMS, cage, 0.002)
+    assert enclosed_room(DEFAULT_PARAMS, cage) > 0.067  # room for the paper's biggest object
+    assert could_hold(DEFAULT_PARAMS, cage, smallest, 0.002)
+    assert could_hold(DEFAULT_PARAMS, np.radians([-20, 20, -20, 20]), smallest, 0.002)  # open
+
+
+def test_the_underactuated_hand_is_judged_on_every_pose_its_tendons_allow():
+    """The same empty-hand test on the underactuated variant: one pulley per finger measures
+    ``q_p + R q_d``, so the test runs on every pose with that sum."""
+    seq = UnderactuatedGraspSequencer(DEFAULT_PARAMS, GraspRequest(), ua_ratio=0.4)
+    r = DEFAULT_PARAMS.sea.pulley_radius / DEFAULT_PARAMS.proximal.pulley_radius
+    excursion = 0.3  # [rad] q_p + 0.4 q_d of each finger
+    pulley = [excursion / r, 0.0, excursion / r, 0.0]
+    sense = Proprioception(0.0, pulley, pulley, pulley, [0.0] * 4, [0.0] * 4)
+    poses = seq._joint_poses(sense)
+    assert len(poses) > 1
+    for q in poses:
+        assert q[0] + 0.4 * q[1] == pytest.approx(excursion)
+        assert q[2] + 0.4 * q[3] == pytest.approx(excursion)
+    # some of those poses leave room for an object: not empty
+    assert seq._could_hold(sense, 0.039)
+
+
+def _hold_torques(hold_torque_gain: float, seconds: float):
+    """A MIMO grasp of the scripted plant, then ``seconds`` of hold: (torques at the start of
+    the hold, torques at its end, the events of the hold)."""
+    plant = JointPlant(object_sum=-0.6, distal_walls=0.03)
+    config = GraspConfig(hold_torque_gain=hold_torque_gain)
+    seq = GraspSequencer(DEFAULT_PARAMS, GraspRequest("fingertip", "mimo"), config)
+    run(seq, plant, 5.0, until=lambda s: s.phase is Phase.HOLD)
+    start = plant.sense().tau.copy()
+    seq.drain_events()
+    events = run(seq, plant, seconds, until=lambda s: s.phase is not Phase.HOLD)
+    assert seq.phase is Phase.HOLD
+    return start, plant.sense().tau, events
+
+
+def test_the_hold_keeps_the_squeeze_where_the_grasp_put_it():
+    start, end, events = _hold_torques(1.0, 20.0)
+    assert np.linalg.norm(end) >= 0.95 * np.linalg.norm(start)
+    assert not kinds(events, "grip_lost")
+
+
+def test_the_papers_hold_winds_the_squeeze_out_and_grip_lost_says_so():
+    """With the hold's torque integral off, eq. 2's angle integral regulates the touch pose: the
+    squeeze the grasp added past it drains away, and ``grip_lost`` is announced once."""
+    start, end, events = _hold_torques(0.0, 20.0)
+    assert np.linalg.norm(end) < 0.5 * np.linalg.norm(start)
+    (lost,) = kinds(events, "grip_lost")
+    assert lost["grip_force"] < 0.5 * lost["hold_grip_force"]
 
 
 def test_sea_modes_follow_the_phases():

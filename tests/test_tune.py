@@ -264,6 +264,8 @@ def test_the_torque_target_can_be_the_baselines_or_a_number(tmp_path: Path, caps
     expected = sum(float(r["torque_final"]) for r in held) / len(held)
     for r in rows:
         assert float(r["torque_reference"]) == pytest.approx(expected)
+        if not r["torque_final_mean"]:  # a candidate with no success has no final torque
+            continue
         violation = abs(float(r["torque_final_mean"]) / expected - 1) - 0.1
         assert float(r["torque_violation"]) == pytest.approx(violation)
     assert "the fixed-ratio baselines (ftr-0.4; 2/2 held)" in (out / "best.toml").read_text()

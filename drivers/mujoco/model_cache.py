@@ -98,7 +98,8 @@ def _write_numbers(model: mujoco.MjModel, params: GripperParams, scene: SceneSpe
     if scene.table_friction > 0:
         model.geom("table").friction[0] = scene.table_friction
     body = model.body(OBJECT_BODY)
-    body.pos[:] = (scene.lateral_offset, scene.location, 0.0)
+    # the location is measured from the palm's inner face, as build_xml places it
+    body.pos[:] = (scene.lateral_offset, params.geometry.palm_face_y + scene.location, 0.0)
     body.quat[:] = (math.cos(obj.yaw / 2), 0.0, 0.0, math.sin(obj.yaw / 2))
     body.inertia[:] = body.inertia * (obj.mass / body.mass[0])
     body.mass[0] = obj.mass
