@@ -51,11 +51,9 @@ class Events:
 
 @pytest.fixture
 def hand(daemon):
+    restore_default_scene(daemon)  # whatever the last test left: no fault, open, the cylinder
     with daemon.gripper(timeout=3.0) as g:
         events = Events(daemon)
-        g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)  # the last test's release
-        g.request("reset", {"object": "big_cylinder", "location": 0.12, "friction": 1.2})
-        g.wait_state(lambda s: s["phase"] == "idle" and s["controller"] == "open", timeout=5.0)
         try:
             yield g, events
         finally:
@@ -78,7 +76,8 @@ def test_aperture_grip_force_and_grasped_over_a_grasp(hand):
     held = _grasp_and_hold(g, events)
     assert held["grasped"] is True
     assert held["aperture"] < opened["aperture"]
-    assert 0.055 < held["aperture"] < 0.08  # the 67 mm cylinder between the pads
+    # the 67 mm cylinder between the pads (the aperture is taken at the fingertips, beyond it)
+    assert 0.055 < held["aperture"] < 0.09
     assert held["grip_force"] > 1.0  # [N]
     g.request("release", {})
     events.wait("pose_reached", timeout=10.0, request=held["request"])

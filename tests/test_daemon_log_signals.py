@@ -154,6 +154,8 @@ def test_sighup_leaves_a_holding_daemon_in_hold(daemon):
     with daemon.gripper(timeout=2.0) as g:
         g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
         assert g.grasp(type="fingertip").wait(timeout=20.0) == "holding"
+        # the grasp_done event can overtake the state of its own tick
+        g.wait_state(lambda s: s.phase == "hold", timeout=2.0)
         os.kill(daemon.proc.pid, signal.SIGHUP)
         os.kill(daemon.proc.pid, signal.SIGUSR1)
         end = time.monotonic() + 2.0

@@ -21,6 +21,7 @@ import zenoh
 
 pytest.importorskip("rosbags")
 
+from helpers import wait_until  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from seagrip.clients.launch import DaemonProcess  # noqa: E402
@@ -380,7 +381,10 @@ def test_malformed_requests_are_answered_with_a_short_log_and_big_ones_refused(l
         # refused before it is copied: what remains is zenoh's own receive buffers, which
         # level off as they do for wire requests (docs/reliability.md), not 160 MiB
         assert (rss() - start) / 1024 < 64, (start, rss())
-        assert "ros2 send_goal: too_large" in d.output(1_000_000)
+        # logged on a line of its own, or counted in the next per-second summary of refusals
+        assert wait_until(
+            lambda: re.search(r"ros2 send_goal:? too_large", d.output(1_000_000)), 3.0
+        ), d.output(1_000_000)[-2000:]
         with d.gripper() as g:
             assert g.state().phase == "idle"
     finally:

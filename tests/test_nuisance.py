@@ -161,7 +161,8 @@ def test_placement_offsets_and_yaw_move_the_objects_initial_pose():
     assert min(abs(drawn.lateral), abs(drawn.depth), abs(drawn.yaw)) > 0
     with driver_for(config, box, seed=21) as drv:
         x, y, yaw = drv.evaluator.object_pose()
-    assert (x, y) == pytest.approx((drawn.lateral, 0.11 + drawn.depth), abs=1e-12)
+    palm_face_y = DEFAULT_PARAMS.geometry.palm_face_y  # locations are from the palm's face
+    assert (x, y) == pytest.approx((drawn.lateral, palm_face_y + 0.11 + drawn.depth), abs=1e-12)
     model_yaw = drv.scene.obj.yaw
     assert model_yaw == pytest.approx(drawn.yaw) and yaw == 0.0  # the body turned, at rest
     cylinder = SceneSpec(obj=PAPER_OBJECTS["big_cylinder"])
