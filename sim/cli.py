@@ -188,9 +188,10 @@ def _experiment_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        from .report import format_summary, paper_values
+        from .console_summary import console_summary
+        from .report import paper_values
 
-        print(format_summary(summary, paper_values(results, labels)))
+        print(console_summary(summary, paper_values(results, labels)))
         print(f"outputs in {args.out}")
     return 0
 

@@ -12,7 +12,8 @@ import pytest
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.statistics import mcnemar_exact, wilson_interval
-from seagrip.sim.report import format_summary, paper_values, write_figures
+from seagrip.sim.console_summary import console_summary
+from seagrip.sim.report import paper_values, write_figures
 from seagrip.sim.scenario import resolve_scenario
 from seagrip.sim.summary import comparisons, summarize
 
@@ -246,7 +247,7 @@ def test_the_console_summary_fits_100_columns_with_units_and_the_papers_values()
         "trials": len(rows),
         "jobs": 2,
     }
-    text = format_summary(summary, paper_values(rows, labels))
+    text = console_summary(summary, paper_values(rows, labels))
     assert max(len(line) for line in text.splitlines()) <= 100, text
     assert "[%]" in text and "[deg]" in text and "[N*m]" in text
     mimo = next(line for line in text.splitlines() if line.startswith("MIMO "))
