@@ -8,6 +8,7 @@ import asyncio
 import time
 
 import pytest
+from helpers import restore_default_scene
 
 import seagrip.controllers.errors as tree
 from seagrip.clients import (
@@ -21,13 +22,14 @@ from seagrip.clients import (
     SeagripError,
     State,
 )
-from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.launch import free_port
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with DaemonProcess(gripper_id="api") as d:
-        yield d
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 @pytest.fixture
@@ -62,13 +64,14 @@ def test_no_daemon_names_the_endpoint():
 
 def test_a_wrong_id_lists_the_ids_there(daemon):
     with Gripper("nosuch", connect=daemon.endpoint, timeout=1.0) as g:
-        assert g.grippers() == ["api"]
-        with pytest.raises(NotConnected, match="grippers there: api"):
+        assert g.grippers() == [daemon.gripper_id]
+        with pytest.raises(NotConnected, match=f"grippers there: {daemon.gripper_id}"):
             g.info()
     for call in (lambda g: g.state(), lambda g: g.info(), lambda g: g.stop()):
         with Gripper("nosuch", connect=daemon.endpoint, timeout=2.0) as g:
             start = time.monotonic()
-            with pytest.raises(NotConnected, match="no gripper 'nosuch' .*grippers there: api"):
+            there = f"no gripper 'nosuch' .*grippers there: {daemon.gripper_id}"
+            with pytest.raises(NotConnected, match=there):
                 call(g)
             assert time.monotonic() - start < 1.0  # not the 2 s timeout: as fast as the CLI
 

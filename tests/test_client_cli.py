@@ -11,8 +11,9 @@ import sys
 import time
 
 import pytest
+from helpers import restore_default_scene
 
-from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.launch import free_port
 
 PASSWORD = "SEAGRIP_PASSWORD"
 SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
@@ -37,9 +38,10 @@ def one_object(out: subprocess.CompletedProcess) -> dict:
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with DaemonProcess(gripper_id="cli") as d:
-        yield d
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 def common(d) -> list[str]:
