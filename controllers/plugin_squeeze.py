@@ -39,18 +39,26 @@ class PluginSqueeze:
             raise ControllerError(self.name, f"reset raised {_what(exc)}") from exc
 
     def step(self, sense: Proprioception, dt: float) -> list[float]:
-        """One tick of ``dt`` [s]: the plugin's four motor commands [rad], checked."""
+        """One tick of ``dt`` [s]: the plugin's four motor commands [rad], checked. The plugin
+        gets its own copy of the sensing: what it does to it changes nothing of the tick's."""
+        own = _new_tuple(
+            Proprioception,
+            (sense.t, sense.motor[:], sense.pulley[:], sense.q[:], sense.qd[:], sense.tau[:]),
+        )
         try:
-            command = self.controller.step(sense, dt)
+            command = self.controller.step(own, dt)
         except Exception as exc:  # noqa: BLE001 - the plugin's failure, reported as its own
             raise ControllerError(self.name, f"step raised {_what(exc)}") from exc
         return checked_command(self.name, command)
 
 
 def checked_command(name: str, command: Any) -> list[float]:
-    """``command`` as four finite floats [rad], else :class:`ControllerError` saying why."""
-    if type(command) is np.ndarray and command.dtype == _FLOAT and command.shape == _FOUR:
-        out = command.tolist()  # the usual case, without a conversion
+    """``command`` as a new list of four finite floats [rad], else :class:`ControllerError`
+    saying why."""
+    if type(command) is list and len(command) == 4 and _all_floats(*command):
+        out = command[:]  # the usual case: a copy, in case the plugin reuses its list
+    elif type(command) is np.ndarray and command.dtype == _FLOAT and command.shape == _FOUR:
+        out = command.tolist()
     else:
         try:
             values = np.asarray(command, dtype=float)
@@ -68,8 +76,14 @@ def checked_command(name: str, command: Any) -> list[float]:
     return out
 
 
+def _all_floats(a: Any, b: Any, c: Any, d: Any) -> bool:
+    f = float
+    return type(a) is f and type(b) is f and type(c) is f and type(d) is f
+
+
 _FLOAT = np.dtype(float)
 _FOUR = (4,)
+_new_tuple = tuple.__new__
 
 
 def plugin_squeeze(
@@ -83,7 +97,8 @@ def plugin_squeeze(
     for), or ``None`` for a built-in one. ``tables``: the ``[grasp.<name>]`` tables by name;
     ``joint_angles``: the hand measures its joint angles (not the underactuated variant).
 
-    Raises :class:`RequestRejected` naming ``controller``: an unknown name (``out_of_range``),
+    Raises :class:`RequestRejected` naming ``torque`` when the request gives one, or naming
+    ``controller``: an unknown name (``out_of_range``),
     a hand without joint angles (``unsupported``), a plugin that fails to load or to build
     (``controller_error``)."""
     name = request.controller
@@ -91,6 +106,13 @@ def plugin_squeeze(
         return None
     registry = registry or default_registry()
     registry.check_grasp(name)
+    if request.torque is not None:
+        raise RequestRejected(
+            Code.OUT_OF_RANGE,
+            f"torque: {name!r} is a plugin controller: its settings are its [grasp.{name}] "
+            "table, not the request's torque",
+            "torque",
+        )
     if not joint_angles:
         raise RequestRejected(
             Code.UNSUPPORTED,

@@ -167,6 +167,11 @@ def test_grasp_requests_take_plugin_names_and_the_sequencer_checks_them(plugin_m
     with pytest.raises(RequestRejected) as err:
         squeeze("good", joint_angles=False)
     assert err.value.code == Code.UNSUPPORTED
+    with pytest.raises(RequestRejected) as err:  # a torque it would not use
+        plugin_squeeze(
+            DEFAULT_PARAMS, GraspRequest(controller="good", torque=0.5), {}, True, registry
+        )
+    assert err.value.field == "torque" and "[grasp.good] table" in err.value.message
 
 
 @pytest.mark.parametrize(
@@ -201,3 +206,25 @@ def test_grasp_tables_of_unknown_controllers_are_refused():
     assert "plugin controller's table" in err.value.reason
     with pytest.raises(ConfigError, match="grasp.squeeze_torqe"):
         GraspConfig.from_mapping({"squeeze_torqe": 0.5})
+
+
+def test_a_plugin_gets_its_own_copy_of_the_sensing():
+    from seagrip.controllers.base import HandController, Proprioception
+    from seagrip.controllers.plugin_squeeze import PluginSqueeze
+
+    class Meddler(HandController):
+        def reset(self, sense, motor_cmd):
+            self.cmd = motor_cmd
+
+        def step(self, sense, dt):
+            sense.q[0] = sense.tau[1] = 99.0  # changes only its own copy
+            return self.cmd
+
+    sense = Proprioception(0.0, [0.1] * 4, [0.1] * 4, [0.2] * 4, [0.0] * 4, [0.3] * 4)
+    squeeze = PluginSqueeze("meddler", Meddler())
+    squeeze.reset(sense, [0.5, 0.5, 0.5, 0.5])
+    command = squeeze.step(sense, 0.002)
+    assert sense.q == [0.2] * 4 and sense.tau == [0.3] * 4
+    assert command == [0.5] * 4
+    command[0] = 7.0  # the tick's command is a new list, not the plugin's own
+    assert squeeze.step(sense, 0.002) == [0.5] * 4
