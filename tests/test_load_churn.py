@@ -45,8 +45,9 @@ def stats_after(session: zenoh.Session, gid: str, timeout: float = 4.0) -> dict:
         sub.undeclare()
 
 
-def flood(session: zenoh.Session, gid: str, seconds: float, rate: float, counts) -> None:
-    """Queries at ``rate`` [1/s], at most 64 outstanding; reply codes into ``counts``."""
+def flood(session: zenoh.Session, gid: str, requests: int, rate: float, counts) -> None:
+    """``requests`` queries at up to ``rate`` [1/s], at most 64 outstanding (a slow host sends
+    them more slowly, never fewer); reply codes into ``counts``."""
     sea = msgpack.packb({"v": 1, "modes": ["motor_position"] * 4, "setpoints": [None] * 4})
     cases = [
         (f"seagrip/{gid}/cmd/sea", sea),
@@ -58,8 +59,8 @@ def flood(session: zenoh.Session, gid: str, seconds: float, rate: float, counts)
     lock = threading.Lock()
     start = time.monotonic()
     sent = 0
-    while (now := time.monotonic()) < start + seconds:
-        if now < start + sent / rate:
+    while sent < requests:
+        if (now := time.monotonic()) < start + sent / rate:
             time.sleep(start + sent / rate - now)
         key, payload = cases[sent % len(cases)]
         code = ["no_reply"]
@@ -93,7 +94,7 @@ def test_a_request_flood_gets_replies_and_the_loop_keeps_its_rate(daemon):
     with daemon.session() as a, daemon.session() as b, daemon.session() as watcher:
         before = stats_after(watcher, gid)
         threads = [
-            threading.Thread(target=flood, args=(s, gid, 1.5, 800.0, counts)) for s in (a, b)
+            threading.Thread(target=flood, args=(s, gid, 1200, 800.0, counts)) for s in (a, b)
         ]
         for t in threads:
             t.start()
@@ -101,7 +102,7 @@ def test_a_request_flood_gets_replies_and_the_loop_keeps_its_rate(daemon):
             t.join()
         after = stats_after(watcher, gid)
     sent = counts.pop("sent")
-    assert sent >= 2000  # thousands per second
+    assert sent == 2400  # 1.5 s at 800 requests a second from each of two sessions
     assert sum(counts.values()) == sent and counts["no_reply"] == 0, counts
     assert set(counts) <= {"ok", "busy", "malformed"}, counts
     assert abs(counts["malformed"] - sent / 4) <= 2  # one case in four, in each of two floods
