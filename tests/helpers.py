@@ -38,6 +38,18 @@ def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:
     return predicate()
 
 
+def tiny_scenario(name: str, controllers: list[str], extra: str = "") -> str:
+    """A scenario file's text: one 56 mm cylinder at 110 mm, touches at 15 and 45 deg, friction
+    0.9 (conditions not in the paper's sweeps), ``controllers`` compared; ``extra``: more TOML
+    after the ``[sweep]`` table's keys."""
+    listed = ", ".join(f'"{c}"' for c in controllers)
+    return (
+        f'\nname = "{name}"\nexperiment = "fingertip"\ncontrollers = [{listed}]\n'
+        '[[objects]]\nname = "cyl"\nshape = "cylinder"\ndiameter = 0.056\n'
+        "[sweep]\nlocations = [0.11]\ndistal_angles_deg = [15, 45]\nfriction = [0.9]\n" + extra
+    )
+
+
 DT = 0.002  # [s] control period
 
 

@@ -12,6 +12,7 @@ import os
 import time
 
 import pytest
+from helpers import tiny_scenario
 from ray_head import ray_head
 
 from seagrip.clients.errors import RequestRejected
@@ -201,25 +202,18 @@ def test_a_plugin_that_raises_faults_into_a_hold_and_the_loop_stays_on_rate(plug
         g.wait_state(lambda s: s["phase"] == "idle", timeout=5.0)
 
 
-TUNE_SCENARIO = """
-name = "tiny-plugin-dev"
-experiment = "fingertip"
-controllers = ["mimo", "pd_squeeze"]
-[[objects]]
-name = "cyl"
-shape = "cylinder"
-diameter = 0.056
-[sweep]
-locations = [0.11]
-distal_angles_deg = [15, 45]
-friction = [0.9]
+TUNE_SCENARIO = tiny_scenario(
+    "tiny-plugin-dev",
+    ["mimo", "pd_squeeze"],
+    """\
 [grasp.pd_squeeze]
 stiffness = 0.4
 ki = 12
 ramp_time = 0.3
 [grasp.pd_squeeze.tune]
 stiffness = [0.05, 2.0]
-"""
+""",
+)
 
 
 def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp_path, capsys):

@@ -15,6 +15,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import pytest
+from helpers import tiny_scenario
 from ray_head import free_port, ray_head
 
 from seagrip.controllers.errors import ConfigError, RequestRejected
@@ -43,20 +44,13 @@ SCENARIO = {
     ],
     "sweep": {"locations": [0.11], "distal_angles_deg": [15, 45], "friction": [0.9]},
 }
-TOML = """
-name = "executor-check"
-experiment = "fingertip"
-controllers = ["mimo", "ftr-0.4"]
-[[objects]]
-name = "cyl"
-shape = "cylinder"
-diameter = 0.056
-[sweep]
-locations = [0.11]
-distal_angles_deg = [15, 45]
-friction = [0.9]
+TOML = tiny_scenario(
+    "executor-check",
+    ["mimo", "ftr-0.4"],
+    """\
 replicates = 2
-"""
+""",
+)
 
 
 def rows(results) -> list[dict]:

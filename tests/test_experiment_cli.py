@@ -8,22 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
+from helpers import tiny_scenario
 
 from seagrip.clients.cli import main as seagrip_main
 
-SCENARIO = """
-name = "cli-check"
-experiment = "fingertip"
-controllers = ["mimo", "ua-0.4"]
-[[objects]]
-name = "cyl"
-shape = "cylinder"
-diameter = 0.056
-[sweep]
-locations = [0.11]
-distal_angles_deg = [15, 45]
-friction = [0.9]
-"""
+SCENARIO = tiny_scenario("cli-check", ["mimo", "ua-0.4"])
 
 
 @pytest.fixture

@@ -13,6 +13,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from helpers import tiny_scenario
 
 from seagrip.clients.errors import NotConnected
 from seagrip.clients.launch import DaemonProcess
@@ -34,19 +35,7 @@ from seagrip.sim.tune import (
 pytest.importorskip("optuna")
 
 # 2 MIMO trials (and one baseline, which tune leaves out) on conditions not in the paper's sweeps
-TINY = """
-name = "tiny-dev"
-experiment = "fingertip"
-controllers = ["mimo", "ftr-0.4"]
-[[objects]]
-name = "cyl"
-shape = "cylinder"
-diameter = 0.056
-[sweep]
-locations = [0.11]
-distal_angles_deg = [15, 45]
-friction = [0.9]
-"""
+TINY = tiny_scenario("tiny-dev", ["mimo", "ftr-0.4"])
 
 
 def csv_rows(path: Path) -> list[dict]:
