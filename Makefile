@@ -9,16 +9,20 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	# uv resolves to the versions pip would and installs them in a fifth of pip's time (it
+	# fetches and unpacks in parallel); pip stays in the venv (the plugin tests use it).
 	# setuptools announces every editable install of a package-dir layout ("Editable
 	# installation ... folders with the same name"): informational, so it is not shown
-	PYTHONWARNINGS="ignore:Editable installation" $(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet uv
+	PYTHONWARNINGS="ignore:Editable installation" $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/seagrip demo
 
 test: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/python -m pytest -q
+	# two workers; a module's tests stay on one (tests/conftest.py), so its daemons start once
+	MUJOCO_GL=egl $(BIN)/python -m pytest -q -n 2 --dist loadgroup
 	$(BIN)/ruff check .
 
 lint: $(STAMP)

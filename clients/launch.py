@@ -44,9 +44,15 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def seagripd_command(*args: str) -> list[str]:
-    """The command line that runs ``seagripd ARGS`` with this interpreter."""
-    return [sys.executable, "-m", SEAGRIPD_MODULE, *args]
+def seagripd_command(*args: str, nice: int | None = None) -> list[str]:
+    """The command line that runs ``seagripd ARGS`` with this interpreter.
+
+    nice: the daemon's nice value, as ``Nice=`` in its systemd unit (``nice -n``: below 0 needs
+        root; refused, ``nice`` says so on stderr and the daemon runs at this process's value);
+        None: this process's.
+    """
+    command = [sys.executable, "-m", SEAGRIPD_MODULE, *args]
+    return command if nice is None else ["nice", "-n", str(nice), *command]
 
 
 class DaemonProcess:
@@ -60,6 +66,7 @@ class DaemonProcess:
     capture: send the daemon's output to a temporary log (:meth:`output`) instead of inheriting
         this process's stdout and stderr.
     user, password, config_file: how clients authenticate (passed to every :meth:`gripper`).
+    nice: the daemon's nice value (see :func:`seagripd_command`).
 
     ``start()`` (or ``with``) returns once the daemon answers ``info`` and publishes state;
     ``info`` then holds its info map. ``stop()`` sends SIGTERM and returns the exit status.
@@ -76,6 +83,7 @@ class DaemonProcess:
         user: str | None = None,
         password: str | None = None,
         config_file: str | os.PathLike[str] | None = None,
+        nice: int | None = None,
     ):
         self.port = port or free_port()
         self.endpoint = listen.replace("{port}", str(self.port))
@@ -83,6 +91,7 @@ class DaemonProcess:
         self.args = ["--listen", self.endpoint, "--id", gripper_id, *args]
         self.env = {**os.environ, **(env or {})}
         self.capture = capture
+        self.nice = nice
         self.client_options: dict[str, Any] = {
             "user": user,
             "password": password,
@@ -105,7 +114,7 @@ class DaemonProcess:
             )
         out = self._log if self.capture else None
         self.proc = subprocess.Popen(
-            seagripd_command(*self.args), stdout=out, stderr=out, env=self.env
+            seagripd_command(*self.args, nice=self.nice), stdout=out, stderr=out, env=self.env
         )
         try:
             self.wait_ready(timeout)

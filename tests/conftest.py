@@ -17,6 +17,16 @@ settings.register_profile("dev", max_examples=25)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+def pytest_collection_modifyitems(config, items):
+    """Under ``pytest -n N --dist loadgroup`` (``make test``) a module's tests stay on one
+    worker, so its module-scoped daemons start once; a module can join a named group instead
+    (``pytestmark = pytest.mark.xdist_group("ray")``: the modules that start Ray clusters run
+    one after another, not side by side on two cores)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 class SimLoop:
     """A sim driver run by the daemon's supervisor (``run_tick``), with streamed SEA requests."""
 
@@ -112,7 +122,7 @@ def sim_daemon():
     module that needs nothing else (started on first use, stopped at the end of the session).
     Modules take it through their own fixture, which hands it over restored
     (``helpers.restore_default_scene``): idle, open, the big cylinder at 120 mm."""
-    from seagrip.clients.launch import DaemonProcess
+    from helpers import deployed_daemon
 
-    with DaemonProcess(gripper_id="shared") as daemon:
+    with deployed_daemon(gripper_id="shared") as daemon:
         yield daemon

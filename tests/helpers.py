@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import re
 import time
 from pathlib import Path
 
@@ -20,11 +21,22 @@ import numpy as np
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
+from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.params import DEFAULT_PARAMS
 from seagrip.controllers.sea import SeaModel, nominal_open_pose
 from seagrip.controllers.sensing import ProprioceptionFilter
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
+# the daemon's priority in its systemd unit (Nice=)
+UNIT_NICE = int(re.search(r"^Nice=(-?\d+)$", (DEPLOY / "seagripd.service").read_text(), re.M)[1])
+
+
+def deployed_daemon(*args: str, **options) -> DaemonProcess:
+    """A :class:`DaemonProcess` at the priority its systemd unit gives it, so that a test of the
+    loop's rate measures the daemon as deployed, not the rest of the host's load (other test
+    workers included). Takes DaemonProcess's arguments."""
+    options.setdefault("nice", UNIT_NICE)
+    return DaemonProcess(*args, **options)
 
 
 def wait_until(predicate, timeout: float, step: float = 0.02) -> bool:

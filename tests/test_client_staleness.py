@@ -18,10 +18,10 @@ import time
 import msgpack
 import pytest
 import zenoh
-from helpers import wait_until
+from helpers import deployed_daemon, wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestRejected, RequestTimeout, State
-from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.launch import free_port
 from seagrip.clients.transport import LEASE_MS, zenoh_config
 
 
@@ -31,7 +31,7 @@ def present(g: Gripper, timeout: float = 3.0) -> None:
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", "250", gripper_id="stale") as d:
+    with deployed_daemon("--rate", "250", gripper_id="stale") as d:
         yield d
 
 
@@ -88,7 +88,7 @@ def test_a_frozen_daemon_times_out_then_is_gone_then_comes_back(daemon):
 
 def test_a_killed_daemon_ends_waits_with_not_connected_and_a_new_one_is_picked_up():
     port = free_port()
-    d = DaemonProcess("--rate", "250", gripper_id="killed", port=port)
+    d = deployed_daemon("--rate", "250", gripper_id="killed", port=port)
     with d, d.gripper(timeout=2.0) as g:
         g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
         present(g)
@@ -103,7 +103,7 @@ def test_a_killed_daemon_ends_waits_with_not_connected_and_a_new_one_is_picked_u
             g.state()
         with pytest.raises(NotConnected):
             g.stop(timeout=0.5)
-        with DaemonProcess("--rate", "250", gripper_id="killed", port=port):
+        with deployed_daemon("--rate", "250", gripper_id="killed", port=port):
             assert wait_until(lambda: g.daemon_present is True, 10.0)
             s = g.state(timeout=2.0)
             assert s.age_s < 0.5  # a state from now: the new daemon's

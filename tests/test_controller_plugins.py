@@ -12,12 +12,13 @@ import os
 import time
 
 import pytest
-from helpers import tiny_scenario
+from helpers import deployed_daemon, tiny_scenario
 from ray_head import ray_head
 
 from seagrip.clients.errors import RequestRejected
-from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.vocabulary import Controller
+
+pytestmark = pytest.mark.xdist_group("ray")  # Ray clusters: one at a time
 
 RATE = 500.0  # [Hz]
 
@@ -113,7 +114,7 @@ def plugin_daemon(installed_plugins, tmp_path_factory):
     config.write_text(DAEMON_CONFIG)
     env = {"PYTHONPATH": str(installed_plugins)}
     args = ("--config", str(config), "--rate", str(RATE))
-    with DaemonProcess(*args, gripper_id="plugins", env=env) as d:
+    with deployed_daemon(*args, gripper_id="plugins", env=env) as d:
         yield d
 
 

@@ -14,18 +14,17 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import acl_config
+from helpers import acl_config, deployed_daemon
 
 from seagrip.clients import Gripper
 from seagrip.clients.errors import NotConnected, RequestTimeout
-from seagrip.clients.launch import DaemonProcess
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 
 
 def test_wrong_credentials_cannot_command_with_access_control_on(tmp_path):
     config = acl_config(tmp_path)
-    with DaemonProcess(
+    with deployed_daemon(
         "--zenoh-config", str(config), gripper_id="acl", user="operator", password="op-secret"
     ) as d:  # ready once the operator sees state
         for user, password in (("operator", "wrong"), ("intruder", "op-secret"), (None, None)):
@@ -122,7 +121,7 @@ def test_tls_with_the_shipped_configs(tmp_path):
     client.write_text(
         (DEPLOY / "zenoh-client-tls.json5").read_text().replace("/etc/seagrip/tls", str(tls))
     )
-    d = DaemonProcess(
+    d = deployed_daemon(
         "--zenoh-config",
         str(server),
         gripper_id="tls",

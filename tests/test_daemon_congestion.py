@@ -15,16 +15,16 @@ import time
 import msgpack
 import pytest
 import zenoh
+from helpers import deployed_daemon
 
 from seagrip.clients import Gripper
-from seagrip.clients.launch import DaemonProcess
 
 RATE = 500.0
 
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", str(RATE), gripper_id="congestion") as d:
+    with deployed_daemon("--rate", str(RATE), gripper_id="congestion") as d:
         yield d
 
 

@@ -18,10 +18,10 @@ import time
 
 import msgpack
 import pytest
+from helpers import deployed_daemon
 
 from seagrip.clients import Gripper
 from seagrip.clients.errors import RequestRejected
-from seagrip.clients.launch import DaemonProcess
 
 RATE = 500.0
 
@@ -43,7 +43,7 @@ def collect(session, key: str, n: int, timeout: float = 5.0) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", str(RATE), gripper_id="e2e") as d:
+    with deployed_daemon("--rate", str(RATE), gripper_id="e2e") as d:
         yield d
 
 

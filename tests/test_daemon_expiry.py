@@ -22,17 +22,17 @@ import time
 
 import msgpack
 import pytest
-from helpers import wait_until
+from helpers import deployed_daemon, wait_until
 
 from seagrip.clients import NotConnected, RequestRejected, RequestTimeout
-from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.launch import free_port
 
 FROZEN_S = 2.5  # [s] under the 3 s zenoh lease: the link (and the queued query) survives
 
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", "250", gripper_id="expiry") as d:
+    with deployed_daemon("--rate", "250", gripper_id="expiry") as d:
         yield d
 
 

@@ -13,7 +13,7 @@ import time
 
 import msgpack
 import zenoh
-from helpers import acl_config
+from helpers import acl_config, deployed_daemon
 
 from seagrip.clients import Gripper
 from seagrip.clients.client import client_config
@@ -57,7 +57,7 @@ def test_nobody_but_the_daemon_publishes_or_answers(tmp_path):
     config = acl_config(tmp_path)
     obs = {"user": "observer", "password": "obs-secret"}
     op = {"user": "operator", "password": "op-secret"}
-    with DaemonProcess("--zenoh-config", str(config), gripper_id="forge", **op) as d:
+    with deployed_daemon("--zenoh-config", str(config), gripper_id="forge", **op) as d:
         gid = d.gripper_id
         got: queue.SimpleQueue = queue.SimpleQueue()
         with (

@@ -7,15 +7,14 @@ import math
 import time
 
 import pytest
-
-from seagrip.clients.launch import DaemonProcess
+from helpers import deployed_daemon
 
 HOLD_S = 6.0  # [s] of hold sampled after the first second
 
 
 @pytest.fixture(scope="module")
 def gripper():
-    with DaemonProcess(gripper_id="hold") as d, d.gripper(timeout=5.0) as g:
+    with deployed_daemon(gripper_id="hold") as d, d.gripper(timeout=5.0) as g:
         g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
         yield g
 

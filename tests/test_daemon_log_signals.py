@@ -18,10 +18,11 @@ import threading
 import time
 
 import pytest
+from helpers import UNIT_NICE, deployed_daemon
 
 from seagrip.clients import Gripper, SeagripError
 from seagrip.clients.client import client_config, wait_for_daemon
-from seagrip.clients.launch import DaemonProcess, free_port, seagripd_command
+from seagrip.clients.launch import free_port, seagripd_command
 
 FLOOD_S = 20.0  # [s] of refused requests
 MAX_GROWTH_MIB = 30.0
@@ -62,7 +63,7 @@ def test_a_stalled_stderr_costs_bounded_memory_and_the_daemon_still_answers():
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        seagripd_command("--listen", endpoint, "--id", "logjam", "--rate", "250"),
+        seagripd_command("--listen", endpoint, "--id", "logjam", "--rate", "250", nice=UNIT_NICE),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,  # never read
     )
@@ -135,7 +136,7 @@ def test_the_log_queue_drops_and_counts_when_stderr_stalls():
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", "250", gripper_id="signals") as d:
+    with deployed_daemon("--rate", "250", gripper_id="signals") as d:
         yield d
 
 

@@ -8,7 +8,8 @@ import contextlib
 import socket
 import time
 
-from seagrip.clients.launch import DaemonProcess
+from helpers import deployed_daemon
+
 from seagrip.daemon.notify import SystemdNotifier
 
 
@@ -38,7 +39,7 @@ def test_daemon_notifies_ready_watchdog_and_stopping(tmp_path):
 
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "200000"}
     alive: list[str] = []
-    d = DaemonProcess(gripper_id="notify", env=env)
+    d = deployed_daemon(gripper_id="notify", env=env)
     with d, d.session() as session:
         session.liveliness().declare_subscriber(
             "seagrip/notify/alive", lambda s: alive.append(str(s.kind)), history=True

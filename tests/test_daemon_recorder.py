@@ -7,10 +7,10 @@ import json
 import time
 
 import pytest
+from helpers import deployed_daemon
 from mcap.reader import make_reader
 
 from seagrip.clients.cli import main as seagrip
-from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.outputs import GripperState
 from seagrip.daemon import config as configuration
@@ -32,7 +32,7 @@ def read_mcap(path) -> dict:
 
 
 def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(tmp_path, capsys):
-    with DaemonProcess("--rate", "500", "--log-level", "WARNING") as d:
+    with deployed_daemon("--rate", "500", "--log-level", "WARNING") as d:
         live = tmp_path / "live.mcap"
         assert seagrip(["record", "--connect", d.endpoint, "--out", str(live),
                         "--seconds", "1.0"]) == 0  # fmt: skip
@@ -167,13 +167,12 @@ def test_left_over_temporaries_are_removed_and_a_failed_write_is_an_event(tmp_pa
 
 
 def test_the_daemon_reports_an_unusable_recorder_directory_in_info_and_stats(tmp_path):
-    from seagrip.clients.launch import DaemonProcess
 
     blocker = tmp_path / "a-file"
     blocker.write_text("not a directory")
     config = tmp_path / "seagrip.toml"
     config.write_text(f'[recorder]\ndir = "{blocker / "rec"}"\n[loop]\nstats_period_s = 0.5\n')
-    with DaemonProcess("--config", str(config), "--rate", "250", gripper_id="rec") as d:
+    with deployed_daemon("--config", str(config), "--rate", "250", gripper_id="rec") as d:
         assert d.info["recorder"]["dir_state"].startswith("unusable")
         with d.gripper(timeout=3.0) as g:
             stats = g.stats(timeout=3.0)

@@ -21,10 +21,9 @@ import zenoh
 
 pytest.importorskip("rosbags")
 
-from helpers import wait_until  # noqa: E402
+from helpers import deployed_daemon, wait_until  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from seagrip.clients.launch import DaemonProcess  # noqa: E402
 from seagrip.daemon import ros2_types  # noqa: E402
 
 JOINT_STATE_HASH = "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
@@ -69,7 +68,7 @@ def test_type_hashes_match_published_ros2_hashes():
 # --- a real seagripd --ros2 -------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--ros2", "--log-level", "WARNING") as d, d.session() as session:
+    with deployed_daemon("--ros2", "--log-level", "WARNING") as d, d.session() as session:
         yield d, session
 
 
@@ -345,7 +344,7 @@ def test_a_release_while_the_hand_opens_succeeds(daemon):
 @pytest.fixture(scope="module")
 def logged():
     """A ROS 2 daemon at the default log level (INFO): its log is what is counted."""
-    with DaemonProcess("--ros2") as d, d.session() as session:
+    with deployed_daemon("--ros2") as d, d.session() as session:
         yield d, session
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import msgpack
 import mujoco
 import pytest
+from helpers import deployed_daemon
 
 from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.params import DEFAULT_PARAMS
@@ -30,7 +31,7 @@ def _scene(daemon: DaemonProcess) -> tuple[mujoco.MjModel, mujoco.MjData]:
 def test_the_object_centre_is_the_configured_distance_from_the_palm_face(tmp_path, location):
     config = tmp_path / "seagripd.toml"
     config.write_text(f'[sim]\nobject = "big_cylinder"\nlocation = {location}\n')
-    with DaemonProcess("--config", str(config), gripper_id="palmface") as daemon:
+    with deployed_daemon("--config", str(config), gripper_id="palmface") as daemon:
         model, data = _scene(daemon)
     palm = model.geom("palm")
     palm_face_y = float(data.geom_xpos[palm.id][1] + palm.size[1])  # its inner (+y) face

@@ -19,8 +19,9 @@ import subprocess
 import time
 
 import pytest
+from helpers import UNIT_NICE, deployed_daemon
 
-from seagrip.clients.launch import DaemonProcess, free_port, seagripd_command
+from seagrip.clients.launch import free_port, seagripd_command
 from seagrip.drivers.calibration import dump_calibration
 from seagrip.drivers.dynamixel.bus import ServoBus
 from seagrip.drivers.dynamixel.tables import XL430_W250
@@ -66,7 +67,7 @@ def torque(emulator) -> list[int]:
 def start(config: str, *args: str) -> subprocess.CompletedProcess:
     """``seagripd --config CONFIG ARGS`` that is expected to stop by itself."""
     return subprocess.run(
-        seagripd_command("--config", config, *args),
+        seagripd_command("--config", config, *args, nice=UNIT_NICE),
         capture_output=True,
         text=True,
         timeout=EXIT_WITHIN_S,
@@ -75,7 +76,7 @@ def start(config: str, *args: str) -> subprocess.CompletedProcess:
 
 def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first_holds(rig):
     emulator, config = rig
-    first = DaemonProcess("--config", config(), gripper_id="first")
+    first = deployed_daemon("--config", config(), gripper_id="first")
     with first, first.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
         assert g.grasp(type="fingertip").wait(timeout=20.0) == "holding", first.output(3000)

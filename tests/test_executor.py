@@ -31,6 +31,8 @@ from seagrip.sim.executor import (
 from seagrip.sim.experiment import RunnerConfig
 from seagrip.sim.scenario import parse_scenario
 
+pytestmark = pytest.mark.xdist_group("ray")  # Ray clusters: one at a time
+
 ray = pytest.importorskip("ray")
 
 # two objects, two touch poses, two replicates on the randomised bench: 12 trials that differ

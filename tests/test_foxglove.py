@@ -28,6 +28,7 @@ jsonschema = pytest.importorskip("jsonschema")
 descriptor_pool = pytest.importorskip("google.protobuf.descriptor_pool")
 
 from google.protobuf import descriptor_pb2, message_factory  # noqa: E402
+from helpers import deployed_daemon  # noqa: E402
 
 from seagrip.clients import Gripper  # noqa: E402
 from seagrip.clients.launch import DaemonProcess, free_port  # noqa: E402
@@ -141,7 +142,7 @@ def stop_bridge(bridge: subprocess.Popen) -> str:
 
 
 def test_every_channel_decodes_and_the_scene_shows_the_hand_and_the_object():
-    with DaemonProcess("--log-level", "WARNING", gripper_id="fox") as d:
+    with deployed_daemon("--log-level", "WARNING", gripper_id="fox") as d:
         port = free_port()
         bridge = start_bridge(d, port)
         try:
@@ -195,7 +196,7 @@ async def _watch_every_channel(url: str, d: DaemonProcess) -> dict:
 
 
 def test_the_state_goes_out_at_50_hz_by_default():
-    with DaemonProcess("--log-level", "WARNING", gripper_id="fox") as d:
+    with deployed_daemon("--log-level", "WARNING", gripper_id="fox") as d:
         port = free_port()
         bridge = start_bridge(d, port)
         try:
@@ -236,7 +237,7 @@ def test_commands_are_services_with_operator_credentials_only(tmp_path):
     config = _acl_config(tmp_path)
     (tmp_path / "op").write_text("op-secret\n")
     (tmp_path / "obs").write_text("obs\n")
-    with DaemonProcess(
+    with deployed_daemon(
         "--zenoh-config", str(config), gripper_id="fox", user="operator", password="op-secret"
     ) as d:
         port, watch_port = free_port(), free_port()

@@ -16,11 +16,11 @@ import queue
 
 import msgpack
 import pytest
+from helpers import deployed_daemon
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from seagrip.clients import protocol
-from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.errors import RequestRejected
 from seagrip.controllers.vocabulary import REQUESTS, Code, SeaMode, Verb
 
@@ -175,7 +175,7 @@ def test_a_request_over_the_size_limit_is_refused_before_decoding():
 # --- the daemon's path ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", "250", gripper_id="fuzz") as d, d.session() as session:
+    with deployed_daemon("--rate", "250", gripper_id="fuzz") as d, d.session() as session:
         states: queue.SimpleQueue = queue.SimpleQueue()
         session.declare_subscriber("seagrip/fuzz/state", lambda s: states.put(s.payload))
         yield d, session, states
@@ -217,7 +217,7 @@ def test_the_daemon_still_runs_after_the_fuzzing(daemon):
 def test_a_reset_the_sim_cannot_build_is_refused_and_the_daemon_lives():
     """A scene the simulator cannot build (a cylinder of 1e-7 m) is a refused request."""
     tiny = {"v": 1, "object": {"name": "tiny", "shape": "cylinder", "diameter": 1e-7}}
-    with DaemonProcess(gripper_id="tiny") as d, d.session() as session:
+    with deployed_daemon(gripper_id="tiny") as d, d.session() as session:
         replies = list(
             session.get("seagrip/tiny/cmd/reset", payload=msgpack.packb(tiny), timeout=3.0)
         )

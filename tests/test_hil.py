@@ -15,8 +15,8 @@ from contextlib import redirect_stdout
 import can
 import numpy as np
 import pytest
+from helpers import deployed_daemon
 
-from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers import cli
 from seagrip.drivers.calibration import load_calibration
 from seagrip.drivers.dynamixel.bus import ServoBus
@@ -100,7 +100,7 @@ def test_emulate_usage_errors_name_the_argument(capsys):
 
 def grasp_big_cylinder(*daemon_args: str) -> dict:
     with (
-        DaemonProcess(*daemon_args, gripper_id=f"hil{time.monotonic_ns()}") as daemon,
+        deployed_daemon(*daemon_args, gripper_id=f"hil{time.monotonic_ns()}") as daemon,
         daemon.gripper(timeout=3.0) as g,
     ):
         g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)

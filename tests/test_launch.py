@@ -4,8 +4,10 @@ status on SIGTERM, and a daemon that cannot start reported with its log instead 
 
 from __future__ import annotations
 
+import os
 import socket
 import time
+from pathlib import Path
 
 import pytest
 
@@ -22,6 +24,18 @@ def test_free_port_is_bindable():
 def test_the_daemon_is_run_by_module_name_not_imported():
     cmd = seagripd_command("--rate", "500")
     assert cmd[1:] == ["-m", "seagrip.daemon.main", "--rate", "500"]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="a negative nice value needs root")
+def test_the_daemon_runs_at_the_nice_value_asked_for_every_thread_included():
+    with DaemonProcess("--rate", "250", gripper_id="nice", nice=-7) as daemon:
+        pid = daemon.proc.pid
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        assert cmdline[1:3] == [b"-m", b"seagrip.daemon.main"]  # nice exec'd it: same pid
+        threads = os.listdir(f"/proc/{pid}/task")
+        assert len(threads) > 3  # the loop, zenoh's, the log sink
+        for tid in threads:
+            assert os.getpriority(os.PRIO_PROCESS, int(tid)) == -7, tid
 
 
 def test_launch_waits_until_the_daemon_serves_and_stops_it_cleanly():

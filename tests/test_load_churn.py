@@ -19,17 +19,17 @@ import time
 import msgpack
 import pytest
 import zenoh
+from helpers import deployed_daemon
 
 from seagrip.clients import protocol
 from seagrip.clients.client import client_config
-from seagrip.clients.launch import DaemonProcess
 
 RATE = 500.0
 
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--rate", str(RATE), gripper_id="load") as d:
+    with deployed_daemon("--rate", str(RATE), gripper_id="load") as d:
         yield d
 
 

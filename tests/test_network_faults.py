@@ -27,10 +27,10 @@ import threading
 import time
 
 import pytest
-from helpers import wait_until
+from helpers import deployed_daemon, wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestTimeout
-from seagrip.clients.launch import DaemonProcess, free_port
+from seagrip.clients.launch import free_port
 from seagrip.clients.transport import LEASE_MS
 
 ROUTER = """
@@ -141,7 +141,7 @@ class Arrivals:
 def test_daemon_and_clients_survive_a_router_restart():
     router = Router(f"tcp/127.0.0.1:{free_port()}").start()
     try:
-        d = DaemonProcess("--connect", router.endpoint, gripper_id="routed")
+        d = deployed_daemon("--connect", router.endpoint, gripper_id="routed")
         with (
             d,
             Gripper("routed", connect=router.endpoint, timeout=1.0) as remote,
@@ -174,7 +174,7 @@ def test_daemon_and_clients_survive_a_router_restart():
 
 
 def test_a_link_that_stops_forwarding():
-    with DaemonProcess("--rate", "250", gripper_id="partition") as d:
+    with deployed_daemon("--rate", "250", gripper_id="partition") as d:
         relay = Relay(d.port)
         try:
             with (
@@ -316,7 +316,7 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
     try:
         port = free_port()
         remote_ep = f"tcp/{host_ip}:{free_port()}"
-        with DaemonProcess("--listen", remote_ep, gripper_id="netns", port=port) as d:
+        with deployed_daemon("--listen", remote_ep, gripper_id="netns", port=port) as d:
             # three: closing links to unreachable peers blocks a zenoh receive thread each
             subs = [
                 subprocess.Popen(

@@ -7,8 +7,8 @@ import math
 import time
 
 import numpy as np
+from helpers import deployed_daemon
 
-from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers.mujoco.objects import PAPER_OBJECTS
 from seagrip.sim.experiment import ControllerLabel, RunnerConfig, TrialSpec, run_trial
 
@@ -29,7 +29,7 @@ def _daemon_grasp(tmp_path) -> tuple[str, float, float]:
     ``HOLD_S`` after it settled; the pose change is measured from the touch event's angles."""
     config = tmp_path / "seagrip.toml"
     config.write_text(CONFIG)
-    daemon = DaemonProcess("--config", str(config), gripper_id="onetick")
+    daemon = deployed_daemon("--config", str(config), gripper_id="onetick")
     with daemon, daemon.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s["phase"] == "idle", timeout=5.0)
         handle = g.grasp(type="fingertip", controller="mimo", distal_angle=0.0)

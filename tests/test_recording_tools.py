@@ -12,9 +12,8 @@ import sys
 import time
 
 import pytest
+from helpers import deployed_daemon
 from mcap.reader import make_reader
-
-from seagrip.clients.launch import DaemonProcess
 
 SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
 
@@ -33,7 +32,7 @@ def channels(path) -> dict[str, int]:
 
 @pytest.fixture(scope="module")
 def daemon():
-    with DaemonProcess("--log-level", "WARNING", gripper_id="rec") as d:
+    with deployed_daemon("--log-level", "WARNING", gripper_id="rec") as d:
         yield d
 
 

@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import deployed_daemon
 
 from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.safety import SafetyConfig
@@ -281,7 +282,7 @@ def no_traceback(daemon: DaemonProcess) -> None:
 def test_a_grasp_survives_sigkill_and_sigterm_and_open_on_shutdown_releases(bench):
     emulator, config = bench
     default = config()
-    first = DaemonProcess("--config", default, gripper_id="restart")
+    first = deployed_daemon("--config", default, gripper_id="restart")
     with first, first.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
         assert g.grasp(type="fingertip", controller="mimo").wait(timeout=20.0) == "holding", (
@@ -293,7 +294,7 @@ def test_a_grasp_survives_sigkill_and_sigterm_and_open_on_shutdown_releases(benc
         first.proc.kill()  # SIGKILL: nothing of the daemon runs any more
         first.proc.wait()
 
-    second = DaemonProcess("--config", default, gripper_id="restart")
+    second = deployed_daemon("--config", default, gripper_id="restart")
     with second, second.gripper(timeout=3.0) as g:
         held_like(before, g.state())
         time.sleep(0.3)
@@ -302,7 +303,7 @@ def test_a_grasp_survives_sigkill_and_sigterm_and_open_on_shutdown_releases(benc
         no_traceback(second)
         assert "on_shutdown = hold" in second.output(100_000)
 
-    third = DaemonProcess("--config", config(on_shutdown="open"), gripper_id="restart")
+    third = deployed_daemon("--config", config(on_shutdown="open"), gripper_id="restart")
     with third, third.gripper(timeout=3.0) as g:
         held_like(before, g.state())
         # a new grasp from the adopted hold
@@ -314,7 +315,7 @@ def test_a_grasp_survives_sigkill_and_sigterm_and_open_on_shutdown_releases(benc
     with ServoBus(info["servo_port"], 4_000_000, timeout=0.05, budget=0.5) as bus:
         torque = XL430_W250.table["torque_enable"]
         assert [bus.read_item(i, torque) for i in info["servo_ids"].values()] == [0, 0, 0, 0]
-    fourth = DaemonProcess("--config", default, gripper_id="restart")
+    fourth = deployed_daemon("--config", default, gripper_id="restart")
     with fourth, fourth.gripper(timeout=3.0) as g:
         state = g.state()
         assert state.phase == "idle" and state.controller == "open" and not state.grasped

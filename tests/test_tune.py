@@ -13,10 +13,9 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from helpers import tiny_scenario
+from helpers import deployed_daemon, tiny_scenario
 
 from seagrip.clients.errors import NotConnected
-from seagrip.clients.launch import DaemonProcess
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.sequencer import GraspConfig
 from seagrip.sim.cli import main as sim_main
@@ -109,13 +108,13 @@ def test_best_toml_loads_in_a_scenario_the_daemon_and_gains(study, tmp_path: Pat
     assert parse_scenario(data).grasp == expected
 
     # 2. seagripd's config: the file as it is (a real daemon: it starts and serves) ...
-    with DaemonProcess("--config", str(best), gripper_id="tuned") as daemon:
+    with deployed_daemon("--config", str(best), gripper_id="tuned") as daemon:
         assert daemon.info["id"] == "tuned"
     # ... and it does read the table: a broken [grasp.mimo] stops it, named
     broken = tmp_path / "broken.toml"
     broken.write_text(best.read_text().replace("b = [", "b = [1.0, "))
     with pytest.raises(NotConnected) as info:
-        DaemonProcess("--config", str(broken)).start()
+        deployed_daemon("--config", str(broken)).start()
     assert "mimo.b: expected 6 numbers" in str(info.value)
 
     # 3. experiment run --gains: the same rows as the scenario file that holds the table

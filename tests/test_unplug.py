@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 import pytest
+from helpers import deployed_daemon
 
 from seagrip.clients.errors import RequestRejected
-from seagrip.clients.launch import DaemonProcess
 from seagrip.drivers.calibration import dump_calibration
 from seagrip.drivers.emulators import Emulators
 from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
@@ -59,7 +59,7 @@ def test_unplug_three_times_the_daemon_faults_stays_up_recovers_and_exits_cleanl
         hardware_config(emulator.info, calibration, **RIG_BUS)
         + f"\n[recorder]\ndir = {json.dumps(str(tmp_path))}\n"
     )
-    daemon = DaemonProcess("--config", str(config), gripper_id="unplug")
+    daemon = deployed_daemon("--config", str(config), gripper_id="unplug")
     try:
         with daemon, daemon.gripper(timeout=3.0) as g:
             g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
