@@ -26,6 +26,7 @@ import select
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NoReturn
 
 from ..devlock import DeviceLock
 from ..errors import BusFault, DeviceNotConnected, DriverConfigError, DriverTimeout
@@ -77,6 +78,27 @@ class BusStats:
 class _Attempt:
     kind: str  # "timeout" | "corrupt"
     message: str
+
+
+def _check_shapes(
+    replies: dict[int, p2.Packet], reply_params: int | None, got: dict, what: str, port: str
+) -> None:
+    """Raise the transient error of a status the servo answered corrupted (a CRC error in
+    our request, a wrong parameter count), dropping it from ``got`` so a retry waits for a
+    well-formed one; a wrong count with an error number set is that servo's error."""
+    for device_id, reply in list(replies.items()):
+        err = reply.status_error
+        if err.number == p2.ErrorNumber.CRC:
+            got.pop(device_id, None)
+            raise p2.CrcError(f"servo {device_id} reports a CRC error in the request")
+        if reply_params is not None and len(reply.params) != reply_params:
+            if err.number:
+                raise ServoError(device_id, err, what, port)
+            got.pop(device_id, None)
+            raise p2.LengthError(
+                f"status from id {device_id}: {len(reply.params)} parameter bytes, "
+                f"expected {reply_params}"
+            )
 
 
 @dataclass
@@ -350,20 +372,7 @@ class ServoBus:
                     replies = self._collect_fixed(ids, reply_params, attempt_end)
                 if replies is None:
                     replies = self._collect(ids, attempt_end, got)
-                for device_id, reply in list(replies.items()):
-                    err = reply.status_error
-                    if err.number == p2.ErrorNumber.CRC:
-                        # the servo got our instruction corrupted: as transient as a bad reply
-                        got.pop(device_id, None)
-                        raise p2.CrcError(f"servo {device_id} reports a CRC error in the request")
-                    if reply_params is not None and len(reply.params) != reply_params:
-                        if err.number:
-                            raise ServoError(device_id, err, what, self.port)
-                        got.pop(device_id, None)  # wait for a well-formed one
-                        raise p2.LengthError(
-                            f"status from id {device_id}: {len(reply.params)} parameter bytes, "
-                            f"expected {reply_params}"
-                        )
+                _check_shapes(replies, reply_params, got, what, self.port)
             except _AttemptFailed as exc:
                 self.stats.timeouts += 1
                 last = _Attempt("timeout", str(exc))
@@ -377,19 +386,26 @@ class ServoBus:
             finally:
                 self.stats.skipped_bytes += self._reader.skipped
                 self._reader.skipped = 0
-            for device_id, reply in replies.items():
-                err = reply.status_error
-                if err.alert:
-                    self.alerts.add(device_id)
-                else:
-                    self.alerts.discard(device_id)
-                if err.number:
-                    raise ServoError(device_id, err, what, self.port)
+            self._note_statuses(replies, what)
             return replies
-        self.stats.failures += 1
-        elapsed = (time.perf_counter() - start) * 1e3
         assert last is not None  # the first attempt always runs
-        message = f"{what}: {last.message} after {attempts} attempt(s) in {elapsed:.2f} ms"
+        self._fail(last, f"{what}: {last.message} after {attempts} attempt(s)", start)
+
+    def _note_statuses(self, replies: dict[int, p2.Packet], what: str) -> None:
+        """Track each servo's alert bit; raise :class:`ServoError` for a status error."""
+        for device_id, reply in replies.items():
+            err = reply.status_error
+            if err.alert:
+                self.alerts.add(device_id)
+            else:
+                self.alerts.discard(device_id)
+            if err.number:
+                raise ServoError(device_id, err, what, self.port)
+
+    def _fail(self, last: _Attempt, message: str, start: float) -> NoReturn:
+        """Count a failed transaction and raise its typed error (timeout or corrupt)."""
+        self.stats.failures += 1
+        message = f"{message} in {(time.perf_counter() - start) * 1e3:.2f} ms"
         self.stats.last_failure = message
         if last.kind == "timeout":
             raise DriverTimeout(message)
