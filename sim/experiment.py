@@ -58,7 +58,6 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
     cfg = config or RunnerConfig()
     params = cfg.params
     ctrl = spec.controller
-    ua = ctrl.kind == "ua"
     nuisance = spec.nuisance
     scene = _scene(spec)
     imperfections = None if nuisance is None else nuisance.imperfections()
@@ -67,16 +66,7 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         scene, control_period=cfg.control_period, seed=spec.seed, noise=cfg.noise,
         params=params, imperfections=imperfections,
     ) as driver:  # fmt: skip
-        dt = driver.control_period
-        supervisor = Supervisor(
-            params,
-            driver.motor_limits[0],
-            driver.motor_limits[1],
-            dt,
-            grasp=_calibrated(_for_label(cfg.grasp, ctrl), nuisance),
-            open_pose=driver.open_pose_motor(),
-            underactuated_ratio=ctrl.ratio if ua else None,
-        )
+        supervisor = _supervisor(driver, spec, cfg)
         evaluator = driver.evaluator
         start_from_driver(supervisor, driver, 0.0)
         reply = supervisor.apply(_request(spec, cfg), 0.0)
@@ -128,6 +118,18 @@ def run_trial(spec: TrialSpec, config: RunnerConfig | None = None) -> TrialResul
         error="" if trial.fault is None else f"{trial.fault['code']}: {trial.fault['message']}",
         disturbance=pushed,
     )
+
+
+def _supervisor(driver: SimDriver, spec: TrialSpec, cfg: RunnerConfig) -> Supervisor:
+    """The daemon's supervisor for ``driver``, with the trial's grasp configuration."""
+    ctrl = spec.controller
+    low, high = driver.motor_limits
+    return Supervisor(
+        cfg.params, low, high, driver.control_period,
+        grasp=_calibrated(_for_label(cfg.grasp, ctrl), spec.nuisance),
+        open_pose=driver.open_pose_motor(),
+        underactuated_ratio=ctrl.ratio if ctrl.kind == "ua" else None,
+    )  # fmt: skip
 
 
 def _for_label(grasp: GraspConfig, ctrl: ControllerLabel) -> GraspConfig:

@@ -226,15 +226,8 @@ def _parse_object(data: Any, i: int) -> ObjectSpec:
     return parse_object(data, f"objects[{i}]")
 
 
-def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
-    """Validate a decoded TOML document."""
-    for key in data:
-        if key not in TOP_KEYS:
-            raise ConfigError(key, f"unknown key; valid: {sorted(TOP_KEYS)}")
-    experiment = data.get("experiment")
-    if experiment not in EXPERIMENTS:
-        raise ConfigError("experiment", f"{experiment!r} is not one of {list(EXPERIMENTS)}")
-    labels = data.get("controllers")
+def _parse_controllers(labels: Any, experiment: str) -> tuple[ControllerLabel, ...]:
+    """``controllers``: a non-empty list of distinct labels."""
     if not isinstance(labels, list) or not labels:
         raise ConfigError("controllers", "must be a non-empty list of controller labels")
     controllers = tuple(
@@ -245,7 +238,11 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
         if c.label in seen:
             raise ConfigError(f"controllers[{i}]", f"{c.label!r} listed twice")
         seen.add(c.label)
-    objects_data = data.get("objects")
+    return controllers
+
+
+def _parse_objects(objects_data: Any) -> tuple[ObjectSpec, ...]:
+    """``[[objects]]``: a non-empty array of tables with distinct names."""
     if not isinstance(objects_data, list) or not objects_data:
         raise ConfigError("objects", "must be a non-empty array of tables ([[objects]])")
     objects = tuple(_parse_object(o, i) for i, o in enumerate(objects_data))
@@ -253,20 +250,13 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
     for i, n in enumerate(names):
         if names.index(n) != i:
             raise ConfigError(f"objects[{i}].name", f"{n!r} used twice")
-    sweep = data.get("sweep")
-    if not isinstance(sweep, dict):
-        raise ConfigError("sweep", "missing table [sweep]")
-    for key in sweep:
-        if key not in SWEEP_KEYS:
-            raise ConfigError(f"sweep.{key}", f"unknown key; valid: {sorted(SWEEP_KEYS)}")
-    locations = _number_list(sweep, "locations", "sweep.locations", *LOCATION_RANGE)
-    friction = _number_list(sweep, "friction", "sweep.friction", *FRICTION_RANGE)
-    if "distal_angles_deg" in sweep:
-        angles_deg = _number_list(sweep, "distal_angles_deg", "sweep.distal_angles_deg", 0, 90)
-    else:
-        angles_deg = (0.0,)
-    replicates = _check_replicates("sweep.replicates", sweep.get("replicates", 1))
-    nuisance = NuisanceConfig.from_mapping(data.get("nuisance", {}))
+    return objects
+
+
+def _check_nuisance_fits(
+    nuisance: NuisanceConfig, locations: tuple[float, ...], friction: tuple[float, ...]
+) -> None:
+    """The placement depth [mm] and friction spread keep every swept value in its range."""
     depth = nuisance.placement_depth_mm / 1000  # [m]
     for i, loc in enumerate(locations):
         if not (LOCATION_RANGE[0] <= loc - depth and loc + depth <= LOCATION_RANGE[1]):
@@ -281,6 +271,33 @@ def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
                 "nuisance.friction_spread", f"moves sweep.friction[{i}] = {mu} outside "
                 f"[{FRICTION_RANGE[0]}, {FRICTION_RANGE[1]}]",
             )  # fmt: skip
+
+
+def parse_scenario(data: dict[str, Any], name: str = "scenario") -> Scenario:
+    """Validate a decoded TOML document."""
+    for key in data:
+        if key not in TOP_KEYS:
+            raise ConfigError(key, f"unknown key; valid: {sorted(TOP_KEYS)}")
+    experiment = data.get("experiment")
+    if experiment not in EXPERIMENTS:
+        raise ConfigError("experiment", f"{experiment!r} is not one of {list(EXPERIMENTS)}")
+    controllers = _parse_controllers(data.get("controllers"), experiment)
+    objects = _parse_objects(data.get("objects"))
+    sweep = data.get("sweep")
+    if not isinstance(sweep, dict):
+        raise ConfigError("sweep", "missing table [sweep]")
+    for key in sweep:
+        if key not in SWEEP_KEYS:
+            raise ConfigError(f"sweep.{key}", f"unknown key; valid: {sorted(SWEEP_KEYS)}")
+    locations = _number_list(sweep, "locations", "sweep.locations", *LOCATION_RANGE)
+    friction = _number_list(sweep, "friction", "sweep.friction", *FRICTION_RANGE)
+    if "distal_angles_deg" in sweep:
+        angles_deg = _number_list(sweep, "distal_angles_deg", "sweep.distal_angles_deg", 0, 90)
+    else:
+        angles_deg = (0.0,)
+    replicates = _check_replicates("sweep.replicates", sweep.get("replicates", 1))
+    nuisance = NuisanceConfig.from_mapping(data.get("nuisance", {}))
+    _check_nuisance_fits(nuisance, locations, friction)
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", f"must be a non-negative integer, got {seed!r}")
