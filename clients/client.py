@@ -208,6 +208,13 @@ class Gripper(GripperLink):
             )
         return state
 
+    def _state_reaching(self, seq: int, timeout: float) -> None:
+        """Block until the newest state is of tick ``seq`` or later, at most ``timeout`` [s]."""
+        with self._state_cond:
+            self._state_cond.wait_for(
+                lambda: self._state is not None and self._state.seq >= seq, timeout
+            )
+
     def stats(self, timeout: float | None = None) -> dict[str, Any]:
         """The latest loop statistics map (published every ``loop.stats_period_s``, 1 s)."""
         self.session  # noqa: B018
@@ -292,6 +299,7 @@ class Gripper(GripperLink):
             else:
                 early = [e for e in self.events if handle._after(e)]
             self._handles.append(handle)
+            handle.sync_states(self._state_reaching)
             handle._feed_lock.acquire()  # live events wait until the early ones are in
         try:
             for event in early:

@@ -103,6 +103,9 @@ class Result:
 
 
 StatsCallback = Callable[[dict[str, Any]], None]
+# blocks until a state of at least that tick has arrived, or for at most that many seconds
+StateSync = Callable[[int, float], None]
+STATE_SYNC_S = 0.5  # [s] longest wait() waits for the state of its finishing event's tick
 
 
 class RequestHandle:
@@ -130,6 +133,7 @@ class RequestHandle:
             self._done.set()
         self._listeners: list[EventCallback] = []
         self._feed_lock = threading.RLock()
+        self._state_sync: StateSync | None = None
 
     # --- delivery (zenoh thread) ---------------------------------------------------------------
     def _after(self, event: Event) -> bool:
@@ -169,6 +173,12 @@ class RequestHandle:
             if not self._done.is_set() and self._finishes(event):
                 self.event = event
                 self._done.set()
+
+    def sync_states(self, state_sync: StateSync) -> None:
+        """Have :meth:`wait` return only once the client holds a state at least as new as the
+        finishing event (events and states travel on separate keys: an event can arrive
+        before the state of its own tick)."""
+        self._state_sync = state_sync
 
     # --- user side -----------------------------------------------------------------------------
     @property
@@ -213,7 +223,8 @@ class RequestHandle:
 
     def wait(self, timeout: float | None = None) -> Result:
         """Block until the request is done (at most ``timeout`` [s]); returns its
-        :class:`Result` (``ok`` False for a grasp that does not hold or a pose that stalled).
+        :class:`Result` (``ok`` False for a grasp that does not hold or a pose that stalled);
+        by then the client's :meth:`~Gripper.state` is at least as new as the finishing event.
         Raises :class:`RequestTimeout`, :class:`RequestRejected` if a fault or an e-stop
         interrupted it, or :class:`NotConnected` if the daemon's liveliness token went away
         first."""
@@ -223,6 +234,8 @@ class RequestHandle:
         result = self.result
         if result is None:
             raise self.error  # type: ignore[misc]
+        if self.event is not None and self._state_sync is not None:
+            self._state_sync(self.event.seq, STATE_SYNC_S)
         return result
 
 
