@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,6 +22,20 @@ from .transport import reachability, zenoh_config
 __all__ = ["GripperLink", "client_config", "find_grippers"]
 
 ZENOH_TIMEOUT = "Timeout"  # the payload of the error reply zenoh gives a query that timed out
+
+_left_open: weakref.WeakSet[GripperLink] = weakref.WeakSet()
+
+
+def _close_left_open() -> None:
+    """Close the links a program left open as it ends: zenoh delivers to Python callbacks on a
+    thread that is not a daemon thread, so one open session would keep the interpreter from
+    exiting."""
+    for link in list(_left_open):
+        link.close()
+
+
+# threading's own exit hooks run before it joins the non-daemon threads (atexit's run after)
+threading._register_atexit(_close_left_open)
 
 
 def client_config(
@@ -130,9 +145,12 @@ class GripperLink:
             ),
             *self._declare(s),
         ]
+        _left_open.add(self)
         return self
 
     def close(self) -> None:
+        """Close the session (a program that ends with it open has it closed on the way out)."""
+        _left_open.discard(self)
         if self._session is not None:
             self._session.close()
             self._session = None
