@@ -156,6 +156,11 @@ class DaemonConfig:
         return self
 
 
+def ros2_extra_missing(exc: ImportError) -> ConfigError:
+    """The error for ``ros2.enabled`` where the ros2 extra is not installed."""
+    return ConfigError("ros2.enabled", f"needs the ros2 extra (pip install 'seagrip[ros2]'): {exc}")
+
+
 def _range(name: str, value: Any, low: float, high: float) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(name, f"expected a finite number, got {value!r}")

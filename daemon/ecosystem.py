@@ -9,12 +9,11 @@ import logging
 from collections.abc import Sequence
 from typing import Any
 
-from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.outputs import GripperState
 from seagrip.controllers.supervisor import Supervisor
 from seagrip.drivers.base import Driver
 
-from .config import DaemonConfig
+from .config import DaemonConfig, ros2_extra_missing
 from .recorder import FlightRecorder
 from .service import ZenohService
 from .wire import GripperFields
@@ -60,9 +59,7 @@ class Ecosystem:
                 try:
                     from .ros2 import Ros2Node
                 except ImportError as exc:
-                    raise ConfigError(
-                        "ros2.enabled", f"needs the ros2 extra (pip install 'seagrip[ros2]'): {exc}"
-                    ) from None
+                    raise ros2_extra_missing(exc) from None
                 out.ros2 = Ros2Node(
                     service, cfg.ros2, cfg.id, supervisor.params, list(supervisor.open_pose)
                 )

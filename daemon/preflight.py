@@ -21,7 +21,7 @@ from seagrip.controllers.errors import ConfigError
 from seagrip.drivers.base import Driver
 from seagrip.drivers.registry import make_driver
 
-from .config import DaemonConfig
+from .config import DaemonConfig, ros2_extra_missing
 from .service import session_config
 
 ADDRESSED = ("tcp", "udp", "tls", "quic", "ws")  # endpoint protocols of the form host:port
@@ -118,9 +118,7 @@ def preflight(cfg: DaemonConfig, *, create: bool = True) -> Checked:
         try:
             import rosbags  # noqa: F401 - the ros2 extra
         except ImportError as exc:
-            raise ConfigError(
-                "ros2.enabled", f"needs the ros2 extra (pip install 'seagrip[ros2]'): {exc}"
-            ) from None
+            raise ros2_extra_missing(exc) from None
         lines.append("ros2: ok (the ros2 extra is installed)")
     return out
 
