@@ -71,12 +71,8 @@ DPI = 200
 
 def plot(path: str | Path, out: str | Path, gripper_id: str | None = None) -> dict[str, Any]:
     """Draw the recording at ``path`` into ``out`` (PNG at 200 dpi, PDF or SVG by suffix); a
-    summary. Time runs in seconds from the recording's first state."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    summary. Time runs in seconds from the recording's first state. The recording is read
+    (and refused) before matplotlib loads, which takes seconds."""
     recording = read_recording(path)
     if not recording:
         raise ValueError(f"{path}: no seagrip channels")
@@ -87,6 +83,11 @@ def plot(path: str | Path, out: str | Path, gripper_id: str | None = None) -> di
     events = [e for e in recording[gid].get("event", []) if e.get("kind") not in QUIET_EVENTS]
     if not states:
         raise ValueError(f"{path}: no states of {gid!r}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     first, last = states[0].get("seq"), states[-1].get("seq")
     fig = figure(states, events, f"seagrip {gid}: {Path(path).name} (ticks {first}..{last})")
     fig.savefig(out, dpi=DPI)
