@@ -17,12 +17,14 @@ $(STAMP): pyproject.toml
 	PYTHONWARNINGS="ignore:Editable installation" $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[dev]'
 	touch $(STAMP)
 
+# PYTHONDONTWRITEBYTECODE= (empty): where the host exports it, every daemon and CLI process of a run
+# would compile all it imports again (uv installs no .pyc); the first import writes the cache
 demo: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/seagrip demo
+	PYTHONDONTWRITEBYTECODE= MUJOCO_GL=egl $(BIN)/seagrip demo
 
 test: $(STAMP)
 	# two workers; a module's tests stay on one (tests/conftest.py), so its daemons start once
-	MUJOCO_GL=egl $(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	PYTHONDONTWRITEBYTECODE= MUJOCO_GL=egl $(BIN)/python -m pytest -q -n 2 --dist loadgroup
 	$(BIN)/ruff check .
 
 lint: $(STAMP)

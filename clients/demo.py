@@ -41,7 +41,7 @@ class _Printer:
         self._phases: list[str] = []
         self._seen = threading.Condition()
 
-    def until_phase(self, phase: str, timeout: float = 2.0) -> None:
+    def until_phase(self, phase: str, timeout: float = 10.0) -> None:
         """Return once a ``phase`` event into ``phase`` was printed (at most ``timeout`` [s])."""
         with self._seen:
             self._seen.wait_for(lambda: phase in self._phases, timeout)

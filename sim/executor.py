@@ -222,6 +222,9 @@ class RayExecutor(TrialExecutor):
     executor started is shut down by :meth:`close`."""
 
     def __init__(self, jobs: int = 1, address: str | None = None):
+        if address not in (None, "local"):
+            # the most telling error first (even in a session), and before Ray's seconds of import
+            _check_reachable(address)
         try:
             import ray
         except ImportError:
@@ -231,8 +234,6 @@ class RayExecutor(TrialExecutor):
         self._ray = ray
         self.jobs = jobs
         self._owned = False
-        if address not in (None, "local"):
-            _check_reachable(address)  # the most telling error first, even in a session
         if ray.is_initialized():
             if address is not None:
                 raise ConfigError(
