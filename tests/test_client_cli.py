@@ -1,31 +1,36 @@
 """The ``seagrip`` client CLI against a real seagripd: the JSON envelope, exit codes, --version,
-the no-daemon and wrong-id messages, SIGPIPE, watch with events and stats, password handling."""
+the no-daemon and wrong-id messages, SIGPIPE, watch with events and stats, password handling.
+
+Commands run in this process (``in_process.seagrip``: what the entry point runs, with its exit
+status and output); the installed entry point runs as a subprocess where the process is the
+point: its exit status on a usage error, and SIGPIPE when the reader goes away."""
 
 from __future__ import annotations
 
 import json
-import os
 import re
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 from helpers import restore_default_scene
+from in_process import ENTRY_POINT, Ran, nothing_left_open, seagrip
 
 from seagrip.clients.launch import free_port
 
 PASSWORD = "SEAGRIP_PASSWORD"
-SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
 
 
-def run(*args: str, timeout: float = 30.0, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*SEAGRIP, *args], capture_output=True, text=True, timeout=timeout, env=env
-    )
+@pytest.fixture
+def run(capsys, monkeypatch):
+    """``run(*args)``: ``seagrip ARGS`` in this process; no zenoh session or thread is left."""
+    with nothing_left_open(monkeypatch):
+        yield lambda *args: seagrip(capsys, *args)
 
 
-def one_object(out: subprocess.CompletedProcess) -> dict:
+def one_object(out: Ran) -> dict:
     """The one JSON object on stdout; its ``ok`` agrees with the exit status (0 / 1)."""
     lines = [line for line in out.stdout.splitlines() if line.strip()]
     assert len(lines) == 1, out.stdout + out.stderr
@@ -56,7 +61,7 @@ def test_version(capsys):
     assert out.startswith("seagrip ") and len(out.split()) == 2
 
 
-def test_status_and_info_human_and_json(daemon):
+def test_status_and_info_human_and_json(run, daemon):
     out = run("status", *common(daemon))
     assert out.returncode == 0, out.stderr
     assert "phase idle" in out.stdout and "q      [deg]" in out.stdout
@@ -67,7 +72,7 @@ def test_status_and_info_human_and_json(daemon):
     assert one_object(run("info", "--json", *common(daemon)))["info"]["rate_hz"] == 500.0
 
 
-def test_every_command_prints_one_json_object_and_its_exit_status(daemon):
+def test_every_command_prints_one_json_object_and_its_exit_status(run, daemon):
     c = common(daemon)
     release = one_object(run("release", "--json", *c))  # idle: nothing to release, a success
     assert release["already_open"] is True and release["request"] is None
@@ -90,16 +95,16 @@ def test_every_command_prints_one_json_object_and_its_exit_status(daemon):
     one_object(run("release", "--json", *c))
 
 
-def test_human_errors_name_the_code_on_stderr(daemon):
+def test_human_errors_name_the_code_on_stderr(run, daemon):
     out = run("sea", "--mode", "p1=warp", "--set", "p1=0.1", *common(daemon))
     assert out.returncode == 1 and "out_of_range" in out.stderr and out.stdout == ""
 
 
-def test_no_daemon_names_the_endpoint_within_the_timeout():
+def test_no_daemon_names_the_endpoint_within_the_timeout(run):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start = time.monotonic()
     out = run("status", "--connect", endpoint, "--timeout", "2")
-    assert time.monotonic() - start < 2.0 + 5.0  # interpreter start-up included
+    assert time.monotonic() - start < 2.0 + 1.5  # the timeout, and a margin for a loaded host
     assert out.returncode == 1
     assert endpoint in out.stderr and "start seagripd" in out.stderr and "--connect" in out.stderr
     for internals in ("Traceback", "ZError", "orchestrator", ".rs:"):
@@ -108,7 +113,7 @@ def test_no_daemon_names_the_endpoint_within_the_timeout():
     assert data["error"]["code"] == "not_connected" and endpoint in data["error"]["message"]
 
 
-def test_a_wrong_id_is_answered_with_the_ids_that_are_there(daemon):
+def test_a_wrong_id_is_answered_with_the_ids_that_are_there(run, daemon):
     out = run("status", "--id", "nosuch", "--connect", daemon.endpoint, "--timeout", "2")
     assert out.returncode == 1
     assert "'nosuch'" in out.stderr and daemon.gripper_id in out.stderr
@@ -119,25 +124,50 @@ def test_a_wrong_id_is_answered_with_the_ids_that_are_there(daemon):
     assert data["error"]["ids"] == [daemon.gripper_id]
 
 
-def test_watch_json_lines_state_events_and_stats(daemon):
+class _FirstWrite:
+    """``sys.stdout`` that sets ``written`` once something is printed."""
+
+    def __init__(self, out):
+        self.out, self.written = out, threading.Event()
+
+    def write(self, text: str) -> int:
+        n = self.out.write(text)
+        self.written.set()
+        return n
+
+    def __getattr__(self, name: str):
+        return getattr(self.out, name)
+
+
+def test_watch_json_lines_state_events_and_stats(run, daemon, monkeypatch):
     c = common(daemon)
     watch = run("watch", "--json", "--count", "3", "--rate", "20", "--only", "state", *c)
     lines = [json.loads(line) for line in watch.stdout.splitlines() if line.strip()]
     assert watch.returncode == 0 and len(lines) == 3
     assert all(line["ok"] for line in lines)
     assert lines[0]["state"]["seq"] < lines[-1]["state"]["seq"]
-    proc = subprocess.Popen(
-        [*SEAGRIP, "watch", "--json", "--duration", "6", "--rate", "5", *c],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(0.8)
-    assert run("stop", *c).returncode == 0
-    assert run("clear-fault", *c).returncode == 0
-    stdout, stderr = proc.communicate(timeout=20)
-    assert proc.returncode == 0, stderr
-    lines = [json.loads(line) for line in stdout.splitlines()]
+    # once watch prints (it is subscribed), another client stops the hand and clears the stop
+    stdout = _FirstWrite(sys.stdout)
+    monkeypatch.setattr(sys, "stdout", stdout)
+    failed: list[BaseException] = []
+
+    def operate() -> None:
+        try:
+            assert stdout.written.wait(20.0), "watch printed nothing"
+            with daemon.gripper(timeout=3.0) as g:
+                g.stop()
+                g.clear_fault()
+        except BaseException as exc:  # noqa: BLE001 - reported by the test below
+            failed.append(exc)
+
+    operator = threading.Thread(target=operate)
+    operator.start()
+    # 3 s: the two events come within a second of the first line, a stats map every second
+    watched = run("watch", "--json", "--duration", "3", "--rate", "5", *c)
+    operator.join(timeout=20.0)
+    assert not failed, failed
+    assert watched.returncode == 0, watched.stderr
+    lines = [json.loads(line) for line in watched.stdout.splitlines()]
     kinds = {next(k for k in line if k != "ok") for line in lines}
     assert kinds == {"state", "event", "stats"}, kinds
     events = [line["event"]["kind"] for line in lines if "event" in line]
@@ -147,8 +177,10 @@ def test_watch_json_lines_state_events_and_stats(daemon):
 
 
 def test_a_closed_pipe_ends_watch_quietly(daemon):
+    """The installed entry point, as a pipe's writer: exit 141 and nothing on stderr when
+    Python flushes stdout at exit (a process matter: a subprocess)."""
     proc = subprocess.Popen(
-        [*SEAGRIP, "watch", "--json", "--rate", "50", *common(daemon)],
+        [ENTRY_POINT, "watch", "--json", "--rate", "50", *common(daemon)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -159,7 +191,7 @@ def test_a_closed_pipe_ends_watch_quietly(daemon):
     assert stderr == b""
 
 
-def test_reset_the_sim_scene(daemon):
+def test_reset_the_sim_scene(run, daemon):
     c = common(daemon)
     out = one_object(run("reset", "--json", "--object", "small_box", "--location", "0.1", *c))
     assert out["event"]["kind"] == "reset"
@@ -171,7 +203,7 @@ def test_reset_the_sim_scene(daemon):
     assert back.returncode == 0 and "reset" in back.stdout
 
 
-def test_move_pre_shapes_the_opening(daemon):
+def test_move_pre_shapes_the_opening(run, daemon):
     c = common(daemon)
     out = one_object(run("move", "--json", "--aperture", "0.15", "--speed", "0.2", *c))
     assert out["event"]["kind"] == "pose_reached" and out["outcome"] == "reached"
@@ -189,7 +221,7 @@ def test_move_pre_shapes_the_opening(daemon):
 RESULT_LINE = re.compile(r"^[a-z-]+: [a-z ]+(, .+?)?( \((grasp )?request \d+\))?$")
 
 
-def test_a_move_the_object_blocks_is_stalled(daemon):
+def test_a_move_the_object_blocks_is_stalled(run, daemon):
     """The big cylinder (67 mm) sits between the fingers: a 20 mm aperture cannot be reached."""
     c = common(daemon)
     data = one_object(run("move", "--json", "--aperture", "0.02", "--speed", "0.3", *c))
@@ -205,7 +237,7 @@ def test_a_move_the_object_blocks_is_stalled(daemon):
     assert released["outcome"] == "reached" and released["phase"] == "idle"  # once open
 
 
-def test_every_result_line_has_one_shape(daemon):
+def test_every_result_line_has_one_shape(run, daemon):
     c = common(daemon)
     lines = [
         run("release", *c).stdout,  # already open
@@ -226,7 +258,7 @@ def test_every_result_line_has_one_shape(daemon):
     one_object(run("release", "--json", *c))
 
 
-def test_messages_speak_the_cli_and_degrees(daemon):
+def test_messages_speak_the_cli_and_degrees(run, daemon):
     c = common(daemon)
     angle = one_object(run("grasp", "--json", "--distal-angle-deg", "200", *c))
     assert angle["error"]["message"].endswith("--distal-angle-deg: 200 outside [0, 90] deg")
@@ -256,7 +288,7 @@ def test_did_you_mean_and_the_command_list(capsys):
 @pytest.mark.parametrize(
     "command", [("record", "--out", "x.mcap"), ("dump", "--out", "x.mcap"), ("foxglove",)]
 )
-def test_the_lazy_commands_speak_like_status_without_a_daemon(tmp_path, command):
+def test_the_lazy_commands_speak_like_status_without_a_daemon(run, tmp_path, command):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     args = [a.replace("x.mcap", str(tmp_path / "x.mcap")) for a in command]
     out = run(*args, "--connect", endpoint, "--timeout", "1")
@@ -267,7 +299,7 @@ def test_the_lazy_commands_speak_like_status_without_a_daemon(tmp_path, command)
     assert data["error"]["code"] == "not_connected"
 
 
-def test_a_plot_of_something_else_is_one_line(tmp_path):
+def test_a_plot_of_something_else_is_one_line(run, tmp_path):
     bad = tmp_path / "notes.mcap"
     bad.write_text("not a recording\n")
     out = run("plot", str(bad), "--out", str(tmp_path / "x.png"))
@@ -277,14 +309,15 @@ def test_a_plot_of_something_else_is_one_line(tmp_path):
     assert data["error"]["code"] == "error"
 
 
-def test_password_is_never_an_argument(tmp_path, daemon):
+def test_password_is_never_an_argument(run, tmp_path, daemon, monkeypatch):
     out = run("status", "--password", "secret", *common(daemon))
     assert out.returncode == 2
     assert "argument --password" in out.stderr and "SEAGRIP_PASSWORD" in out.stderr
     assert "secret" not in out.stderr
     missing = run("status", "--password-file", str(tmp_path / "nope"), *common(daemon))
     assert missing.returncode == 2 and "argument --password-file" in missing.stderr
-    refused = run("status", "--user", "u", *common(daemon), env={**os.environ, PASSWORD: "x"})
+    monkeypatch.setenv(PASSWORD, "x")
+    refused = run("status", "--user", "u", *common(daemon))
     assert refused.returncode == 1 and "credentials" in refused.stderr  # no ACL on this one
 
 
@@ -341,7 +374,12 @@ def test_a_usage_error_with_json_is_one_object_too(capsys):
 
 
 def test_usage_error_from_the_command_line_has_no_traceback():
-    out = run("sea", "--mode", "p1=torque", "--set", "p1=lots", "--connect", "tcp/127.0.0.1:1")
+    """The installed entry point's exit status (a subprocess: the process is the point)."""
+    out = subprocess.run(
+        [ENTRY_POINT, "sea", "--mode", "p1=torque", "--set", "p1=lots", "--connect",
+         "tcp/127.0.0.1:1"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
     assert out.returncode == 2
     assert "argument --set" in out.stderr and "Traceback" not in out.stderr
 
