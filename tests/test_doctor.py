@@ -1,34 +1,36 @@
 """``seagrip doctor`` on this machine against a real seagripd, and with things broken on purpose:
 no daemon at the endpoint, a GL backend that does not exist, a wrong id, a serial port that is
-not there, a pty whose (sysfs) latency timer is the FTDI default of 16 ms."""
+not there, a pty whose (sysfs) latency timer is the FTDI default of 16 ms. The doctor runs in
+this process (its GL probes are its own child processes)."""
 
 from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from in_process import Ran, nothing_left_open, seagrip
 
 from seagrip.clients.doctor import FAIL, OK, SKIP, WARN, check_serial
 from seagrip.clients.launch import free_port
 
-SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
+
+@pytest.fixture
+def doctor(capsys, monkeypatch):
+    """``doctor(*args, MUJOCO_GL=...)``: ``seagrip doctor ARGS`` in this process with those
+    environment variables; no zenoh session or thread is left."""
+
+    def run(*args: str, **env: str) -> Ran:
+        for name, value in env.items():
+            monkeypatch.setenv(name, value)
+        return seagrip(capsys, "doctor", *args)
+
+    with nothing_left_open(monkeypatch):
+        yield run
 
 
-def doctor(*args: str, **env: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*SEAGRIP, "doctor", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, **env},
-    )
-
-
-def lines_of(out: subprocess.CompletedProcess) -> dict[str, str]:
+def lines_of(out: Ran) -> dict[str, str]:
     """{check name: its line} of the human output."""
     return {line[6:22].strip(): line for line in out.stdout.splitlines() if line[:5].strip()}
 
@@ -38,7 +40,7 @@ def daemon(sim_daemon):
     return sim_daemon  # the doctor only asks it who it is
 
 
-def test_a_healthy_machine_passes(daemon):
+def test_a_healthy_machine_passes(doctor, daemon):
     out = doctor("--connect", daemon.endpoint, "--id", daemon.gripper_id, MUJOCO_GL="egl")
     assert out.returncode == 0, out.stdout + out.stderr
     checks = lines_of(out)
@@ -49,7 +51,7 @@ def test_a_healthy_machine_passes(daemon):
     assert all(len(line) <= 200 for line in out.stdout.splitlines())
 
 
-def test_broken_on_purpose_every_failure_names_its_fix(daemon):
+def test_broken_on_purpose_every_failure_names_its_fix(doctor, daemon):
     dead = f"tcp/127.0.0.1:{free_port()}"
     out = doctor("--connect", dead, "--serial", "/dev/ttyUSB97", MUJOCO_GL="nonsense")
     assert out.returncode == 1
@@ -60,15 +62,15 @@ def test_broken_on_purpose_every_failure_names_its_fix(daemon):
     assert "export MUJOCO_GL=egl" in checks["gl backend"]  # the backend that renders here
     assert checks["serial ttyUSB97"].startswith(FAIL) and "-> " in checks["serial ttyUSB97"]
     assert "Traceback" not in out.stderr and out.stderr.startswith("seagrip doctor: 2 of ")
-    data = json.loads(doctor("--connect", dead, "--json").stdout)
+    # a wrong id, with --json: the envelope, each check with its status and fix
+    wrong = doctor("--connect", daemon.endpoint, "--id", "nosuch", "--json", MUJOCO_GL="egl")
+    assert wrong.returncode == 1
+    data = json.loads(wrong.stdout)
     assert data["ok"] is False and data["error"]["code"] == "error"
-    endpoint = next(c for c in data["checks"] if c["name"] == "endpoint")
-    assert endpoint["status"] == FAIL and endpoint["fix"]
-    wrong = lines_of(doctor("--connect", daemon.endpoint, "--id", "nosuch", MUJOCO_GL="egl"))
-    assert (
-        wrong["daemon"].startswith(FAIL)
-        and f"grippers there: {daemon.gripper_id}" in wrong["daemon"]
-    )
+    checks = {c["name"]: c for c in data["checks"]}
+    assert checks["endpoint"]["status"] == OK and checks["gl backend"]["status"] == OK
+    assert checks["daemon"]["status"] == FAIL and checks["daemon"]["fix"]
+    assert f"grippers there: {daemon.gripper_id}" in checks["daemon"]["detail"]
 
 
 def test_the_latency_timer_of_a_serial_port(tmp_path):
