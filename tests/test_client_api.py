@@ -5,6 +5,7 @@ asyncio face."""
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 
 import pytest
@@ -103,7 +104,14 @@ def test_an_older_daemons_state_has_none_for_the_new_fields():
 
 def test_on_event_and_release_in_idle_changes_nothing(g):
     seen: list[Event] = []
-    unsubscribe = g.on_event(seen.append)
+    cleared = threading.Event()
+
+    def on_event(event: Event) -> None:
+        seen.append(event)
+        if event.kind == "fault_cleared":
+            cleared.set()
+
+    unsubscribe = g.on_event(on_event)
     start = time.monotonic()
     handle = g.release()
     assert handle.already_open and handle.wait(timeout=0.1) == "already_open"
@@ -111,9 +119,7 @@ def test_on_event_and_release_in_idle_changes_nothing(g):
     g.stop()
     g.clear_fault()
     g.wait_state(lambda s: s.phase == "idle", timeout=5.0)
-    deadline = time.monotonic() + 2.0
-    while "fault_cleared" not in {e.kind for e in seen} and time.monotonic() < deadline:
-        time.sleep(0.01)
+    cleared.wait(timeout=2.0)
     unsubscribe()
     assert {"estop", "fault_cleared"} <= {e.kind for e in seen}
     assert all(isinstance(e, Event) for e in seen)

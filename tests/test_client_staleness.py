@@ -7,6 +7,9 @@ processes and real zenoh sessions on loopback.
   daemon started again on the endpoint is picked up by the same ``Gripper``.
 * Errors say what happened: a real timeout ("within N s", after N s), a query that ended at
   once without a reply, and an error reply from zenoh are told apart.
+
+The session's shared daemon is the one frozen (and restored for the next module); the killed one
+and its successor are this module's own.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import time
 import msgpack
 import pytest
 import zenoh
-from helpers import deployed_daemon, wait_until
+from helpers import deployed_daemon, restore_default_scene, wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestRejected, RequestTimeout, State
 from seagrip.clients.launch import free_port
@@ -30,9 +33,10 @@ def present(g: Gripper, timeout: float = 3.0) -> None:
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", "250", gripper_id="stale") as d:
-        yield d
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 def test_state_says_how_old_it_is(daemon):
@@ -56,7 +60,7 @@ def test_a_frozen_daemon_times_out_then_is_gone_then_comes_back(daemon):
         try:
             stopped = time.monotonic()
             with pytest.raises(
-                RequestTimeout, match=r"no reply from seagrip/stale/cmd/stop within"
+                RequestTimeout, match=rf"no reply from seagrip/{daemon.gripper_id}/cmd/stop within"
             ):
                 g.stop()
             assert 0.4 < time.monotonic() - stopped < 1.5  # it did wait for the timeout
