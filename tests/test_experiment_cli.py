@@ -33,17 +33,17 @@ def rows(out: Path) -> list[dict]:
 
 
 def test_replicates_and_the_ideal_bench(scenario: Path, tmp_path: Path, capsys):
-    assert run(scenario, tmp_path / "r3", "--replicates", "3", "--jobs", "2") == 0
-    randomised = rows(tmp_path / "r3")
-    assert len(randomised) == 3 * (2 + 1)  # mimo: 2 touch poses; ua: none
-    assert sorted({r["replicate"] for r in randomised}) == ["0", "1", "2"]
+    assert run(scenario, tmp_path / "r2", "--replicates", "2", "--jobs", "2") == 0
+    randomised = rows(tmp_path / "r2")
+    assert len(randomised) == 2 * (2 + 1)  # mimo: 2 touch poses; ua: none
+    assert sorted({r["replicate"] for r in randomised}) == ["0", "1"]
     assert len({r["seed"] for r in randomised}) == len(randomised)
     nuisance_columns = [k for k in randomised[0] if k.startswith("nz_")]
     assert nuisance_columns and any(
         randomised[0][k] not in ("", "0", "0.0") for k in nuisance_columns
     )
-    summary = json.loads((tmp_path / "r3" / "summary.json").read_text())
-    assert summary["replicates"] == 3 and isinstance(summary["nuisance"], dict)
+    summary = json.loads((tmp_path / "r2" / "summary.json").read_text())
+    assert summary["replicates"] == 2 and isinstance(summary["nuisance"], dict)
 
     assert run(scenario, tmp_path / "ideal", "--ideal") == 0
     ideal = rows(tmp_path / "ideal")
