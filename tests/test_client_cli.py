@@ -151,20 +151,20 @@ def test_watch_json_lines_state_events_and_stats(run, daemon, monkeypatch):
     monkeypatch.setattr(sys, "stdout", stdout)
     failed: list[BaseException] = []
 
-    def operate() -> None:
+    def operate(g) -> None:
         try:
             assert stdout.written.wait(20.0), "watch printed nothing"
-            with daemon.gripper(timeout=3.0) as g:
-                g.stop()
-                g.clear_fault()
+            g.stop()
+            g.clear_fault()
         except BaseException as exc:  # noqa: BLE001 - reported by the test below
             failed.append(exc)
 
-    operator = threading.Thread(target=operate)
-    operator.start()
-    # 3 s: the two events come within a second of the first line, a stats map every second
-    watched = run("watch", "--json", "--duration", "3", "--rate", "5", *c)
-    operator.join(timeout=20.0)
+    with daemon.gripper(timeout=3.0) as operator:  # connected before watch starts
+        thread = threading.Thread(target=operate, args=(operator,))
+        thread.start()
+        # 3 s: the two events come a few ms after the first line, a stats map every second
+        watched = run("watch", "--json", "--duration", "3", "--rate", "5", *c)
+        thread.join(timeout=20.0)
     assert not failed, failed
     assert watched.returncode == 0, watched.stderr
     lines = [json.loads(line) for line in watched.stdout.splitlines()]
