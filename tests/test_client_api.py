@@ -134,7 +134,9 @@ def test_grasp_then_release_wait_returns_when_the_hand_is_open(g):
     result = release.wait(timeout=15.0)
     assert isinstance(result, Result) and result.ok and result.outcome == "reached"
     assert result.event.kind == "pose_reached" and result.request == handle.request
-    assert g.state().phase == "idle"
+    # the state of the tick that ended the release (the newest one received may be older)
+    after = g.wait_state(lambda s: s.seq >= result.event.seq, timeout=2.0)
+    assert after.phase == "idle"
 
 
 def test_move_pre_shapes_and_is_checked_before_sending(g):
