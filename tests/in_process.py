@@ -42,8 +42,9 @@ def seagrip(capsys: pytest.CaptureFixture[str], *args: str) -> Ran:
 
 @contextlib.contextmanager
 def nothing_left_open(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[zenoh.Session]]:
-    """Every zenoh session opened inside is closed at the end, and no (non-daemon) thread started
-    inside still runs: a session left open keeps pytest from exiting. Yields the sessions."""
+    """Every zenoh session opened inside is closed at the end, and every (non-daemon) thread
+    started inside ends within 5 s: a session or thread left running keeps pytest from exiting.
+    Yields the sessions."""
     opened: list[zenoh.Session] = []
     real_open = zenoh.open
 
@@ -57,5 +58,8 @@ def nothing_left_open(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[zenoh.Se
     yield opened
     monkeypatch.setattr(zenoh, "open", real_open)
     assert all(s.is_closed() for s in opened), f"{len(opened)} opened, not all closed"
-    running = [t for t in set(threading.enumerate()) - before if t.is_alive() and not t.daemon]
+    started = [t for t in set(threading.enumerate()) - before if not t.daemon]
+    for thread in started:  # zenoh's callback threads end just after their session closes
+        thread.join(timeout=5.0)
+    running = [t for t in started if t.is_alive()]
     assert running == [], running
