@@ -10,6 +10,7 @@ import time
 
 import pytest
 from helpers import restore_default_scene
+from in_process import nothing_left_open
 
 import seagrip.controllers.errors as tree
 from seagrip.clients import (
@@ -24,6 +25,12 @@ from seagrip.clients import (
     State,
 )
 from seagrip.clients.launch import free_port
+
+
+@pytest.fixture(autouse=True)
+def no_session_left(monkeypatch):
+    with nothing_left_open(monkeypatch):
+        yield
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,7 @@ import msgpack
 import pytest
 import zenoh
 from helpers import deployed_daemon, restore_default_scene, wait_until
+from in_process import nothing_left_open
 
 from seagrip.clients import Gripper, NotConnected, RequestRejected, RequestTimeout, State
 from seagrip.clients.launch import free_port
@@ -30,6 +31,12 @@ from seagrip.clients.transport import LEASE_MS, zenoh_config
 
 def present(g: Gripper, timeout: float = 3.0) -> None:
     assert wait_until(lambda: g.daemon_present is True, timeout), "no liveliness token"
+
+
+@pytest.fixture(autouse=True)
+def no_session_left(monkeypatch):
+    with nothing_left_open(monkeypatch):
+        yield
 
 
 @pytest.fixture(scope="module")
