@@ -5,10 +5,12 @@ asyncio face."""
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 
 import pytest
 from helpers import restore_default_scene
+from in_process import nothing_left_open
 
 import seagrip.controllers.errors as tree
 from seagrip.clients import (
@@ -23,6 +25,12 @@ from seagrip.clients import (
     State,
 )
 from seagrip.clients.launch import free_port
+
+
+@pytest.fixture(autouse=True)
+def no_session_left(monkeypatch):
+    with nothing_left_open(monkeypatch):
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +111,14 @@ def test_an_older_daemons_state_has_none_for_the_new_fields():
 
 def test_on_event_and_release_in_idle_changes_nothing(g):
     seen: list[Event] = []
-    unsubscribe = g.on_event(seen.append)
+    cleared = threading.Event()
+
+    def on_event(event: Event) -> None:
+        seen.append(event)
+        if event.kind == "fault_cleared":
+            cleared.set()
+
+    unsubscribe = g.on_event(on_event)
     start = time.monotonic()
     handle = g.release()
     assert handle.already_open and handle.wait(timeout=0.1) == "already_open"
@@ -111,9 +126,7 @@ def test_on_event_and_release_in_idle_changes_nothing(g):
     g.stop()
     g.clear_fault()
     g.wait_state(lambda s: s.phase == "idle", timeout=5.0)
-    deadline = time.monotonic() + 2.0
-    while "fault_cleared" not in {e.kind for e in seen} and time.monotonic() < deadline:
-        time.sleep(0.01)
+    cleared.wait(timeout=2.0)
     unsubscribe()
     assert {"estop", "fault_cleared"} <= {e.kind for e in seen}
     assert all(isinstance(e, Event) for e in seen)
@@ -128,7 +141,9 @@ def test_grasp_then_release_wait_returns_when_the_hand_is_open(g):
     result = release.wait(timeout=15.0)
     assert isinstance(result, Result) and result.ok and result.outcome == "reached"
     assert result.event.kind == "pose_reached" and result.request == handle.request
-    assert g.state().phase == "idle"
+    # the state of the tick that ended the release (the newest one received may be older)
+    after = g.wait_state(lambda s: s.seq >= result.event.seq, timeout=2.0)
+    assert after.phase == "idle"
 
 
 def test_move_pre_shapes_and_is_checked_before_sending(g):
