@@ -33,10 +33,18 @@ STALE_TICKS = 250  # 0.5 s at 500 Hz of stale readings before a fault (the defau
 EXIT_WITHIN_S = 30.0  # [s] a refused start (the interpreter and its imports on a busy host)
 
 
+@pytest.fixture(scope="module")
+def emulator():
+    """One standalone emulator for the module: its servos and encoders outlive every daemon."""
+    with EmulatorProcess(["--nice", "10", "--realtime"]) as emulator:
+        yield emulator
+
+
 @pytest.fixture
-def rig(tmp_path):
-    """A standalone emulator and a function writing a hardware daemon config for it, with
-    ``[hardware]`` keys replaced."""
+def rig(emulator, tmp_path):
+    """The module's emulator with servo torque off (as a fresh one has it: a test that leaves a
+    grasp held does not hand it to the next) and a function writing a hardware daemon config for
+    it, with ``[hardware]`` keys replaced."""
     calibration = dump_calibration(mounting_calibration(), tmp_path / "calibration.toml")
 
     def config(**hardware) -> str:
@@ -53,8 +61,17 @@ def rig(tmp_path):
         )
         return str(path)
 
-    with EmulatorProcess(["--nice", "10", "--realtime"]) as emulator:
-        yield emulator, config
+    set_torque(emulator, 0)
+    yield emulator, config
+    set_torque(emulator, 0)
+
+
+def set_torque(emulator, value: int) -> None:
+    info = emulator.info
+    with ServoBus(info["servo_port"], 4_000_000, timeout=0.05, budget=0.5) as bus:
+        item = XL430_W250.table["torque_enable"]
+        for sid in info["servo_ids"].values():
+            bus.write_item(sid, item, value)
 
 
 def torque(emulator) -> list[int]:
@@ -64,14 +81,29 @@ def torque(emulator) -> list[int]:
         return [bus.read_item(i, item) for i in info["servo_ids"].values()]
 
 
-def start(config: str, *args: str) -> subprocess.CompletedProcess:
-    """``seagripd --config CONFIG ARGS`` that is expected to stop by itself."""
-    return subprocess.run(
+def launch(config: str, *args: str) -> subprocess.Popen:
+    """``seagripd --config CONFIG ARGS`` that is expected to stop by itself (:func:`finish`)."""
+    return subprocess.Popen(
         seagripd_command("--config", config, *args, nice=UNIT_NICE),
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=EXIT_WITHIN_S,
     )
+
+
+def finish(proc: subprocess.Popen) -> subprocess.CompletedProcess:
+    """Its exit status and output once it stopped (killed after EXIT_WITHIN_S: a failure)."""
+    try:
+        out, err = proc.communicate(timeout=EXIT_WITHIN_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"seagripd still running after {EXIT_WITHIN_S:g} s: {err}") from None
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def start(config: str, *args: str) -> subprocess.CompletedProcess:
+    return finish(launch(config, *args))
 
 
 def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first_holds(rig):
@@ -80,11 +112,15 @@ def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first
     with first, first.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle" and s.fault is None, timeout=10.0)
         assert g.grasp(type="fingertip").wait(timeout=20.0) == "holding", first.output(3000)
-        # another servo port (a pty nobody serves), the first daemon's CAN channel
+        # two second daemons side by side (neither reaches what the other would lock):
+        # another servo port (a pty nobody serves) with the first daemon's CAN channel, and
+        # the first daemon's zenoh endpoint (and devices), refused before the driver opens
         master, slave = os.openpty()
         try:
             other_port = os.ttyname(slave)
-            done = start(config(port=other_port), "--listen", f"tcp/127.0.0.1:{free_port()}")
+            can_busy = launch(config(port=other_port), "--listen", f"tcp/127.0.0.1:{free_port()}")
+            endpoint_busy = launch(config(), "--listen", first.endpoint)
+            done, same_endpoint = finish(can_busy), finish(endpoint_busy)
         finally:
             os.close(master)
             os.close(slave)
@@ -92,8 +128,7 @@ def test_a_second_daemon_on_the_same_can_channel_or_endpoint_stops_and_the_first
         message = done.stderr.strip().splitlines()[-1]
         assert "CAN slcan:" in message and "in use by another process" in message, done.stderr
         assert "Traceback" not in done.stderr
-        # the same zenoh endpoint (and the same devices): refused before the driver opens
-        done = start(config(), "--listen", first.endpoint)
+        done = same_endpoint
         assert done.returncode == 1, done
         message = done.stderr.strip().splitlines()[-1]
         assert f"zenoh endpoint {first.endpoint} is busy" in message, done.stderr
