@@ -27,7 +27,7 @@ import threading
 import time
 
 import pytest
-from helpers import deployed_daemon, wait_until
+from helpers import deployed_daemon, restore_default_scene, wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestTimeout
 from seagrip.clients.launch import free_port
@@ -173,70 +173,77 @@ def test_daemon_and_clients_survive_a_router_restart():
         router.kill()
 
 
-def test_a_link_that_stops_forwarding():
-    with deployed_daemon("--rate", "250", gripper_id="partition") as d:
-        relay = Relay(d.port)
-        try:
-            with (
-                Gripper("partition", connect=f"tcp/127.0.0.1:{relay.port}", timeout=0.5) as far,
-                d.gripper(timeout=1.0) as near,
-            ):
-                far.wait_state(lambda s: s.phase == "idle", timeout=10.0)
-                assert wait_until(lambda: far.daemon_present is True, 3.0)
-                arrivals = Arrivals(near)
-                lease = 0.3
-                for _ in range(5):  # stream SEA setpoints: the daemon holds them for the lease
-                    assert far.set_sea(["torque"] * 4, [0.02] * 4, lease=lease)["ok"] is True
-                    time.sleep(0.05)
-                near.wait_state(lambda s: s.controller == "sea", timeout=1.0)
-                events_before = len(near.events)
-                relay.pause()
-                cut = time.monotonic()
+@pytest.fixture
+def shared(sim_daemon):
+    """The session's sim daemon, restored before and after."""
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
-                start = time.monotonic()
-                with pytest.raises(RequestTimeout, match="within 0.5 s"):
-                    far.set_sea(["torque"] * 4, [0.02] * 4, lease=lease)
-                assert time.monotonic() - start < 1.5
-                # the daemon lets the stream's lease expire; a loopback client sees it
-                assert wait_until(
-                    lambda: any(
-                        e.kind == "lease_expired" for e in list(near.events)[events_before:]
-                    ),
-                    lease + 1.0,
-                )
-                expired = near.wait_state(lambda s: s.lease is None, timeout=1.0)
-                assert expired.controller != "sea"
-                with pytest.raises(RequestTimeout, match="more than max_age"):
-                    far.state(max_age=0.2, timeout=0.2)
-                # the zenoh lease: the far client's session gives the link up
-                assert wait_until(lambda: far.daemon_present is False, LEASE_MS / 1e3 + 3.0)
-                gone = time.monotonic() - cut
-                with pytest.raises(NotConnected, match="liveliness token went away"):
-                    far.state()
-                assert arrivals.max_gap(cut, time.monotonic()) < 0.25
 
-                relay.resume()
-                resumed = time.monotonic()
-                assert wait_until(lambda: far.daemon_present is True, 10.0), "no reconnect"
-                back = time.monotonic() - resumed
-                assert far.state(max_age=0.2, timeout=2.0).phase == "idle"
-                assert far.release(timeout=2.0).already_open
-                print(
-                    f"link given up {gone:.2f} s after it went silent, back {back:.2f} s after "
-                    "it forwarded again"
-                )
-        finally:
-            relay.close()
+def test_a_link_that_stops_forwarding(shared):
+    d = shared
+    relay = Relay(d.port)
+    try:
+        with (
+            Gripper(d.gripper_id, connect=f"tcp/127.0.0.1:{relay.port}", timeout=0.5) as far,
+            d.gripper(timeout=1.0) as near,
+        ):
+            far.wait_state(lambda s: s.phase == "idle", timeout=10.0)
+            assert wait_until(lambda: far.daemon_present is True, 3.0)
+            arrivals = Arrivals(near)
+            lease = 0.3
+            for _ in range(5):  # stream SEA setpoints: the daemon holds them for the lease
+                assert far.set_sea(["torque"] * 4, [0.02] * 4, lease=lease)["ok"] is True
+                time.sleep(0.05)
+            near.wait_state(lambda s: s.controller == "sea", timeout=1.0)
+            events_before = len(near.events)
+            relay.pause()
+            cut = time.monotonic()
+
+            start = time.monotonic()
+            with pytest.raises(RequestTimeout, match="within 0.5 s"):
+                far.set_sea(["torque"] * 4, [0.02] * 4, lease=lease)
+            assert time.monotonic() - start < 1.5
+            # the daemon lets the stream's lease expire; a loopback client sees it
+            assert wait_until(
+                lambda: any(e.kind == "lease_expired" for e in list(near.events)[events_before:]),
+                lease + 1.0,
+            )
+            expired = near.wait_state(lambda s: s.lease is None, timeout=1.0)
+            assert expired.controller != "sea"
+            with pytest.raises(RequestTimeout, match="more than max_age"):
+                far.state(max_age=0.2, timeout=0.2)
+            # the zenoh lease: the far client's session gives the link up
+            assert wait_until(lambda: far.daemon_present is False, LEASE_MS / 1e3 + 3.0)
+            gone = time.monotonic() - cut
+            with pytest.raises(NotConnected, match="liveliness token went away"):
+                far.state()
+            assert arrivals.max_gap(cut, time.monotonic()) < 0.25
+
+            relay.resume()
+            resumed = time.monotonic()
+            assert wait_until(lambda: far.daemon_present is True, 10.0), "no reconnect"
+            back = time.monotonic() - resumed
+            assert far.state(max_age=0.2, timeout=2.0).phase == "idle"
+            assert far.release(timeout=2.0).already_open
+            print(
+                f"link given up {gone:.2f} s after it went silent, back {back:.2f} s after "
+                "it forwarded again"
+            )
+    finally:
+        relay.close()
 
 
 # --- a namespace link taken down -----------------------------------------------------------------
 SUBSCRIBER = """
-import sys, time, zenoh
+import sys, threading, time, zenoh
 from seagrip.clients.transport import zenoh_config
+received = threading.Event()
 with zenoh.open(zenoh_config(connect=sys.argv[1])) as s:
     for k in ("state", "event", "stats"):
-        s.declare_subscriber(f"seagrip/{sys.argv[2]}/" + k, lambda _s: None)
-    print("ready", flush=True)
+        s.declare_subscriber(f"seagrip/{sys.argv[2]}/" + k, lambda _s: received.set())
+    print("ready" if received.wait(10) else "nothing received", flush=True)
     time.sleep(float(sys.argv[3]))
 """
 
@@ -338,12 +345,11 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
                 for _ in range(3)
             ]
             try:
-                for sub in subs:
+                for sub in subs:  # each has received from the daemon
                     assert sub.stdout.readline().strip() == "ready"
                 with d.gripper(timeout=2.0) as g:
                     g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
                     arrivals = Arrivals(g)
-                    time.sleep(0.5)  # the remote subscriber receives
                     _ip("link", "set", host_if, "down")
                     cut = time.monotonic()
                     replies = grasps_and_releases(g, seconds=4.0)  # the lease ends at 3 s
@@ -355,6 +361,9 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
                     assert gap < 0.25
                     assert max(replies) < 0.5
             finally:
+                # the link back first: the daemon's lingering closes of the lost peers' links
+                # (SO_LINGER 10 s) end as the peers go, rather than holding up its stop
+                _ip("link", "set", host_if, "up")
                 for sub in subs:
                     sub.kill()
                     sub.wait()
