@@ -32,10 +32,15 @@ def test_daemon_notifies_ready_watchdog_and_stopping(tmp_path):
     sock.settimeout(0.2)
     messages: list[tuple[float, str]] = []
 
-    def drain(until: float) -> None:
-        while time.monotonic() < until:
+    def drain(until: float, enough=lambda: False) -> None:
+        while time.monotonic() < until and not enough():
             with contextlib.suppress(TimeoutError):
                 messages.append((time.monotonic(), sock.recv(4096).decode()))
+
+    def pings_after_ready() -> int:
+        texts = [m for _, m in messages]
+        ready = next((k for k, m in enumerate(texts) if m.startswith("READY=1")), None)
+        return 0 if ready is None else texts[ready:].count("WATCHDOG=1")
 
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "200000"}
     alive: list[str] = []
@@ -44,7 +49,7 @@ def test_daemon_notifies_ready_watchdog_and_stopping(tmp_path):
         session.liveliness().declare_subscriber(
             "seagrip/notify/alive", lambda s: alive.append(str(s.kind)), history=True
         )
-        drain(time.monotonic() + 1.5)
+        drain(time.monotonic() + 10.0, lambda: pings_after_ready() >= 10)
         assert d.stop() == 0  # SIGTERM: a clean exit
         drain(time.monotonic() + 0.5)
     sock.close()

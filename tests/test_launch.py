@@ -26,26 +26,25 @@ def test_the_daemon_is_run_by_module_name_not_imported():
     assert cmd[1:] == ["-m", "seagrip.daemon.main", "--rate", "500"]
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="a negative nice value needs root")
-def test_the_daemon_runs_at_the_nice_value_asked_for_every_thread_included():
-    with DaemonProcess("--rate", "250", gripper_id="nice", nice=-7) as daemon:
-        pid = daemon.proc.pid
-        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        assert cmdline[1:3] == [b"-m", b"seagrip.daemon.main"]  # nice exec'd it: same pid
-        threads = os.listdir(f"/proc/{pid}/task")
-        assert len(threads) > 3  # the loop, zenoh's, the log sink
-        for tid in threads:
-            assert os.getpriority(os.PRIO_PROCESS, int(tid)) == -7, tid
+ROOT = os.geteuid() == 0  # a negative nice value needs root
 
 
-def test_launch_waits_until_the_daemon_serves_and_stops_it_cleanly():
-    daemon = DaemonProcess("--rate", "250", gripper_id="launch")
+def test_launch_waits_until_the_daemon_serves_runs_it_at_its_nice_value_and_stops_it_cleanly():
+    daemon = DaemonProcess("--rate", "250", gripper_id="launch", nice=-7 if ROOT else None)
     assert daemon.endpoint == f"tcp/127.0.0.1:{daemon.port}"
     with daemon:
         assert daemon.info["id"] == "launch" and daemon.info["rate_hz"] == 250.0
         with daemon.gripper(timeout=2.0) as g:
             assert g.state()["phase"] in ("idle", "release")
         assert "seagripd" in daemon.output()  # its log is captured
+        if ROOT:  # every thread at the nice value asked for
+            pid = daemon.proc.pid
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            assert cmdline[1:3] == [b"-m", b"seagrip.daemon.main"]  # nice exec'd it: same pid
+            threads = os.listdir(f"/proc/{pid}/task")
+            assert len(threads) > 3  # the loop, zenoh's, the log sink
+            for tid in threads:
+                assert os.getpriority(os.PRIO_PROCESS, int(tid)) == -7, tid
         assert daemon.stop() == 0  # SIGTERM: a clean exit
     assert daemon.proc.returncode == 0
 
