@@ -15,7 +15,7 @@ from contextlib import redirect_stdout
 import can
 import numpy as np
 import pytest
-from helpers import deployed_daemon, restore_default_scene
+from helpers import deployed_daemon
 
 from seagrip.drivers import cli
 from seagrip.drivers.calibration import load_calibration
@@ -98,10 +98,11 @@ def test_emulate_usage_errors_name_the_argument(capsys):
     assert "--out" in capsys.readouterr().err
 
 
-def grasp_big_cylinder(daemon) -> dict:
-    """A MIMO fingertip grasp of the scene's object (the big cylinder) by a running daemon: the
-    driver's name, the outcome, the state then and half a second later."""
-    with daemon.gripper(timeout=3.0) as g:
+def grasp_big_cylinder(*daemon_args: str) -> dict:
+    with (
+        deployed_daemon(*daemon_args, gripper_id=f"hil{time.monotonic_ns()}") as daemon,
+        daemon.gripper(timeout=3.0) as g,
+    ):
         g.wait_state(lambda s: s["phase"] == "idle", timeout=10.0)
         driver = g.info()["driver"]
         outcome = g.grasp(type="fingertip", controller="mimo", distal_angle=0.0).wait(timeout=20.0)
@@ -111,25 +112,10 @@ def grasp_big_cylinder(daemon) -> dict:
         return {"driver": driver, "outcome": outcome, "state": state, "held": held}
 
 
-def grasp_with_new_daemon(*daemon_args: str) -> dict:
-    with deployed_daemon(*daemon_args, gripper_id=f"hil{time.monotonic_ns()}") as daemon:
-        return grasp_big_cylinder(daemon)
-
-
-@pytest.fixture
-def sim(sim_daemon):
-    """The session's sim daemon (the default config, as ``seagripd --sim``), restored before
-    and after."""
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
-
-
 @pytest.mark.slow
-def test_hil_grasps_the_big_cylinder_as_the_sim_driver_does(sim):
-    sim = grasp_big_cylinder(sim)
-    hil = grasp_with_new_daemon("--driver", "hil")  # no other argument needed
-    assert sim["driver"] == "sim"
+def test_hil_grasps_the_big_cylinder_as_the_sim_driver_does():
+    sim = grasp_big_cylinder("--sim")
+    hil = grasp_big_cylinder("--driver", "hil")  # no other argument needed
     assert sim["outcome"] == "holding", (sim["outcome"], sim["state"]["fault"])
     assert hil["driver"] == "hil"
     assert hil["outcome"] == "holding", (hil["outcome"], hil["state"]["fault"])
@@ -146,7 +132,7 @@ def test_hil_grasp_holds_on_a_lossy_bus(tmp_path):
         'driver = "hil"\n[hil]\ndrop_rate = 0.02\ncorrupt_rate = 0.02\n'
         "encoder_drop_rate = 0.05\nseed = 7\n"
     )
-    hil = grasp_with_new_daemon("--config", str(config))
+    hil = grasp_big_cylinder("--config", str(config))
     assert hil["outcome"] == "holding", (hil["outcome"], hil["state"]["fault"])
     assert hil["held"]["phase"] == "hold" and hil["held"]["fault"] is None
 
