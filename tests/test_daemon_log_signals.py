@@ -131,12 +131,14 @@ def test_a_stalled_stderr_costs_bounded_memory_and_the_daemon_still_answers():
         os.close(write_end)
 
 
-def test_the_log_queue_drops_and_counts_when_stderr_stalls():
+def test_the_log_queue_drops_and_counts_when_stderr_stalls(monkeypatch):
     """The daemon's log sink over a real pipe that nobody reads: logging never blocks, at most
     MAX_QUEUED records wait, the rest are dropped and counted, and once the pipe is read again
     the first line says how many were dropped."""
     import logging
 
+    # the records still queued when the pipe closes at the end fail to write (EPIPE): quietly
+    monkeypatch.setattr(logging, "raiseExceptions", False)
     from seagrip.daemon.logsink import MAX_QUEUED, LogSink
 
     read_end, write_end = os.pipe()
