@@ -28,6 +28,10 @@ from seagrip.drivers.dynamixel.tables import XL430_W250
 from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
 
+# emulated rigs (an emulator process in real time beside a daemon, both at raised priority):
+# one at a time, not one on each of the two cores
+pytestmark = pytest.mark.xdist_group("rig")
+
 RIG_BUS = {**HIL_BUS_DEFAULTS, "tick_budget": 0.05}
 STALE_TICKS = 250  # 0.5 s at 500 Hz of stale readings before a fault (the default: 10)
 EXIT_WITHIN_S = 30.0  # [s] a refused start (the interpreter and its imports on a busy host)

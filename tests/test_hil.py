@@ -26,6 +26,10 @@ from seagrip.drivers.encoders import unpack_frame
 from seagrip.drivers.errors import DeviceNotConnected, DriverConfigError
 from seagrip.drivers.registry import make_driver
 
+# emulated rigs (an emulator process in real time beside a daemon, both at raised priority):
+# one at a time, not one on each of the two cores
+pytestmark = pytest.mark.xdist_group("rig")
+
 
 def test_emulate_prints_one_json_line_serves_and_stops_on_sigterm():
     with EmulatorProcess(["--object", "none"]) as emulator:

@@ -41,6 +41,10 @@ from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
 from seagrip.drivers.mujoco.driver import SimDriver
 from seagrip.drivers.mujoco.scene import SceneSpec
 
+# emulated rigs (an emulator process in real time beside a daemon, both at raised priority):
+# one at a time, not one on each of the two cores
+pytestmark = pytest.mark.xdist_group("rig")
+
 DT = 0.002
 MOTOR_Q = 2 * math.pi / 4096
 BUS = {"timeout": 0.05, "budget": 0.25, "retries": 2, "stale_after": 0.1}
@@ -240,6 +244,7 @@ def test_the_driver_adopts_servos_set_up_already_and_writes_eeprom_only_where_it
 # --- end to end: seagripd --driver hardware on a standalone emulator ----------------------------
 # the emulator shares two busy cores with the daemon and the test: generous bus time limits
 RIG_BUS = {**HIL_BUS_DEFAULTS, "tick_budget": 0.05}
+STALE_TICKS = 250  # 0.5 s at 500 Hz of stale readings before a fault (the default: 10)
 
 
 @pytest.fixture
@@ -248,14 +253,17 @@ def bench(tmp_path):
     writing a daemon config for it, with more ``[safety]`` keys."""
     calibration = dump_calibration(mounting_calibration(), tmp_path / "calibration.toml")
 
-    def config(**safety: str) -> str:
+    def config(**safety: str | int) -> str:
         path = tmp_path / f"seagrip-{len(list(tmp_path.glob('seagrip-*')))}.toml"
+        # a loaded host stalls the emulator for tens of ms and slows the loop: what this test
+        # looks for (a grasp kept across restarts) does not depend on either
+        safety = {"stale_ticks": STALE_TICKS, **safety}
         lines = [f"{k} = {json.dumps(v)}" for k, v in safety.items()]
         path.write_text(
             hardware_config(emulator.info, calibration, **RIG_BUS)
             + f"\n[recorder]\ndir = {json.dumps(str(tmp_path))}\n[safety]\n"
             + "\n".join(lines)
-            + "\n"
+            + "\n[loop]\nmin_rate_fraction = 0.0\n"
         )
         return str(path)
 
@@ -307,7 +315,8 @@ def test_a_grasp_survives_sigkill_and_sigterm_and_open_on_shutdown_releases(benc
     with third, third.gripper(timeout=3.0) as g:
         held_like(before, g.state())
         # a new grasp from the adopted hold
-        assert g.grasp(type="fingertip", controller="torque_ratio").wait(timeout=20.0) == "holding"
+        outcome = g.grasp(type="fingertip", controller="torque_ratio").wait(timeout=20.0)
+        assert outcome == "holding", (outcome, g.state().fault, third.output(3000))
         assert third.stop() == 0  # on_shutdown = "open": the hand opens, then torque off
         no_traceback(third)
         assert "on_shutdown = open: opening the hand" in third.output(100_000)

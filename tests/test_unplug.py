@@ -28,6 +28,10 @@ from seagrip.drivers.errors import DeviceNotConnected
 from seagrip.drivers.hardware import HardwareDriver
 from seagrip.drivers.hil import HIL_BUS_DEFAULTS, mounting_calibration
 
+# emulated rigs (an emulator process in real time beside a daemon, both at raised priority):
+# one at a time, not one on each of the two cores
+pytestmark = pytest.mark.xdist_group("rig")
+
 RIG_BUS = {**HIL_BUS_DEFAULTS, "tick_budget": 0.05}  # shared cores: generous time limits
 
 
