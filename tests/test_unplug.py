@@ -21,6 +21,7 @@ import pytest
 from helpers import deployed_daemon
 
 from seagrip.clients.errors import RequestRejected
+from seagrip.controllers.errors import DriverTimeout
 from seagrip.drivers.calibration import dump_calibration
 from seagrip.drivers.emulators import Emulators
 from seagrip.drivers.emulators.process import EmulatorProcess, hardware_config
@@ -101,6 +102,18 @@ def test_unplug_three_times_the_daemon_faults_stays_up_recovers_and_exits_cleanl
 
 
 # --- the driver, on in-process emulators --------------------------------------------------------
+def first_reading(drv: HardwareDriver, timeout: float = 5.0):
+    """A reading from a working bus: emulator threads in this process, on a loaded host, can
+    miss a tick's time limit (DriverTimeout) now and then; that is not what is tested here."""
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            return drv.read()
+        except DriverTimeout:
+            if time.monotonic() > end:
+                raise
+
+
 def test_a_bus_that_went_away_is_a_typed_error_everywhere_and_reopens():
     emu = Emulators(sim_kwargs={"scene": None}).start()
     drv = HardwareDriver(
@@ -109,7 +122,7 @@ def test_a_bus_that_went_away_is_a_typed_error_everywhere_and_reopens():
     )  # fmt: skip
     drv.open()
     try:
-        drv.read()
+        first_reading(drv)
         emu.stop()  # both ptys close: the adapters are gone
         with pytest.raises(DeviceNotConnected, match="connect it again"):
             drv.read()
