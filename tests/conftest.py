@@ -20,8 +20,10 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 def pytest_collection_modifyitems(config, items):
     """Under ``pytest -n N --dist loadgroup`` (``make test``) a module's tests stay on one
     worker, so its module-scoped daemons start once; a module can join a named group instead
-    (``pytestmark = pytest.mark.xdist_group("ray")``: the modules that start Ray clusters run
-    one after another, not side by side on two cores)."""
+    (``pytestmark = pytest.mark.xdist_group(...)``) to run one after another with the other
+    modules of that group, never side by side on two cores: ``"ray"`` for the modules that
+    start Ray clusters, ``"rig"`` for those that run an emulator process beside a real-time
+    daemon)."""
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
