@@ -1,25 +1,37 @@
 """``seagrip record``, ``dump`` and ``plot`` as a user meets them, against a real seagripd: the
 documented channels are in every recording (the event channel with no events too), the result
-lines, and a plot readable as a figure (seconds from the start, a legend of the phases, the fingers
-told apart, event names off the plots)."""
+lines, Ctrl-C ending a live recording, and a plot readable as a figure (seconds from the start, a
+legend of the phases, the fingers told apart, event names off the plots).
+
+One grasp and release, recorded live by a ``seagrip record`` process and kept by the daemon's
+flight recorder, serves the module; the other commands run in this process."""
 
 from __future__ import annotations
 
 import json
+import signal
 import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
+from typing import NamedTuple
 
 import pytest
-from helpers import deployed_daemon
+from helpers import restore_default_scene, wait_until
 from mcap.reader import make_reader
 
+from seagrip.clients.cli import main
+
 SEAGRIP = [sys.executable, "-c", "from seagrip.clients.cli import main; raise SystemExit(main())"]
+STATS_PERIOD_S = 1.0  # [s] the daemon's loop.stats_period_s (default)
 
 
-def seagrip(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*SEAGRIP, *args], capture_output=True, text=True, timeout=60)
+def seagrip(capsys, *args: str) -> tuple[int, str]:
+    """``seagrip ARGS`` run in this process: (exit status, stdout)."""
+    capsys.readouterr()
+    code = main(list(args))
+    return code, capsys.readouterr().out
 
 
 def channels(path) -> dict[str, int]:
@@ -31,58 +43,96 @@ def channels(path) -> dict[str, int]:
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--log-level", "WARNING", gripper_id="rec") as d:
-        yield d
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
-def test_record_and_dump_write_the_documented_channels(daemon, tmp_path):
-    c = ["--connect", daemon.endpoint, "--id", "rec"]
-    live = tmp_path / "live.mcap"
+def client_options(d) -> list[str]:
+    return ["--connect", d.endpoint, "--id", d.gripper_id]
+
+
+class Recorded(NamedTuple):
+    live: Path  # what `seagrip record` wrote
+    returncode: int
+    stdout: str
+    stderr: str
+    dumped: Path  # the flight recorder's dump of the same grasp and release
+
+
+@pytest.fixture(scope="module")
+def recorded(daemon, tmp_path_factory) -> Recorded:
+    """A grasp and a release, recorded live by ``seagrip record`` (no ``--seconds``: ended by
+    Ctrl-C, i.e. SIGINT) and then dumped from the flight recorder."""
+    tmp = tmp_path_factory.mktemp("recorded")
+    c = client_options(daemon)
+    live = tmp / "live.mcap"
     recorder = subprocess.Popen(
-        [*SEAGRIP, "record", "--out", str(live), "--seconds", "6", *c],
+        [*SEAGRIP, "record", "--out", str(live), *c],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    time.sleep(1.5)
-    assert seagrip("grasp", *c).returncode == 0
-    assert seagrip("release", *c).returncode == 0
-    out, err = recorder.communicate(timeout=30)
-    assert recorder.returncode == 0, err
+    try:
+        # the recorder opens its file once it has subscribed and installed its signal handlers
+        assert wait_until(live.exists, timeout=30.0), "seagrip record did not start"
+        subscribed = started = time.monotonic()
+        assert main(["grasp", *c]) == 0
+        assert main(["release", *c]) == 0
+        # a stats message is published every period: the recording spans at least one
+        time.sleep(max(0.0, 1.5 * STATS_PERIOD_S - (time.monotonic() - subscribed)))
+        recorder.send_signal(signal.SIGINT)
+        out, err = recorder.communicate(timeout=30)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.communicate()
+    dumped = tmp / "grasp.mcap"
+    last = f"{time.monotonic() - started + 0.5:.2f}"  # [s] back to before the grasp
+    assert main(["dump", "--last", last, "--out", str(dumped), *c]) == 0
+    return Recorded(live, recorder.returncode, out, err, dumped)
+
+
+def test_record_and_dump_write_the_documented_channels(daemon, recorded, tmp_path, capsys):
+    c = client_options(daemon)
+    live = recorded.live
+    assert recorded.returncode == 0, recorded.stderr  # Ctrl-C: a recording, not an error
+    out = recorded.stdout
     assert out.startswith(f"record: written, {live}: ") and " states (" in out
     topics = channels(live)
-    assert set(topics) == {f"/seagrip/rec/{k}" for k in ("state", "event", "stats")}
+    prefix = f"/seagrip/{daemon.gripper_id}"
+    assert set(topics) == {f"{prefix}/{k}" for k in ("state", "event", "stats")}
     assert all(topics.values())
-    time.sleep(1.0)  # idle: a second without events
+
     quiet = tmp_path / "quiet.mcap"
-    dumped = seagrip("dump", "--last", "0.5", "--out", str(quiet), *c)
-    assert dumped.returncode == 0 and dumped.stdout.startswith("dump: written, ")
-    topics = channels(quiet)
-    assert topics["/seagrip/rec/event"] == 0 and topics["/seagrip/rec/state"] > 0  # declared
-    data = json.loads(seagrip("dump", "--last", "0.5", "--out", str(quiet), "--json", *c).stdout)
-    assert data["ok"] and data["out"] == str(quiet) and "data" not in data
+
+    def quiet_dump() -> bool:  # the last half second without an event (the hand is idle)
+        code, out = seagrip(capsys, "dump", "--last", "0.5", "--out", str(quiet), *c)
+        assert code == 0 and out.startswith("dump: written, ")
+        return channels(quiet)[f"{prefix}/event"] == 0
+
+    assert wait_until(quiet_dump, timeout=10.0, step=0.2)
+    assert channels(quiet)[f"{prefix}/state"] > 0  # the event channel declared all the same
+    code, out = seagrip(capsys, "dump", "--last", "0.5", "--out", str(quiet), "--json", *c)
+    data = json.loads(out)
+    assert code == 0 and data["ok"] and data["out"] == str(quiet) and "data" not in data
 
     png = tmp_path / "live.png"
-    plotted = seagrip("plot", str(live), "--out", str(png))
-    assert plotted.returncode == 0 and plotted.stdout.startswith(f"plot: written, {png}: ")
+    code, out = seagrip(capsys, "plot", str(live), "--out", str(png))
+    assert code == 0 and out.startswith(f"plot: written, {png}: ")
     width, height = struct.unpack(">II", png.read_bytes()[16:24])
     assert width >= 1800 and height >= 1600  # 200 dpi
     pdf = tmp_path / "live.pdf"
-    assert seagrip("plot", str(live), "--out", str(pdf)).returncode == 0
+    assert seagrip(capsys, "plot", str(live), "--out", str(pdf))[0] == 0
     assert pdf.read_bytes()[:5] == b"%PDF-"
 
 
-def test_the_recording_plot_reads_as_a_figure(daemon, tmp_path):
+def test_the_recording_plot_reads_as_a_figure(daemon, recorded):
     import matplotlib
 
     matplotlib.use("Agg")
     from seagrip.clients.recording_plot import figure, read_recording
 
-    c = ["--connect", daemon.endpoint, "--id", "rec"]
-    assert seagrip("grasp", *c).returncode == 0
-    assert seagrip("release", *c).returncode == 0
-    path = tmp_path / "last.mcap"
-    assert seagrip("dump", "--last", "8", "--out", str(path), *c).returncode == 0
-    rec = read_recording(path)["rec"]
+    rec = read_recording(recorded.dumped)[daemon.gripper_id]
     fig = figure(rec["state"], [e for e in rec["event"] if e["kind"] != "phase"], "a title")
     strip, angles, torques, motors = fig.axes[:4]
     assert motors.get_xlabel() == "time [s] from the start of the recording"
