@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import functools
 import json
 import struct
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -28,18 +28,19 @@ jsonschema = pytest.importorskip("jsonschema")
 descriptor_pool = pytest.importorskip("google.protobuf.descriptor_pool")
 
 from google.protobuf import descriptor_pb2, message_factory  # noqa: E402
-from helpers import deployed_daemon  # noqa: E402
+from helpers import acl_config, deployed_daemon, restore_default_scene  # noqa: E402
 
 from seagrip.clients import Gripper  # noqa: E402
 from seagrip.clients.launch import DaemonProcess, free_port  # noqa: E402
 
 MESSAGE_DATA, SERVICE_REQUEST, SERVICE_RESPONSE = 0x01, 0x02, 0x03
 SEAGRIP = [sys.executable, "-m", "seagrip.clients.cli"]
-DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 
 
+@functools.cache
 def protobuf_class(schema_name: str, descriptor_set: bytes):
-    """The protobuf message class of ``schema_name`` from a FileDescriptorSet."""
+    """The protobuf message class of ``schema_name`` from a FileDescriptorSet (built once per
+    schema: the client keeps up with the stream)."""
     files = descriptor_pb2.FileDescriptorSet.FromString(descriptor_set)
     pool = descriptor_pool.DescriptorPool()
     for file in files.file:
@@ -109,11 +110,20 @@ class FoxgloveClient:
                     return False, message["message"]
 
 
+@functools.cache
+def json_validator(schema: str):
+    """A validator of the JSON schema ``schema`` (checked to be one, once)."""
+    loaded = json.loads(schema)
+    validator = jsonschema.validators.validator_for(loaded)
+    validator.check_schema(loaded)
+    return validator(loaded)
+
+
 def decode(channel: dict, payload: bytes):
     """A message decoded with the schema its channel advertises."""
     if channel["encoding"] == "json":
         message = json.loads(payload)
-        jsonschema.validate(message, json.loads(channel["schema"]))
+        json_validator(channel["schema"]).validate(message)
         return message
     assert channel["encoding"] == "protobuf" and channel["schemaEncoding"] == "protobuf"
     advertised = base64.b64decode(channel["schema"])
@@ -141,14 +151,21 @@ def stop_bridge(bridge: subprocess.Popen) -> str:
     return out
 
 
-def test_every_channel_decodes_and_the_scene_shows_the_hand_and_the_object():
-    with deployed_daemon("--log-level", "WARNING", gripper_id="fox") as d:
-        port = free_port()
-        bridge = start_bridge(d, port)
-        try:
-            seen = asyncio.run(_watch_every_channel(f"ws://127.0.0.1:{port}", d))
-        finally:
-            out = stop_bridge(bridge)
+@pytest.fixture(scope="module")
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
+
+
+def test_every_channel_decodes_and_the_scene_shows_the_hand_and_the_object(daemon):
+    d = daemon
+    port = free_port()
+    bridge = start_bridge(d, port)
+    try:
+        seen = asyncio.run(_watch_every_channel(f"ws://127.0.0.1:{port}", d))
+    finally:
+        out = stop_bridge(bridge)
     assert "foxglove: stopped, ws://127.0.0.1:" in out and "scene" in out
     kinds = {name.rsplit("/", 1)[-1]: message for name, message in seen.items()}
     assert set(kinds) == {"state", "event", "stats", "scene", "log"}
@@ -162,21 +179,22 @@ def test_every_channel_decodes_and_the_scene_shows_the_hand_and_the_object():
     assert len(obj.cylinders) == 1 and obj.cylinders[0].size.x == pytest.approx(0.067, abs=0.01)
     assert "(sim ground truth)" in obj.texts[0].text
     log = kinds["log"]
-    assert log.name == "seagrip/fox" and log.message and log.level in (1, 2, 3, 4)
+    assert log.name == f"seagrip/{d.gripper_id}" and log.message and log.level in (1, 2, 3, 4)
 
 
 async def _watch_every_channel(url: str, d: DaemonProcess) -> dict:
     client = await FoxgloveClient.connect(url)
     async with client.ws:
-        topics = [f"/seagrip/fox/{kind}" for kind in ("state", "event", "stats", "scene", "log")]
+        prefix = f"/seagrip/{d.gripper_id}"
+        topics = [f"{prefix}/{kind}" for kind in ("state", "event", "stats", "scene", "log")]
         await client.advertised(set(topics))
-        state_schema = json.loads(client.channels["/seagrip/fox/state"]["schema"])
+        state_schema = json.loads(client.channels[f"{prefix}/state"]["schema"])
         assert {"aperture", "grip_force", "grasped", "q", "tau"} <= set(state_schema["properties"])
-        assert json.loads(client.channels["/seagrip/fox/stats"]["schema"])["properties"]
+        assert json.loads(client.channels[f"{prefix}/stats"]["schema"])["properties"]
         subscribed = time.monotonic()
         await client.subscribe(topics)
         seen: dict[str, object] = {}
-        poked = False
+        poke: asyncio.Task | None = None  # an event: e-stop and clear it (beside the stream)
         async for channel, log_ns, payload in client.messages(timeout=20.0):
             assert log_ns > 1_600_000_000 * 10**9
             message = decode(channel, payload)
@@ -185,32 +203,35 @@ async def _watch_every_channel(url: str, d: DaemonProcess) -> dict:
                 if not any(e.id == "object" for e in message.entities):
                     continue  # the first object pose is on its way
             seen.setdefault(channel["topic"], message)
-            if not poked and len(seen) >= 2:  # an event: e-stop and clear it
-                poked = True
-                with d.gripper() as g:
-                    g.stop()
-                    g.clear_fault()
+            if poke is None and len(seen) >= 2:
+                poke = asyncio.create_task(asyncio.to_thread(_stop_and_clear, d))
             if len(seen) == len(topics):
+                await poke
                 return seen
     raise AssertionError(f"only {sorted(seen)} within 20 s")
 
 
-def test_the_state_goes_out_at_50_hz_by_default():
-    with deployed_daemon("--log-level", "WARNING", gripper_id="fox") as d:
-        port = free_port()
-        bridge = start_bridge(d, port)
-        try:
-            count = asyncio.run(_count_states(f"ws://127.0.0.1:{port}"))
-        finally:
-            stop_bridge(bridge)
+def _stop_and_clear(d: DaemonProcess) -> None:
+    with d.gripper() as g:
+        g.stop()
+        g.clear_fault()
+
+
+def test_the_state_goes_out_at_50_hz_by_default(daemon):
+    port = free_port()
+    bridge = start_bridge(daemon, port)
+    try:
+        count = asyncio.run(_count_states(f"ws://127.0.0.1:{port}", daemon.gripper_id))
+    finally:
+        stop_bridge(bridge)
     assert 40 <= count <= 120, count  # 2 s at 50 Hz (100), not the daemon's 500 Hz (1000)
 
 
-async def _count_states(url: str) -> int:
+async def _count_states(url: str, gripper_id: str) -> int:
     client = await FoxgloveClient.connect(url)
     async with client.ws:
-        await client.advertised({"/seagrip/fox/state"})
-        await client.subscribe(["/seagrip/fox/state"])
+        await client.advertised({f"/seagrip/{gripper_id}/state"})
+        await client.subscribe([f"/seagrip/{gripper_id}/state"])
         start, count = None, 0
         async for _, _, _ in client.messages(timeout=10.0):
             now = time.monotonic()
@@ -221,22 +242,10 @@ async def _count_states(url: str) -> int:
     return count
 
 
-def _acl_config(tmp_path: Path) -> Path:
-    creds = tmp_path / "credentials.txt"
-    shipped = (DEPLOY / "credentials.example").read_text()
-    creds.write_text(
-        shipped.replace("change-me-operator", "op-secret").replace("change-me-observer", "obs")
-    )
-    text = (DEPLOY / "zenoh-acl.json5").read_text()
-    config = tmp_path / "zenoh-acl.json5"
-    config.write_text(text.replace("/etc/seagrip/credentials.txt", str(creds)))
-    return config
-
-
 def test_commands_are_services_with_operator_credentials_only(tmp_path):
-    config = _acl_config(tmp_path)
+    config = acl_config(tmp_path)
     (tmp_path / "op").write_text("op-secret\n")
-    (tmp_path / "obs").write_text("obs\n")
+    (tmp_path / "obs").write_text("obs-secret\n")
     with deployed_daemon(
         "--zenoh-config", str(config), gripper_id="fox", user="operator", password="op-secret"
     ) as d:
