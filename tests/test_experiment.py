@@ -33,8 +33,9 @@ def test_small_scenario_end_to_end(tmp_path: Path, capsys):
     scenario = tmp_path / "small.toml"
     scenario.write_text(SMALL)
     out = tmp_path / "out"
+    # in this process: a pool gives the rows of one process (tests/test_executor.py)
     code = sim_main(
-        ["experiment", "run", str(scenario), "--out", str(out), "--jobs", "2", "--seed", "5"]
+        ["experiment", "run", str(scenario), "--out", str(out), "--jobs", "1", "--seed", "5"]
     )
     assert code == 0
     captured = capsys.readouterr()
