@@ -123,7 +123,8 @@ def test_the_cli_runs_the_stage_and_writes_its_columns_and_figure(tmp_path: Path
         'name = "push"\nexperiment = "fingertip"\ncontrollers = ["mimo", "ftr-0.4"]\n'
         '[[objects]]\nname = "big_cylinder"\n'
         "[sweep]\nlocations = [0.12]\ndistal_angles_deg = [30]\nfriction = [1.2]\n"
-        "[disturbance]\nmax_force = 4.0\nmax_torque = 0.1\ntorque_rate = 0.05\n"
+        # short ramps (1 s each): the stage runs and writes its figures, whatever they are
+        "[disturbance]\nmax_force = 4.0\nforce_rate = 4.0\nmax_torque = 0.1\ntorque_rate = 0.1\n"
     )
     out = tmp_path / "out"
     assert sim_main(["experiment", "run", str(scenario), "--out", str(out), "--quiet"]) == 0
