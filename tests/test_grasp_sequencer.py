@@ -299,11 +299,17 @@ def test_the_underactuated_hand_is_judged_on_every_pose_its_tendons_allow():
     assert seq._could_hold(sense, 0.039)
 
 
-def _hold_torques(hold_torque_gain: float, seconds: float):
+# [s] of hold: the paper's hold loses 40 % of its squeeze in it (half in 12 s), and a grip lost
+# at 0.8 of the hold's grip force is announced after 2.4 s, with 3.6 s left to show it once
+HOLD_S = 6.0
+GRIP_LOST_FRACTION = 0.8  # (default 0.5, reached after 16 s)
+
+
+def _hold_torques(hold_torque_gain: float, seconds: float = HOLD_S):
     """A MIMO grasp of the scripted plant, then ``seconds`` of hold: (torques at the start of
     the hold, torques at its end, the events of the hold)."""
     plant = JointPlant(object_sum=-0.6, distal_walls=0.03)
-    config = GraspConfig(hold_torque_gain=hold_torque_gain)
+    config = GraspConfig(hold_torque_gain=hold_torque_gain, grip_lost_fraction=GRIP_LOST_FRACTION)
     seq = GraspSequencer(DEFAULT_PARAMS, GraspRequest("fingertip", "mimo"), config)
     run(seq, plant, 5.0, until=lambda s: s.phase is Phase.HOLD)
     start = plant.sense().tau.copy()
@@ -314,7 +320,7 @@ def _hold_torques(hold_torque_gain: float, seconds: float):
 
 
 def test_the_hold_keeps_the_squeeze_where_the_grasp_put_it():
-    start, end, events = _hold_torques(1.0, 20.0)
+    start, end, events = _hold_torques(1.0)
     assert np.linalg.norm(end) >= 0.95 * np.linalg.norm(start)
     assert not kinds(events, "grip_lost")
 
@@ -322,10 +328,10 @@ def test_the_hold_keeps_the_squeeze_where_the_grasp_put_it():
 def test_the_papers_hold_winds_the_squeeze_out_and_grip_lost_says_so():
     """With the hold's torque integral off, eq. 2's angle integral regulates the touch pose: the
     squeeze the grasp added past it drains away, and ``grip_lost`` is announced once."""
-    start, end, events = _hold_torques(0.0, 20.0)
-    assert np.linalg.norm(end) < 0.5 * np.linalg.norm(start)
+    start, end, events = _hold_torques(0.0)
+    assert np.linalg.norm(end) < 0.65 * np.linalg.norm(start)
     (lost,) = kinds(events, "grip_lost")
-    assert lost["grip_force"] < 0.5 * lost["hold_grip_force"]
+    assert lost["grip_force"] < GRIP_LOST_FRACTION * lost["hold_grip_force"]
 
 
 def test_sea_modes_follow_the_phases():
