@@ -10,7 +10,9 @@ one-line, field-named error as an out-of-range one, and no traceback.
 
 from __future__ import annotations
 
+import json
 import subprocess
+import sys
 
 import pytest
 from helpers import FUZZ, garbled_text, keys_of, section, toml_values
@@ -108,18 +110,6 @@ def test_every_object_a_file_may_name_builds_a_model(table):
 
 
 # --- wrong types through the real command -------------------------------------------------------
-def _seagripd(tmp_path, text: str, driver: str) -> subprocess.CompletedProcess:
-    path = tmp_path / "seagrip.toml"
-    path.write_text(text)
-    listen = f"tcp/127.0.0.1:{free_port()}"
-    return subprocess.run(
-        seagripd_command("--config", str(path), "--driver", driver, "--listen", listen),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-
-
 WRONG_TYPES = [
     ("[sim]\nseed = 'x'\n", "sim", "sim.seed"),
     ("[sim]\nnoise = 3\n", "sim", "sim.noise"),
@@ -134,11 +124,72 @@ WRONG_TYPES = [
     ("[hil]\nseed = 'x'\n", "hil", "hil.seed"),
 ]
 
+# The installed ``seagripd`` entry point, called once per command line in one interpreter (an
+# interpreter start-up and the daemon's imports once, not once per config); each call's stderr
+# is what the command writes to its file descriptor 2. JSON in (argv lists), JSON out.
+EVERY_COMMAND_LINE = """
+import json, os, sys, tempfile
+from importlib.metadata import entry_points
 
-@pytest.mark.parametrize(("text", "driver", "field"), WRONG_TYPES)
-def test_a_wrong_type_is_a_one_line_field_named_config_error(tmp_path, text, driver, field):
-    out = _seagripd(tmp_path, text, driver)
-    lines = out.stderr.strip().splitlines()
-    assert out.returncode == 2, out.stderr
-    assert "Traceback" not in out.stderr
+(seagripd,) = entry_points(group="console_scripts", name="seagripd")
+main = seagripd.load()
+results = []
+for argv in json.loads(sys.stdin.read()):
+    with tempfile.TemporaryFile("w+") as err:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(err.fileno(), 2)
+        try:
+            code = main(argv)
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+        err.seek(0)
+        results.append([code, err.read()])
+print(json.dumps(results))
+"""
+
+
+def _command_line(tmp_path, index: int, text: str, driver: str) -> list[str]:
+    path = tmp_path / f"seagrip-{index}.toml"
+    path.write_text(text)
+    listen = f"tcp/127.0.0.1:{free_port()}"
+    return ["--config", str(path), "--driver", driver, "--listen", listen]
+
+
+@pytest.fixture(scope="module")
+def every_wrong_type(tmp_path_factory) -> dict[int, tuple[int, str]]:
+    """{index in WRONG_TYPES: (seagripd's exit status, its stderr)}."""
+    tmp = tmp_path_factory.mktemp("wrong_types")
+    argvs = [_command_line(tmp, i, text, driver) for i, (text, driver, _) in enumerate(WRONG_TYPES)]
+    done = subprocess.run(
+        [sys.executable, "-c", EVERY_COMMAND_LINE],
+        input=json.dumps(argvs), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return {i: (code, err) for i, (code, err) in enumerate(json.loads(done.stdout))}
+
+
+def _one_field_named_line(status: int, stderr: str, field: str) -> None:
+    lines = stderr.strip().splitlines()
+    assert status == 2, stderr
+    assert "Traceback" not in stderr
     assert len(lines) == 1 and lines[0].startswith(f"seagripd: config error: {field}: "), lines
+
+
+@pytest.mark.parametrize(
+    ("index", "field"), [(i, field) for i, (_, _, field) in enumerate(WRONG_TYPES)]
+)
+def test_a_wrong_type_is_a_one_line_field_named_config_error(every_wrong_type, index, field):
+    _one_field_named_line(*every_wrong_type[index], field)
+
+
+def test_the_seagripd_process_exits_2_with_that_line(tmp_path):
+    """The same from a process of its own: exit status 2, the one line on stderr."""
+    text, driver, field = WRONG_TYPES[0]
+    out = subprocess.run(
+        seagripd_command(*_command_line(tmp_path, 0, text, driver)),
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    _one_field_named_line(out.returncode, out.stderr, field)
