@@ -96,6 +96,12 @@ def graph(root: Path = ROOT) -> dict[str, dict[str, str]]:
     }
 
 
+@cache
+def edges_of_the_test_files() -> dict[Path, dict[str, str]]:
+    """Every file of tests/ -> its edges (read once for the tests below that look at them)."""
+    return {path: edges(path) for path in sorted((ROOT / "tests").glob("*.py"))}
+
+
 def cycles(modules: dict[str, dict[str, str]]) -> list[list[str]]:
     """The strongly connected components of more than one module (Tarjan, iterative)."""
     index: dict[str, int] = {}
@@ -243,9 +249,9 @@ def test_benchmarks_do_not_import_the_daemon():
 def test_tests_import_the_daemon_only_in_its_own_unit_tests():
     found = [
         f"{path.name} -> {target}"
-        for path in sorted((ROOT / "tests").glob("*.py"))
+        for path, reached in edges_of_the_test_files().items()
         if not path.name.startswith("test_daemon_")
-        for target, kind in edges(path).items()
+        for target, kind in reached.items()
         if target.startswith("seagrip.daemon") and kind == "import"
     ]
     assert found == []
@@ -297,8 +303,8 @@ def test_test_modules_do_not_import_each_other():
     """What tests share lives in tests/helpers.py (and conftest.py's fixtures)."""
     found = [
         f"{path.name} -> {name}"
-        for path in sorted((ROOT / "tests").glob("*.py"))
-        for name in edges(path)
+        for path, reached in edges_of_the_test_files().items()
+        for name in reached
         if name.startswith("test_")
     ]
     assert found == []
