@@ -259,18 +259,19 @@ def test_the_console_summary_fits_100_columns_with_units_and_the_papers_values()
 def test_the_per_cell_pairing_does_not_favour_either_side_when_both_are_equal():
     """Both controllers succeed with 0.9, independently: the test must reject at about its
     nominal 5 % (a cell scored by its fraction of successful poses rejected in about 70 %)."""
+    trials = []  # (succeeded, failed) of each trial of a sweep, built once
+    for cell in range(120):
+        obj, rep = f"object{cell % 8}", cell // 8
+        for angle in (0.0, 30.0, 60.0):
+            row = Row("mimo", obj, distal_angle_deg=angle, replicate=rep)
+            trials.append((row, _failed(row)))
+        ua = Row("ua-0.4", obj, distal_angle_deg=None, replicate=rep)
+        trials.append((ua, _failed(ua)))
     rng = random.Random(1)
     rejected = 0
     sweeps = 200
     for _ in range(sweeps):
-        rows = []
-        for cell in range(120):
-            obj, rep = f"object{cell % 8}", cell // 8
-            for angle in (0.0, 30.0, 60.0):
-                row = Row("mimo", obj, distal_angle_deg=angle, replicate=rep)
-                rows.append(row if rng.random() < 0.9 else _failed(row))
-            ua = Row("ua-0.4", obj, distal_angle_deg=None, replicate=rep)
-            rows.append(ua if rng.random() < 0.9 else _failed(ua))
+        rows = [held if rng.random() < 0.9 else failed for held, failed in trials]
         (entry,) = comparisons(rows, ["mimo", "ua-0.4"])
         rejected += entry["p_value"] < 0.05
     assert rejected / sweeps <= 0.08
