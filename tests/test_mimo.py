@@ -224,7 +224,7 @@ def test_stretching_tendons_bleed_the_squeeze_unless_corrected(corrected):
     ctrl = MimoController(model, q_des, np.full(4, 0.8), MimoGains(ramp_time=0.3), assumed)
     ctrl.reset(sense, plant.cmd)
     norms = []
-    for _ in range(int(6.0 / DT)):
+    for _ in range(int(4.0 / DT)):  # uncorrected, half the peak is gone after 3.1 s
         plant.step(ctrl.step(sense, DT))
         sense = plant.sense()
         norms.append(np.linalg.norm(sense.tau))
