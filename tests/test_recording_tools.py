@@ -74,7 +74,10 @@ def recorded(daemon, tmp_path_factory) -> Recorded:
     )  # fmt: skip
     try:
         # the recorder opens its file once it has subscribed and installed its signal handlers
-        assert wait_until(live.exists, timeout=30.0), "seagrip record did not start"
+        wait_until(lambda: live.exists() or recorder.poll() is not None, timeout=30.0)
+        if not live.exists() or recorder.poll() is not None:
+            recorder.kill()
+            pytest.fail(f"seagrip record did not start: {recorder.communicate()[1]}")
         subscribed = started = time.monotonic()
         assert main(["grasp", *c]) == 0
         assert main(["release", *c]) == 0
