@@ -1,8 +1,10 @@
-"""A Ray cluster's head for the tests that join an existing cluster."""
+"""A Ray cluster's head for the tests that join an existing cluster: one per session, shared by
+the modules that need a head whose nodes have no plugin controllers."""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 import shutil
@@ -14,6 +16,10 @@ import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
+import pytest
+
+START_TIMEOUT_S = 90.0  # [s] a loaded 2-core machine takes 20-40 s to bring a head up
+
 
 def free_port() -> int:
     with socket.socket() as sock:
@@ -21,11 +27,9 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-@contextlib.contextmanager
-def ray_head(work: Path, cpus: int = 2, env: Mapping[str, str] | None = None) -> Iterator[str]:
-    """A head started by ``ray start --head --block`` with ``cpus`` CPUs (and ``env``, default
-    this process's environment), ended by its pid, which takes its raylet and GCS with it.
-    Yields its address; its log is in ``work``."""
+def _start(work: Path, cpus: int, env: Mapping[str, str]) -> tuple[subprocess.Popen, str, str]:
+    """``ray start --head --block``; returns (process, address, its temp dir) once it is up,
+    or raises with the log if it ended first."""
     port = free_port()
     log_path = work / f"ray-start-{port}.log"
     temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths: < 108 bytes
@@ -34,23 +38,65 @@ def ray_head(work: Path, cpus: int = 2, env: Mapping[str, str] | None = None) ->
         f"--port={port}", f"--num-cpus={cpus}", "--include-dashboard=false",
         "--disable-usage-stats", "--object-store-memory=100000000", f"--temp-dir={temp_dir}",
     ]  # fmt: skip
+    with open(log_path, "w") as log:
+        head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(env))
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while "--block" not in log_path.read_text():
+        if head.poll() is not None or time.monotonic() > deadline:
+            _stop(head, temp_dir)
+            raise RuntimeError(f"ray start did not come up:\n{log_path.read_text()[-3000:]}")
+        time.sleep(0.1)
+    return head, f"127.0.0.1:{port}", temp_dir
+
+
+def _stop(head: subprocess.Popen, temp_dir: str) -> None:
+    """Ends the head by its pid, which takes its raylet, GCS and workers with it."""
+    head.terminate()
+    try:
+        head.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        head.kill()
+        head.wait()
+    shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def ray_head(work: Path, cpus: int = 2, env: Mapping[str, str] | None = None) -> Iterator[str]:
+    """A head started by ``ray start --head --block`` with ``cpus`` CPUs (and ``env``, default
+    this process's environment), ended by its pid. Yields its address; its log is in ``work``.
+
+    Ray gives its node 30 s to register and its agents 15 s to report their ports, then the
+    start fails; a machine busy enough for that gets one more try."""
     # Ray >= 2.5x starts a head only with an authentication token; this process joins with it
     token = os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
     head_env = {**(os.environ if env is None else env), "RAY_AUTH_TOKEN": token}
-    with open(log_path, "w") as log:
-        head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=head_env)
     try:
-        deadline = time.monotonic() + 60
-        while "--block" not in log_path.read_text():
-            assert head.poll() is None, log_path.read_text()
-            assert time.monotonic() < deadline, "ray start did not come up"
-            time.sleep(0.2)
-        yield f"127.0.0.1:{port}"
+        head, address, temp_dir = _start(work, cpus, head_env)
+    except RuntimeError:
+        head, address, temp_dir = _start(work, cpus, head_env)
+    try:
+        yield address
     finally:
-        head.terminate()
-        try:
-            head.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            head.kill()
-            head.wait()
-        shutil.rmtree(temp_dir, ignore_errors=True)
+        _stop(head, temp_dir)
+
+
+_SHARED: dict[str, str] = {}
+
+
+def shared_head(config: pytest.Config, factory: pytest.TempPathFactory) -> str:
+    """The session's head (2 CPUs, nodes without this session's plugin controllers: no
+    ``PYTHONPATH``): started on first use, ended when pytest ends. Returns its address."""
+    if "address" not in _SHARED:
+        stack = contextlib.ExitStack()
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        _SHARED["address"] = stack.enter_context(ray_head(factory.mktemp("ray"), 2, env))
+        config.add_cleanup(stack.close)
+        config.add_cleanup(_SHARED.clear)
+    return _SHARED["address"]
+
+
+def job_pythonpath(path: Path) -> dict[str, str]:
+    """The environment that gives one job's workers ``PYTHONPATH=path`` (a job's runtime
+    environment, as ``ray job submit --runtime-env-json`` hands it to the job's driver)."""
+    runtime_env = {"env_vars": {"PYTHONPATH": str(path)}}
+    return {"RAY_JOB_CONFIG_JSON_ENV_VAR": json.dumps({"runtime_env": runtime_env})}

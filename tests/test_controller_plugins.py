@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import time
 
 import pytest
 from helpers import deployed_daemon, tiny_scenario
-from ray_head import ray_head
+from ray_head import job_pythonpath, shared_head
 
 from seagrip.clients.errors import RequestRejected
 from seagrip.controllers.vocabulary import Controller
@@ -266,17 +265,21 @@ def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp
 
 
 @pytest.mark.slow
-def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plugins, tmp_path):
-    """A cluster whose nodes lack the plugins is refused, naming them; one that has them (the
-    same site on its PYTHONPATH) runs the plugin's trial and gives the row it gives here."""
+def test_ray_workers_need_the_plugin_and_the_version_check_says_so(
+    installed_plugins, request, tmp_path_factory, monkeypatch
+):
+    """A cluster whose workers lack the plugins is refused, naming them; workers that have
+    them (the same site on their PYTHONPATH) run the plugin's trial and give the row it gives
+    here. One head (the session's, its nodes without plugins) serves both: the second job's
+    runtime environment puts the site on its workers' PYTHONPATH."""
     pytest.importorskip("ray")
     from seagrip.controllers.errors import ConfigError
     from seagrip.sim.executor import open_executor
     from seagrip.sim.experiment import RunnerConfig, run_trial
     from seagrip.sim.scenario import parse_scenario
 
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    with ray_head(tmp_path, 1, env) as address, pytest.raises(ConfigError) as err:
+    address = shared_head(request.config, tmp_path_factory)
+    with pytest.raises(ConfigError) as err:
         open_executor("ray", jobs=1, ray_address=address).close()
     message = str(err.value)
     assert err.value.field == "executor"
@@ -292,11 +295,9 @@ def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plu
     config = RunnerConfig(grasp=scenario.grasp)
     spec = scenario.trials()[0]
     here = run_trial(spec, config)
-    plugins_there = {**env, "PYTHONPATH": str(installed_plugins)}
-    with (
-        ray_head(tmp_path, 1, plugins_there) as address,
-        open_executor("ray", jobs=1, ray_address=address) as executor,
-    ):
+    for name, value in job_pythonpath(installed_plugins).items():
+        monkeypatch.setenv(name, value)
+    with open_executor("ray", jobs=1, ray_address=address) as executor:
         (there,) = executor.map([spec], config)
     assert there.success and there.controller == "pd_squeeze"
     assert {**there.row(), "wall_s": 0} == {**here.row(), "wall_s": 0}

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from helpers import tiny_scenario
-from ray_head import free_port, ray_head
+from ray_head import free_port, shared_head
 
 from seagrip.controllers.errors import ConfigError, RequestRejected
 from seagrip.sim.cli import main as sim_main
@@ -75,11 +75,10 @@ def reference(specs):
 
 
 @pytest.fixture(scope="module")
-def cluster(tmp_path_factory):
-    """An existing Ray cluster: a head started by ``ray start --block`` (2 CPUs). Yields its
-    address."""
-    with ray_head(tmp_path_factory.mktemp("ray")) as address:
-        yield address
+def cluster(request, tmp_path_factory) -> str:
+    """An existing Ray cluster: the session's head, started by ``ray start --block`` (2 CPUs).
+    Its address."""
+    return shared_head(request.config, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
