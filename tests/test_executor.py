@@ -46,13 +46,8 @@ SCENARIO = {
     ],
     "sweep": {"locations": [0.11], "distal_angles_deg": [15, 45], "friction": [0.9]},
 }
-TOML = tiny_scenario(
-    "executor-check",
-    ["mimo", "ftr-0.4"],
-    """\
-replicates = 2
-""",
-)
+TOML = tiny_scenario("executor-check", ["mimo", "ftr-0.4"])  # 4 trials, 2 of MIMO
+COMMON = ["--no-figures", "--quiet", "--seed", "4"]
 
 
 def rows(results) -> list[dict]:
@@ -158,30 +153,38 @@ def test_a_closed_port_is_refused_at_once():
     assert time.perf_counter() - start < 10
 
 
-def test_without_ray_installed_the_error_says_what_to_install():
+@pytest.fixture(scope="module")
+def without_a_session() -> list[str]:
+    """One fresh process (no Ray session in it) opens the ray executor twice: with Ray's import
+    blocked, then with ``RAY_ADDRESS`` at a port nothing listens on. Its two error lines."""
     code = (
         "import sys; sys.modules['ray'] = None\n"
         "from seagrip.sim.executor import open_executor\n"
-        "try:\n    open_executor('ray')\n"
-        "except Exception as exc:\n    print(type(exc).__name__, exc.field, exc.reason)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
-    )
-    assert out.stdout.startswith("ConfigError executor") and "seagrip[cluster]" in out.stdout
-
-
-def test_ray_address_in_the_environment_is_the_cluster_to_join():
-    code = (
-        "from seagrip.sim.executor import open_executor\n"
-        "try:\n    open_executor('ray')\n"
-        "except Exception as exc:\n    print(type(exc).__name__, exc.field, exc.reason)\n"
+        "def attempt():\n"
+        "    try:\n        open_executor('ray')\n"
+        "    except Exception as exc:\n        print(type(exc).__name__, exc.field, exc.reason)\n"
+        "attempt()\n"
+        "del sys.modules['ray']\n"
+        "attempt()\n"
     )
     env = {**os.environ, "RAY_ADDRESS": f"127.0.0.1:{free_port()}"}
     out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env
-    )
-    assert out.stdout.startswith("ConfigError ray_address no Ray cluster answers at RAY_ADDRESS")
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env,
+        check=True,
+    )  # fmt: skip
+    lines = out.stdout.splitlines()
+    assert len(lines) == 2, out
+    return lines
+
+
+def test_without_ray_installed_the_error_says_what_to_install(without_a_session):
+    first = without_a_session[0]
+    assert first.startswith("ConfigError executor") and "seagrip[cluster]" in first
+
+
+def test_ray_address_in_the_environment_is_the_cluster_to_join(without_a_session):
+    second = without_a_session[1]
+    assert second.startswith("ConfigError ray_address no Ray cluster answers at RAY_ADDRESS")
 
 
 def test_the_progress_bar_draws_one_line():
@@ -217,17 +220,25 @@ def _table(path: Path) -> list[dict]:
         return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)]
 
 
-def test_experiment_and_tune_run_in_the_open_session(on_cluster, tmp_path: Path, capsys):
-    scenario = tmp_path / "check.toml"
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory) -> tuple[Path, list[dict]]:
+    """The scenario file and the rows ``experiment run`` gives in this process (one job), the
+    rows every executor must give."""
+    root = tmp_path_factory.mktemp("cli")
+    scenario = root / "check.toml"
     scenario.write_text(TOML)
-    common = ["--jobs", "2", "--no-figures", "--quiet", "--seed", "4"]
-    local, remote = tmp_path / "local", tmp_path / "remote"
-    assert sim_main(["experiment", "run", str(scenario), "--out", str(local), *common]) == 0
-    code = sim_main(
-        ["experiment", "run", str(scenario), "--out", str(remote), *common, "--executor", "ray"]
-    )
-    assert code == 0
-    assert _table(remote) == _table(local) and len(_table(local)) == 8
+    out = root / "local"
+    assert sim_main(["experiment", "run", str(scenario), "--out", str(out), *COMMON]) == 0
+    assert len(_table(out)) == 4
+    return scenario, _table(out)
+
+
+def test_experiment_and_tune_run_in_the_open_session(on_cluster, local_run, tmp_path, capsys):
+    scenario, local = local_run
+    remote = tmp_path / "remote"
+    run = ["experiment", "run", str(scenario), "--out", str(remote), *COMMON]
+    assert sim_main([*run, "--jobs", "2", "--executor", "ray"]) == 0
+    assert _table(remote) == local
     study = tmp_path / "study"
     code = sim_main(
         ["tune", str(scenario), "--budget", "2", "--out", str(study), "--quiet",
@@ -245,29 +256,24 @@ def test_experiment_and_tune_run_in_the_open_session(on_cluster, tmp_path: Path,
 
 
 @pytest.mark.slow
-def test_without_an_address_a_local_instance_starts_and_stops(tmp_path: Path):
-    scenario = tmp_path / "check.toml"
-    scenario.write_text(TOML)
-    common = ["--jobs", "2", "--no-figures", "--quiet", "--seed", "4"]
-    local = tmp_path / "local"
-    assert sim_main(["experiment", "run", str(scenario), "--out", str(local), *common]) == 0
+def test_without_an_address_a_local_instance_starts_and_stops(local_run, tmp_path: Path):
+    scenario, local = local_run
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     done = subprocess.run(
         [sys.executable, "-m", "seagrip.clients.cli", "experiment", "run", str(scenario),
-         "--out", str(tmp_path / "ray"), *common, "--executor", "ray"],
+         "--out", str(tmp_path / "ray"), *COMMON, "--jobs", "2", "--executor", "ray"],
         capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "WARNING" not in done.stderr
-    assert _table(tmp_path / "ray") == _table(local)
+    assert _table(tmp_path / "ray") == local
     summary = json.loads((tmp_path / "ray" / "summary.json").read_text())
     assert summary["jobs"] == 2
 
 
 @pytest.mark.slow
-def test_a_port_that_is_no_ray_head_fails_within_seconds(tmp_path: Path):
-    scenario = tmp_path / "check.toml"
-    scenario.write_text(TOML)
+def test_a_port_that_is_no_ray_head_fails_within_seconds(local_run, tmp_path: Path):
+    scenario, _ = local_run
     with socket.socket() as silent:  # accepts connections, never answers
         silent.bind(("0.0.0.0", 0))
         silent.listen()
