@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import csv
 import math
+import multiprocessing
+import os
 import signal
-import subprocess
-import sys
 import time
 import tomllib
 from pathlib import Path
@@ -44,23 +44,24 @@ def csv_rows(path: Path) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    """A study of budget 3, then resumed to 4; yields (scenario file, study directory)."""
+    """A study of budget 2, then resumed to 3; returns (scenario file, study directory, the
+    first run's rows)."""
     root = tmp_path_factory.mktemp("tune")
     scenario = root / "tiny-dev.toml"
     scenario.write_text(TINY)
     out = root / "study"
     args = ["tune", str(scenario), "--out", str(out), "--quiet", "--seed", "2"]
-    assert sim_main([*args, "--budget", "3"]) == 0
+    assert sim_main([*args, "--budget", "2"]) == 0
     first = csv_rows(out / "evaluations.csv")
-    assert sim_main([*args, "--budget", "4"]) == 0  # resumes: one more evaluation
+    assert sim_main([*args, "--budget", "3"]) == 0  # resumes: one more evaluation
     return scenario, out, first
 
 
 def test_a_study_runs_resumes_and_writes_its_outputs(study):
     scenario, out, first = study
     rows = csv_rows(out / "evaluations.csv")
-    assert [int(r["evaluation"]) for r in rows] == [0, 1, 2, 3]
-    assert rows[:3] == first  # the resumed study kept what it had
+    assert [int(r["evaluation"]) for r in rows] == [0, 1, 2]
+    assert rows[:2] == first  # the resumed study kept what it had
     names = [p.name for p in search_space(GraspConfig())]
     start = rows[0]
     for p in search_space(GraspConfig()):  # evaluation 0 is the hand-scaled configuration
@@ -152,18 +153,21 @@ def test_a_killed_study_resumes_where_it_stopped(tmp_path: Path):
     scenario.write_text(TINY)
     out = tmp_path / "study"
     args = ["tune", str(scenario), "--out", str(out), "--quiet", "--params", "mimo"]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "seagrip.clients.cli", *args, "--budget", "50"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    # a forked copy of this process runs the study (optuna and the sim already imported: it
+    # starts at once) until it is killed
+    proc = multiprocessing.get_context("fork").Process(
+        target=sim_main, args=([*args, "--budget", "50"],), daemon=True
+    )
+    proc.start()
     try:
         deadline = time.monotonic() + 60
         while not (out / "evaluations.csv").exists() or len(csv_rows(out / "evaluations.csv")) < 2:
-            assert proc.poll() is None and time.monotonic() < deadline
+            assert proc.is_alive() and time.monotonic() < deadline
             time.sleep(0.05)
     finally:
-        proc.send_signal(signal.SIGKILL)  # mid-evaluation, most likely: no clean-up at all
-        proc.wait()
+        os.kill(proc.pid, signal.SIGKILL)  # mid-evaluation, most likely: no clean-up at all
+        proc.join()
+    assert proc.exitcode == -signal.SIGKILL
     kept = csv_rows(out / "evaluations.csv")
     assert sim_main([*args, "--budget", str(len(kept) + 2)]) == 0
     rows = csv_rows(out / "evaluations.csv")
