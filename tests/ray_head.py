@@ -8,6 +8,7 @@ import json
 import os
 import secrets
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -57,7 +58,20 @@ def _stop(head: subprocess.Popen, temp_dir: str) -> None:
     except subprocess.TimeoutExpired:
         head.kill()
         head.wait()
+    for pid in _processes_of(temp_dir):  # a start that failed half-way may leave some behind
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
     shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+def _processes_of(temp_dir: str) -> list[int]:
+    """The pids of the processes whose command line names ``temp_dir`` (this head's own)."""
+    pids = []
+    for proc in Path("/proc").glob("[0-9]*"):
+        with contextlib.suppress(OSError):
+            if temp_dir.encode() in (proc / "cmdline").read_bytes():
+                pids.append(int(proc.name))
+    return pids
 
 
 @contextlib.contextmanager
@@ -80,19 +94,42 @@ def ray_head(work: Path, cpus: int = 2, env: Mapping[str, str] | None = None) ->
         _stop(head, temp_dir)
 
 
-_SHARED: dict[str, str] = {}
+# the test modules that take the shared head: it is ended when the last of them that this
+# session runs is done with it (not at the end of the session, idle beside other modules)
+USERS = ("test_executor", "test_controller_plugins")
+_SHARED: dict = {"done": set()}
 
 
-def shared_head(config: pytest.Config, factory: pytest.TempPathFactory) -> str:
+def shared_head(request: pytest.FixtureRequest) -> str:
     """The session's head (2 CPUs, nodes without this session's plugin controllers: no
-    ``PYTHONPATH``): started on first use, ended when pytest ends. Returns its address."""
+    ``PYTHONPATH``), for a fixture or test of one of :data:`USERS`: started on first use and
+    ended once every user module this session runs has released it (at the end of ``request``'s
+    scope). Returns its address."""
+    module = request.module.__name__
+    assert module in USERS, module
     if "address" not in _SHARED:
         stack = contextlib.ExitStack()
         env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-        _SHARED["address"] = stack.enter_context(ray_head(factory.mktemp("ray"), 2, env))
-        config.add_cleanup(stack.close)
-        config.add_cleanup(_SHARED.clear)
+        work = request.getfixturevalue("tmp_path_factory").mktemp("ray")
+        _SHARED["address"] = stack.enter_context(ray_head(work, 2, env))
+        _SHARED["stack"] = stack
+        request.config.add_cleanup(_end_shared)  # whatever happens, gone when pytest ends
+    request.addfinalizer(lambda: _release(request.session, module))
     return _SHARED["address"]
+
+
+def _release(session: pytest.Session, module: str) -> None:
+    _SHARED["done"].add(module)
+    pending = {getattr(getattr(i, "module", None), "__name__", "") for i in session.items}
+    if pending & set(USERS) <= _SHARED["done"]:
+        _end_shared()
+
+
+def _end_shared() -> None:
+    stack = _SHARED.pop("stack", None)
+    _SHARED.pop("address", None)
+    if stack is not None:
+        stack.close()
 
 
 def job_pythonpath(path: Path) -> dict[str, str]:

@@ -266,7 +266,7 @@ def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp
 
 @pytest.mark.slow
 def test_ray_workers_need_the_plugin_and_the_version_check_says_so(
-    installed_plugins, request, tmp_path_factory, monkeypatch
+    installed_plugins, request, monkeypatch
 ):
     """A cluster whose workers lack the plugins is refused, naming them; workers that have
     them (the same site on their PYTHONPATH) run the plugin's trial and give the row it gives
@@ -278,7 +278,7 @@ def test_ray_workers_need_the_plugin_and_the_version_check_says_so(
     from seagrip.sim.experiment import RunnerConfig, run_trial
     from seagrip.sim.scenario import parse_scenario
 
-    address = shared_head(request.config, tmp_path_factory)
+    address = shared_head(request)
     with pytest.raises(ConfigError) as err:
         open_executor("ray", jobs=1, ray_address=address).close()
     message = str(err.value)

@@ -48,6 +48,7 @@ SCENARIO = {
 }
 TOML = tiny_scenario("executor-check", ["mimo", "ftr-0.4"])  # 4 trials, 2 of MIMO
 COMMON = ["--no-figures", "--quiet", "--seed", "4"]
+RAY_START_TIMED_OUT = "The current node timed out during startup"
 
 
 def rows(results) -> list[dict]:
@@ -70,10 +71,10 @@ def reference(specs):
 
 
 @pytest.fixture(scope="module")
-def cluster(request, tmp_path_factory) -> str:
+def cluster(request) -> str:
     """An existing Ray cluster: the session's head, started by ``ray start --block`` (2 CPUs).
     Its address."""
-    return shared_head(request.config, tmp_path_factory)
+    return shared_head(request)
 
 
 @pytest.fixture(scope="module")
@@ -259,15 +260,19 @@ def test_experiment_and_tune_run_in_the_open_session(on_cluster, local_run, tmp_
 def test_without_an_address_a_local_instance_starts_and_stops(local_run, tmp_path: Path):
     scenario, local = local_run
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-    done = subprocess.run(
-        [sys.executable, "-m", "seagrip.clients.cli", "experiment", "run", str(scenario),
-         "--out", str(tmp_path / "ray"), *COMMON, "--jobs", "2", "--executor", "ray"],
-        capture_output=True, text=True, timeout=120, env=env,
-    )  # fmt: skip
+    for attempt in range(2):  # Ray's own startup limits (30 s) fail a start on a busy machine
+        out = tmp_path / f"ray-{attempt}"
+        done = subprocess.run(
+            [sys.executable, "-m", "seagrip.clients.cli", "experiment", "run", str(scenario),
+             "--out", str(out), *COMMON, "--jobs", "2", "--executor", "ray"],
+            capture_output=True, text=True, timeout=180, env=env,
+        )  # fmt: skip
+        if RAY_START_TIMED_OUT not in done.stderr:
+            break
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "WARNING" not in done.stderr
-    assert _table(tmp_path / "ray") == local
-    summary = json.loads((tmp_path / "ray" / "summary.json").read_text())
+    assert _table(out) == local
+    summary = json.loads((out / "summary.json").read_text())
     assert summary["jobs"] == 2
 
 
