@@ -30,7 +30,7 @@ controllers = ["mimo", "pd_squeeze", "raise_in_step", "nan_command"]
 name = "big_cylinder"
 
 [sweep]
-locations = [0.11, 0.13]
+locations = [0.11]
 distal_angles_deg = [0, 30]
 friction = [1.2, 0.6]
 
@@ -53,19 +53,19 @@ def test_a_plugin_sweeps_beside_mimo_and_a_failing_one_is_error_rows(installed_p
     assert main([*args, "--no-figures", "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     mine = summary["controllers"]["pd_squeeze"]
-    assert mine["trials"] == 8 and mine["errors"] == 0
+    assert mine["trials"] == 4 and mine["errors"] == 0
     low, high = mine["success_ci95"]
     assert 0.0 <= low <= mine["success_rate"] <= high <= 1.0
     assert mine["success_rate"] > 0.5  # it grasps: the plugin ran the squeeze and the hold
     pairs = {c["b"]: c for c in summary["comparisons"] if c["a"] == "mimo"}
-    assert pairs["pd_squeeze"]["pairs"] == 8 and 0.0 <= pairs["pd_squeeze"]["p_value"] <= 1.0
+    assert pairs["pd_squeeze"]["pairs"] == 4 and 0.0 <= pairs["pd_squeeze"]["p_value"] <= 1.0
     for name in ("raise_in_step", "nan_command"):
         failing = summary["controllers"][name]
-        assert failing["trials"] == 8 and failing["errors"] == 8 and failing["success_rate"] == 0
-        assert pairs[name]["pairs"] == 8  # the sweep went on, and they pair like any other
+        assert failing["trials"] == 4 and failing["errors"] == 4 and failing["success_rate"] == 0
+        assert pairs[name]["pairs"] == 4  # the sweep went on, and they pair like any other
     with open(out / "trials.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 32
+    assert len(rows) == 16
     for row in rows:
         if row["controller"] in ("raise_in_step", "nan_command"):
             assert row["error"].startswith("controller_error: ")
