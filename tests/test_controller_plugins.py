@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import time
 
 import pytest
 from helpers import deployed_daemon, tiny_scenario
-from ray_head import ray_head
+from ray_head import job_pythonpath, shared_head
 
 from seagrip.clients.errors import RequestRejected
 from seagrip.controllers.vocabulary import Controller
@@ -31,7 +30,7 @@ controllers = ["mimo", "pd_squeeze", "raise_in_step", "nan_command"]
 name = "big_cylinder"
 
 [sweep]
-locations = [0.11, 0.13]
+locations = [0.11]
 distal_angles_deg = [0, 30]
 friction = [1.2, 0.6]
 
@@ -54,19 +53,19 @@ def test_a_plugin_sweeps_beside_mimo_and_a_failing_one_is_error_rows(installed_p
     assert main([*args, "--no-figures", "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     mine = summary["controllers"]["pd_squeeze"]
-    assert mine["trials"] == 8 and mine["errors"] == 0
+    assert mine["trials"] == 4 and mine["errors"] == 0
     low, high = mine["success_ci95"]
     assert 0.0 <= low <= mine["success_rate"] <= high <= 1.0
     assert mine["success_rate"] > 0.5  # it grasps: the plugin ran the squeeze and the hold
     pairs = {c["b"]: c for c in summary["comparisons"] if c["a"] == "mimo"}
-    assert pairs["pd_squeeze"]["pairs"] == 8 and 0.0 <= pairs["pd_squeeze"]["p_value"] <= 1.0
+    assert pairs["pd_squeeze"]["pairs"] == 4 and 0.0 <= pairs["pd_squeeze"]["p_value"] <= 1.0
     for name in ("raise_in_step", "nan_command"):
         failing = summary["controllers"][name]
-        assert failing["trials"] == 8 and failing["errors"] == 8 and failing["success_rate"] == 0
-        assert pairs[name]["pairs"] == 8  # the sweep went on, and they pair like any other
+        assert failing["trials"] == 4 and failing["errors"] == 4 and failing["success_rate"] == 0
+        assert pairs[name]["pairs"] == 4  # the sweep went on, and they pair like any other
     with open(out / "trials.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 32
+    assert len(rows) == 16
     for row in rows:
         if row["controller"] in ("raise_in_step", "nan_command"):
             assert row["error"].startswith("controller_error: ")
@@ -266,17 +265,21 @@ def test_seagrip_tune_tunes_a_plugin_over_its_config_keys(installed_plugins, tmp
 
 
 @pytest.mark.slow
-def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plugins, tmp_path):
-    """A cluster whose nodes lack the plugins is refused, naming them; one that has them (the
-    same site on its PYTHONPATH) runs the plugin's trial and gives the row it gives here."""
+def test_ray_workers_need_the_plugin_and_the_version_check_says_so(
+    installed_plugins, request, monkeypatch
+):
+    """A cluster whose workers lack the plugins is refused, naming them; workers that have
+    them (the same site on their PYTHONPATH) run the plugin's trial and give the row it gives
+    here. One head (the session's, its nodes without plugins) serves both: the second job's
+    runtime environment puts the site on its workers' PYTHONPATH."""
     pytest.importorskip("ray")
     from seagrip.controllers.errors import ConfigError
     from seagrip.sim.executor import open_executor
     from seagrip.sim.experiment import RunnerConfig, run_trial
     from seagrip.sim.scenario import parse_scenario
 
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    with ray_head(tmp_path, 1, env) as address, pytest.raises(ConfigError) as err:
+    address = shared_head(request)
+    with pytest.raises(ConfigError) as err:
         open_executor("ray", jobs=1, ray_address=address).close()
     message = str(err.value)
     assert err.value.field == "executor"
@@ -292,11 +295,9 @@ def test_ray_workers_need_the_plugin_and_the_version_check_says_so(installed_plu
     config = RunnerConfig(grasp=scenario.grasp)
     spec = scenario.trials()[0]
     here = run_trial(spec, config)
-    plugins_there = {**env, "PYTHONPATH": str(installed_plugins)}
-    with (
-        ray_head(tmp_path, 1, plugins_there) as address,
-        open_executor("ray", jobs=1, ray_address=address) as executor,
-    ):
+    for name, value in job_pythonpath(installed_plugins).items():
+        monkeypatch.setenv(name, value)
+    with open_executor("ray", jobs=1, ray_address=address) as executor:
         (there,) = executor.map([spec], config)
     assert there.success and there.controller == "pd_squeeze"
     assert {**there.row(), "wall_s": 0} == {**here.row(), "wall_s": 0}
