@@ -14,26 +14,35 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
-import subprocess
-import sys
 import time
 
 import msgpack
 import pytest
-from helpers import deployed_daemon, wait_until
+from helpers import restore_default_scene, wait_until
 
 from seagrip.clients import NotConnected, RequestRejected, RequestTimeout
+from seagrip.clients.cli import main as seagrip
 from seagrip.clients.launch import free_port
 
 FROZEN_S = 2.5  # [s] under the 3 s zenoh lease: the link (and the queued query) survives
 
 
+# the refusal as logged: a line of its own, or counted in the rate-limited log's summary line
+EXPIRED_GRASP = re.compile(r"refused grasp: expired|grasp expired x\d")
+
+
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", "250", gripper_id="expiry") as d:
-        yield d
+def daemon(sim_daemon):
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
+
+
+def _refusals(daemon) -> int:
+    return len(EXPIRED_GRASP.findall(daemon.output(10**8)))
 
 
 def _idle(g) -> None:
@@ -49,19 +58,18 @@ def test_a_grasp_sent_to_a_frozen_daemon_is_not_applied_when_it_resumes(daemon):
     with daemon.gripper(timeout=1.0) as g:
         _idle(g)
         assert wait_until(lambda: g.daemon_present is True, 3.0)  # a timeout, not "absent"
+        refused = _refusals(daemon)
         os.kill(daemon.proc.pid, signal.SIGSTOP)
         try:
             sent = time.monotonic()
-            with pytest.raises(RequestTimeout, match="no reply from seagrip/expiry/cmd/grasp"):
+            with pytest.raises(RequestTimeout, match=f"no reply from seagrip/{g.id}/cmd/grasp"):
                 g.grasp(type="fingertip")
             assert time.monotonic() - sent < 1.6
             time.sleep(max(0.0, FROZEN_S - (time.monotonic() - sent)))
         finally:
             os.kill(daemon.proc.pid, signal.SIGCONT)
         # the daemon resumes: the queued grasp is refused, the hand stays idle
-        assert wait_until(lambda: "refused grasp: expired" in daemon.output(20000), 5.0), (
-            daemon.output()
-        )
+        assert wait_until(lambda: _refusals(daemon) > refused, 5.0), daemon.output()
         resumed = time.monotonic()
         while time.monotonic() - resumed < 1.0:
             assert g.state(timeout=2.0).phase == "idle"
@@ -107,29 +115,30 @@ def test_the_client_sends_expires_and_an_expired_reply_is_a_rejection(daemon):
         assert g.state().phase == "idle"
 
 
-def _status(endpoint: str) -> tuple[subprocess.CompletedProcess, float]:
+def _status(capsys, endpoint: str, gid: str = "expiry") -> tuple[int, str, float]:
+    """``seagrip status --timeout 1``, in-process: its exit status, what it printed, how long
+    it took [s]."""
+    capsys.readouterr()
     start = time.monotonic()
-    done = subprocess.run(
-        [sys.executable, "-m", "seagrip.clients.cli", "status", "--timeout", "1",
-         "--connect", endpoint, "--id", "expiry"],
-        capture_output=True, text=True, timeout=30,
-    )  # fmt: skip
-    return done, time.monotonic() - start
+    status = seagrip(["status", "--timeout", "1", "--connect", endpoint, "--id", gid])
+    took = time.monotonic() - start
+    out = capsys.readouterr()
+    return status, out.out + out.err, took
 
 
-def test_status_with_timeout_1_against_a_frozen_daemon_exits_1_within_3_s(daemon):
+def test_status_with_timeout_1_against_a_frozen_daemon_exits_1_within_3_s(daemon, capsys):
     os.kill(daemon.proc.pid, signal.SIGSTOP)
     try:
-        done, took = _status(daemon.endpoint)
+        status, out, took = _status(capsys, daemon.endpoint, daemon.gripper_id)
     finally:
         os.kill(daemon.proc.pid, signal.SIGCONT)
-    assert done.returncode == 1, done
-    assert took < 3.0 + 1.5, took  # 3 s plus the interpreter's start on a loaded host
-    assert "accepts TCP connections" in done.stdout + done.stderr, done
-    assert "start seagripd" not in done.stdout + done.stderr
+    assert status == 1, out
+    assert took < 3.0 + 1.0, took  # 3 s, plus a margin for a loaded host
+    assert "accepts TCP connections" in out, out
+    assert "start seagripd" not in out
 
 
-def test_a_first_connection_to_a_silent_port_honours_the_timeout():
+def test_a_first_connection_to_a_silent_port_honours_the_timeout(capsys):
     with socket.socket() as listener:
         listener.bind(("127.0.0.1", 0))
         listener.listen(8)
@@ -140,14 +149,14 @@ def test_a_first_connection_to_a_silent_port_honours_the_timeout():
         with pytest.raises(NotConnected, match="accepts TCP connections"):
             Gripper("expiry", connect=endpoint, timeout=1.0).open()
         assert time.monotonic() - start < 2.0
-        done, took = _status(endpoint)
-        assert done.returncode == 1 and took < 4.5, (done, took)
-        assert "accepts TCP connections" in done.stdout + done.stderr
+        status, out, took = _status(capsys, endpoint)
+        assert status == 1 and took < 3.0 + 1.0, (out, took)
+        assert "accepts TCP connections" in out
 
 
-def test_nothing_listening_is_told_apart():
+def test_nothing_listening_is_told_apart(capsys):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    done, _ = _status(endpoint)
-    assert done.returncode == 1
-    assert "accepts TCP" not in done.stdout + done.stderr
-    assert "start seagripd" in done.stdout + done.stderr
+    status, out, _ = _status(capsys, endpoint)
+    assert status == 1
+    assert "accepts TCP" not in out
+    assert "start seagripd" in out

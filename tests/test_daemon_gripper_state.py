@@ -129,7 +129,7 @@ def test_after_a_push_a_reset_lets_the_next_grasp_hold(hand):
         "sea", {"modes": ["torque", None, None, None], "setpoints": [0.4, None, None, None],
                 "lease": 0.8},
     )  # fmt: skip
-    time.sleep(1.0)  # the lease runs out and the hand opens again
+    events.wait("lease_expired", timeout=5.0)  # the lease runs out and the hand opens again
     g.wait_state(lambda s: s["controller"] == "open", timeout=3.0)
     reply = g.request("reset", {"object": {"name": "hexagon", "shape": "prism", "sides": 6,
                                            "diameter": 0.05}})  # fmt: skip
@@ -167,24 +167,17 @@ def test_reset_is_unsupported_on_real_hardware_drivers():
     assert err.value.code == "unsupported"
 
 
-def test_a_snapshot_of_the_running_daemons_scene(daemon, tmp_path):
-    import os
-    import subprocess
-    import sys
+def test_a_snapshot_of_the_running_daemons_scene(daemon, tmp_path, capsys):
+    """``seagrip sim snapshot --connect``, run in-process (the entry point's own backend choice,
+    MUJOCO_GL unset, is tests/test_sim_driver.py's)."""
+    from seagrip.clients.cli import main
 
     out = tmp_path / "live.png"
-    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # it picks its own backend
-    done = subprocess.run(
-        [sys.executable, "-m", "seagrip.clients.cli", "sim", "snapshot", "--out", str(out),
-         "--connect", daemon.endpoint, "--id", daemon.gripper_id, "--width", "320",
-         "--height", "240"],
-        capture_output=True, text=True, timeout=120, env=env,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
+    connect = ["--connect", daemon.endpoint]
+    assert main(["sim", "snapshot", "--out", str(out), *connect, "--id", daemon.gripper_id,
+                 "--width", "320", "--height", "240"]) == 0  # fmt: skip
     assert out.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
-    wrong = subprocess.run(
-        [sys.executable, "-m", "seagrip.clients.cli", "sim", "snapshot", "--out", str(out),
-         "--connect", daemon.endpoint, "--id", "nobody"],
-        capture_output=True, text=True, timeout=120, env=env,
-    )  # fmt: skip
-    assert wrong.returncode != 0 and "nobody" in wrong.stderr and "Traceback" not in wrong.stderr
+    capsys.readouterr()
+    assert main(["sim", "snapshot", "--out", str(out), *connect, "--id", "nobody"]) != 0
+    err = capsys.readouterr().err
+    assert "nobody" in err and "Traceback" not in err
