@@ -68,7 +68,8 @@ def test_type_hashes_match_published_ros2_hashes():
 # --- a real seagripd --ros2 -------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def daemon():
-    with deployed_daemon("--ros2", "--log-level", "WARNING") as d, d.session() as session:
+    """One ROS 2 daemon for the module, at the default log level (INFO): its log is counted."""
+    with deployed_daemon("--ros2") as d, d.session() as session:
         yield d, session
 
 
@@ -278,7 +279,8 @@ def test_gripper_command_action_grasp_release_and_cancel(daemon):
 
         cancelled = uuid.uuid4().bytes
         assert client.send_goal(cancelled, 0.0, 0.5)
-        time.sleep(0.3)  # closing
+        with d.gripper() as g:  # closing
+            g.wait_state(lambda s: s.phase == "approach", timeout=5.0)
         code, ids = client.cancel(cancelled)
         assert code == 0 and ids == [cancelled]
         status, gap, _, _, _ = client.get_result(cancelled)
@@ -341,15 +343,16 @@ def test_a_release_while_the_hand_opens_succeeds(daemon):
         client.close()
 
 
-@pytest.fixture(scope="module")
-def logged():
-    """A ROS 2 daemon at the default log level (INFO): its log is what is counted."""
-    with deployed_daemon("--ros2") as d, d.session() as session:
-        yield d, session
+SUMMARY = re.compile(r"refused (\d+) more requests")
 
 
-def test_malformed_requests_are_answered_with_a_short_log_and_big_ones_refused(logged):
-    d, session = logged
+def summarised(log: str) -> int:
+    """Refusals counted in the summary lines of the rate-limited refusal log."""
+    return sum(int(n) for n in SUMMARY.findall(log))
+
+
+def test_malformed_requests_are_answered_with_a_short_log_and_big_ones_refused(daemon):
+    d, session = daemon
     client = ActionClient(session)
 
     def rss() -> int:  # [KiB]
@@ -367,7 +370,13 @@ def test_malformed_requests_are_answered_with_a_short_log_and_big_ones_refused(l
         status = struct.unpack_from("<b", client.call("get_result", b"\x01", 5.0), 0)[0]
         assert status == 0  # STATUS_UNKNOWN
         assert struct.unpack_from("<b", client.call("cancel_goal", b"", 5.0), 0)[0] == 1
-        time.sleep(1.5)  # the last summary line
+        # the last summary line: every refusal the daemon counted (its stats, published after
+        # the last reply) is in the log
+        answered = time.monotonic()
+        with d.gripper() as g:
+            assert wait_until(lambda: g.stats(timeout=3.0)["t"] > answered, 5.0)
+            counted = g.stats()["log_summarised"]
+        assert wait_until(lambda: summarised(d.output(1_000_000)) >= counted, 5.0), counted
         # the lines these requests caused (a loaded host adds slow_loop lines of its own)
         added = d.output(1_000_000).splitlines()[before:]
         lines = [x for x in added if "refused" in x or "ros2" in x.lower()]
