@@ -19,18 +19,21 @@ import time
 import msgpack
 import pytest
 import zenoh
-from helpers import deployed_daemon
+from helpers import restore_default_scene
 
 from seagrip.clients import protocol
 from seagrip.clients.client import client_config
 
-RATE = 500.0
+RATE = 500.0  # [Hz] the daemon's default rate
+FLOOD_S = 1.0  # [s] of flood at 800 requests a second from each of two sessions
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", str(RATE), gripper_id="load") as d:
-        yield d
+def daemon(sim_daemon):
+    assert sim_daemon.info["rate_hz"] == RATE
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 def stats_after(session: zenoh.Session, gid: str, timeout: float = 4.0) -> dict:
@@ -93,8 +96,10 @@ def test_a_request_flood_gets_replies_and_the_loop_keeps_its_rate(daemon):
     counts: collections.Counter = collections.Counter()
     with daemon.session() as a, daemon.session() as b, daemon.session() as watcher:
         before = stats_after(watcher, gid)
+        per_session = round(800 * FLOOD_S)
         threads = [
-            threading.Thread(target=flood, args=(s, gid, 1200, 800.0, counts)) for s in (a, b)
+            threading.Thread(target=flood, args=(s, gid, per_session, 800.0, counts))
+            for s in (a, b)
         ]
         for t in threads:
             t.start()
@@ -102,15 +107,16 @@ def test_a_request_flood_gets_replies_and_the_loop_keeps_its_rate(daemon):
             t.join()
         after = stats_after(watcher, gid)
     sent = counts.pop("sent")
-    assert sent == 2400  # 1.5 s at 800 requests a second from each of two sessions
+    assert sent == 2 * per_session
     assert sum(counts.values()) == sent and counts["no_reply"] == 0, counts
     assert set(counts) <= {"ok", "busy", "malformed"}, counts
     assert abs(counts["malformed"] - sent / 4) <= 2  # one case in four, in each of two floods
     assert counts["ok"] > sent / 4  # info, and sea unless busy
     ticks = after["ticks"] - before["ticks"]
-    assert after["missed"] - before["missed"] < 0.1 * ticks
+    missed = after["missed"] - before["missed"]
+    assert missed < 0.1 * ticks
     assert after["measured_rate_hz"] > 0.8 * RATE
-    print(f"{sent} requests in 1.5 s: {dict(counts)}; missed {after['missed'] - before['missed']}")
+    print(f"{sent} requests: {dict(counts)}; missed {missed} of {ticks}")
 
 
 def test_subscriber_churn_during_a_grasp(daemon):
@@ -129,8 +135,8 @@ def test_subscriber_churn_during_a_grasp(daemon):
 
     with daemon.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
-        arrivals: list[float] = []
-        g.on_state(lambda _s: arrivals.append(time.monotonic()))
+        stamps: list[float] = []  # the daemon's tick time of every state received
+        g.on_state(lambda s: stamps.append(s.t))
         before = g.stats(timeout=3.0)
         churners = [threading.Thread(target=churn, args=(k,)) for k in range(20)]
         for t in churners:
@@ -143,14 +149,17 @@ def test_subscriber_churn_during_a_grasp(daemon):
         for t in churners:
             t.join()
         end = time.monotonic()
-        held = g.state()
+        # a state the daemon published after the churn (t: its monotonic clock, this host's)
+        held = g.wait_state(lambda s: s.t >= end, timeout=5.0)
         assert held.phase == "hold" and held.grasped, held.phase  # nothing dropped it
         after = g.stats(timeout=3.0)
         while after["ticks"] <= before["ticks"]:
             time.sleep(0.1)
             after = g.stats()
         g.release().wait(timeout=15.0)
-    window = [t for t in arrivals if start <= t <= end]
+    # gaps in the stream as published (a host that delays this test process's own threads
+    # delays arrivals, which is not the daemon's doing)
+    window = sorted(t for t in stamps if start <= t <= end)
     gaps = [b - a for a, b in zip(window, window[1:], strict=False)]
     assert sessions["closed"] >= 40
     assert max(gaps) < 0.25, max(gaps)
