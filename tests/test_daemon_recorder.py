@@ -7,7 +7,7 @@ import json
 import time
 
 import pytest
-from helpers import deployed_daemon
+from helpers import deployed_daemon, restore_default_scene, wait_until
 from mcap.reader import make_reader
 
 from seagrip.clients.cli import main as seagrip
@@ -31,16 +31,26 @@ def read_mcap(path) -> dict:
     return out
 
 
-def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(tmp_path, capsys):
-    with deployed_daemon("--rate", "500", "--log-level", "WARNING") as d:
-        live = tmp_path / "live.mcap"
-        assert seagrip(["record", "--connect", d.endpoint, "--out", str(live),
-                        "--seconds", "1.0"]) == 0  # fmt: skip
-        time.sleep(0.6)  # with the record's second: well over 1.5 s of ticks in the ring
-        out = tmp_path / "dump.mcap"
-        assert seagrip(["dump", "--connect", d.endpoint, "--last", "1.5", "--out", str(out)]) == 0
+@pytest.fixture(scope="module")
+def daemon(sim_daemon):
+    """The session's sim daemon (default configuration: 500 Hz)."""
+    assert sim_daemon.info["rate_hz"] == 500.0
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
+
+
+def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(daemon, tmp_path, capsys):
+    d, gid = daemon, daemon.gripper_id
+    connect = ["--connect", d.endpoint, "--id", gid]
+    live = tmp_path / "live.mcap"
+    assert seagrip(["record", *connect, "--out", str(live), "--seconds", "1.0"]) == 0
+    with d.gripper(timeout=3.0) as g:  # well over 1.5 s of ticks in the ring
+        assert wait_until(lambda: g.stats()["uptime_s"] >= 1.7, 5.0)
+    out = tmp_path / "dump.mcap"
+    assert seagrip(["dump", *connect, "--last", "1.5", "--out", str(out)]) == 0
     recording = read_mcap(out)
-    states = recording["messages"]["/seagrip/gripper/state"]
+    states = recording["messages"][f"/seagrip/{gid}/state"]
     seqs = [s["seq"] for s in states]
     assert 1.4 <= states[-1]["t"] - states[0]["t"] <= 1.5  # the last 1.5 s ...
     assert len(seqs) >= 450  # ... at 500 Hz (fewer ticks when a busy host makes the loop skip)
@@ -50,8 +60,8 @@ def test_dump_holds_every_tick_at_500_hz_and_record_and_plot_read_back(tmp_path,
     assert recording["metadata"]["seagrip"]["reason"] == "dump"
 
     live_rec = read_mcap(live)
-    assert len(live_rec["messages"]["/seagrip/gripper/state"]) > 300
-    assert live_rec["messages"]["/seagrip/gripper/stats"]
+    assert len(live_rec["messages"][f"/seagrip/{gid}/state"]) > 300
+    assert live_rec["messages"][f"/seagrip/{gid}/stats"]
 
     png = tmp_path / "dump.png"
     assert seagrip(["plot", str(out), "--out", str(png)]) == 0
