@@ -15,29 +15,33 @@ import time
 import msgpack
 import pytest
 import zenoh
-from helpers import deployed_daemon
+from helpers import restore_default_scene
 
 from seagrip.clients import Gripper
 
-RATE = 500.0
+RATE = 500.0  # [Hz] the daemon's default rate
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", str(RATE), gripper_id="congestion") as d:
-        yield d
+def daemon(sim_daemon):
+    assert sim_daemon.info["rate_hz"] == RATE
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
-def _stats(session: zenoh.Session, gid: str, n: int, timeout: float) -> dict:
-    """The ``n``-th stats sample from now."""
+def _stats(session: zenoh.Session, gid: str, after: float, timeout: float) -> dict:
+    """The first stats sample the daemon built after monotonic time ``after`` (this host's
+    clock)."""
     q: queue.SimpleQueue = queue.SimpleQueue()
     sub = session.declare_subscriber(
         f"seagrip/{gid}/stats", lambda s: q.put(msgpack.unpackb(s.payload.to_bytes()))
     )
+    deadline = time.monotonic() + timeout
     try:
-        for _ in range(n - 1):
-            q.get(timeout=timeout)
-        return q.get(timeout=timeout)
+        while (stats := q.get(timeout=max(0.0, deadline - time.monotonic())))["t"] <= after:
+            pass
+        return stats
     finally:
         sub.undeclare()
 
@@ -84,7 +88,7 @@ def test_huge_requests_are_refused_quickly_without_echo(daemon):
     gid = daemon.gripper_id
     huge = msgpack.packb({"v": 1, "aperture": 0.05, "speed": "x" * 20_000_000})
     with daemon.session() as session:
-        before = _stats(session, gid, 1, timeout=3.0)
+        before = _stats(session, gid, time.monotonic(), timeout=3.0)
         for _ in range(5):
             t = time.monotonic()
             replies = list(session.get(f"seagrip/{gid}/cmd/move", payload=huge, timeout=3.0))
@@ -95,7 +99,7 @@ def test_huge_requests_are_refused_quickly_without_echo(daemon):
             assert reply["ok"] is False and reply["error"]["code"] == "too_large", reply
             assert len(raw[0]) < 4096
             assert took < 0.5, took
-        after = _stats(session, gid, 2, timeout=4.0)
+        after = _stats(session, gid, time.monotonic(), timeout=4.0)
     assert after["rejected"] - before["rejected"] >= 5
     assert after["measured_rate_hz"] > 0.9 * RATE
     ticks = after["ticks"] - before["ticks"]

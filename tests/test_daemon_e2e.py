@@ -18,12 +18,14 @@ import time
 
 import msgpack
 import pytest
-from helpers import deployed_daemon
+from helpers import restore_default_scene
+from mcap.reader import make_reader
 
 from seagrip.clients import Gripper
+from seagrip.clients.cli import main as seagrip
 from seagrip.clients.errors import RequestRejected
 
-RATE = 500.0
+RATE = 500.0  # [Hz] the daemon's default rate
 
 
 def collect(session, key: str, n: int, timeout: float = 5.0) -> list[dict]:
@@ -41,10 +43,39 @@ def collect(session, key: str, n: int, timeout: float = 5.0) -> list[dict]:
     return out
 
 
+def next_stats(session, gid: str, t: float, timeout: float = 4.0) -> dict:
+    """The first stats sample the daemon built after monotonic time ``t`` (this host's clock)."""
+    q: queue.SimpleQueue = queue.SimpleQueue()
+    key = f"seagrip/{gid}/stats"
+    sub = session.declare_subscriber(key, lambda s: q.put(msgpack.unpackb(s.payload.to_bytes())))
+    deadline = time.monotonic() + timeout
+    try:
+        while (stats := q.get(timeout=max(0.0, deadline - time.monotonic())))["t"] <= t:
+            pass
+    finally:
+        sub.undeclare()
+    return stats
+
+
+def recorded_states(daemon, path, seconds: float) -> dict[int, dict]:
+    """The daemon's own record of its last ``seconds`` of ticks (``seagrip dump``: every tick,
+    where a subscriber on a loaded host may miss a sample), by ``seq``."""
+    connect = ["--connect", daemon.endpoint, "--id", daemon.gripper_id]
+    assert seagrip(["dump", *connect, "--last", str(seconds), "--out", str(path)]) == 0
+    with open(path, "rb") as f:
+        return {
+            state["seq"]: state
+            for _, channel, message in make_reader(f).iter_messages()
+            if channel.topic.endswith("/state") and (state := json.loads(message.data))
+        }
+
+
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", str(RATE), gripper_id="e2e") as d:
-        yield d
+def daemon(sim_daemon):
+    assert sim_daemon.info["rate_hz"] == RATE
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 @pytest.fixture
@@ -163,7 +194,7 @@ def test_bad_input_is_rejected_changes_nothing_and_keeps_the_rate(daemon, grippe
         replies = list(session.get(f"seagrip/{daemon.gripper_id}/cmd/grasp/now", timeout=2.0))
         decoded = [msgpack.unpackb(r.ok.payload.to_bytes()) for r in replies if r.ok]
         assert [r["error"]["code"] for r in decoded] == ["bad_key"]
-        stats_after = collect(session, f"seagrip/{daemon.gripper_id}/stats", 2, timeout=4.0)[-1]
+        stats_after = next_stats(session, daemon.gripper_id, time.monotonic())
     after = gripper.state()
     assert after["phase"] == before["phase"] == "idle"
     assert after["controller"] == "open"
@@ -176,15 +207,14 @@ def test_bad_input_is_rejected_changes_nothing_and_keeps_the_rate(daemon, grippe
     assert missed < 0.05 * ticks, (missed, ticks)
 
 
-def test_estop_takes_effect_on_the_next_tick(daemon, gripper):
-    states: dict[int, dict] = {}
-    gripper.subscribe(lambda s: states.__setitem__(s["seq"], s))
+def test_estop_takes_effect_on_the_next_tick(daemon, gripper, tmp_path, capsys):
     gripper.set_sea(["torque"] * 4, [0.25] * 4, lease=2.0)  # close the fingers
     gripper.wait_state(lambda s: max(abs(v) for v in s["qd"]) > 0.3, timeout=5.0)
     reply = gripper.stop()
     tick = reply["applied_seq"]
     assert reply["phase"] == "stopped"
-    time.sleep(0.3)
+    gripper.wait_state(lambda s: s["seq"] > tick + 60, timeout=3.0)
+    states = recorded_states(daemon, tmp_path / "estop.mcap", 1.0)
     assert states[tick - 1]["phase"] == "idle"
     assert states[tick]["phase"] == "stopped"
     hold = states[tick]["cmd"]
