@@ -16,7 +16,7 @@ import queue
 
 import msgpack
 import pytest
-from helpers import deployed_daemon
+from helpers import restore_default_scene
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -174,11 +174,18 @@ def test_a_request_over_the_size_limit_is_refused_before_decoding():
 
 # --- the daemon's path ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", "250", gripper_id="fuzz") as d, d.session() as session:
+def daemon(sim_daemon):
+    """The session's sim daemon, handed back restored (the fuzz may have left it stopped, a
+    streamed lease running, another object in the scene)."""
+    d = sim_daemon
+    restore_default_scene(d)
+    with d.session() as session:
         states: queue.SimpleQueue = queue.SimpleQueue()
-        session.declare_subscriber("seagrip/fuzz/state", lambda s: states.put(s.payload))
+        session.declare_subscriber(f"seagrip/{d.gripper_id}/state", lambda s: states.put(s.payload))
         yield d, session, states
+    with d.gripper(timeout=5.0) as g:
+        g.stop()  # ends whatever the fuzz started; restore_default_scene clears it
+    restore_default_scene(d)
 
 
 payloads = (
@@ -193,8 +200,8 @@ payloads = (
 )
 @given(verb=st.sampled_from([*VERBS, "bogus"]), payload=payloads)
 def test_the_daemon_answers_every_fuzzed_request(daemon, verb, payload):
-    _, session, _ = daemon
-    replies = list(session.get(f"seagrip/fuzz/cmd/{verb}", payload=payload, timeout=3.0))
+    d, session, _ = daemon
+    replies = list(session.get(f"seagrip/{d.gripper_id}/cmd/{verb}", payload=payload, timeout=3.0))
     assert len(replies) == 1 and replies[0].ok is not None, replies
     raw = replies[0].ok.payload.to_bytes()
     assert len(raw) < 4096
@@ -210,18 +217,21 @@ def test_the_daemon_still_runs_after_the_fuzzing(daemon):
         states.get_nowait()
     seqs = [protocol.decode(states.get(timeout=2.0).to_bytes())["seq"] for _ in range(50)]
     assert seqs == sorted(seqs) and d.proc.poll() is None
-    reply = protocol.decode(next(iter(session.get("seagrip/fuzz/info", timeout=2.0))).ok.payload)
-    assert reply["id"] == "fuzz"
+    info = session.get(f"seagrip/{d.gripper_id}/info", timeout=2.0)
+    assert protocol.decode(next(iter(info)).ok.payload)["id"] == d.gripper_id
 
 
-def test_a_reset_the_sim_cannot_build_is_refused_and_the_daemon_lives():
+def test_a_reset_the_sim_cannot_build_is_refused_and_the_daemon_lives(daemon):
     """A scene the simulator cannot build (a cylinder of 1e-7 m) is a refused request."""
+    d, session, _ = daemon
+    restore_default_scene(d)  # idle: the phase a reset is taken in
     tiny = {"v": 1, "object": {"name": "tiny", "shape": "cylinder", "diameter": 1e-7}}
-    with deployed_daemon(gripper_id="tiny") as d, d.session() as session:
-        replies = list(
-            session.get("seagrip/tiny/cmd/reset", payload=msgpack.packb(tiny), timeout=3.0)
-        )
-        alive = d.proc.poll() is None
-        assert len(replies) == 1 and replies[0].ok is not None, d.output()
-        reply = protocol.decode(replies[0].ok.payload.to_bytes())
-        assert reply["ok"] is False and alive
+    key = f"seagrip/{d.gripper_id}/cmd/reset"
+    replies = list(session.get(key, payload=msgpack.packb(tiny), timeout=3.0))
+    alive = d.proc.poll() is None
+    assert len(replies) == 1 and replies[0].ok is not None, d.output()
+    reply = protocol.decode(replies[0].ok.payload.to_bytes())
+    assert reply["ok"] is False and alive
+    assert reply["error"]["code"] != "wrong_phase", reply
+    with d.gripper(timeout=3.0) as g:
+        assert g.info()["id"] == d.gripper_id  # and answers
