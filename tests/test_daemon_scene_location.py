@@ -1,5 +1,6 @@
 """Locations are measured from the palm's inner face, in a running sim daemon's scene as in the
-docs: a daemon with ``[sim] location = 0.12`` has the object's centre 120 mm from the palm face."""
+docs: a daemon with ``[sim] location = 0.12`` has the object's centre 120 mm from the palm face
+(and so does a ``reset`` with ``location = 0.12``)."""
 
 from __future__ import annotations
 
@@ -27,16 +28,25 @@ def _scene(daemon: DaemonProcess) -> tuple[mujoco.MjModel, mujoco.MjData]:
     return model, data
 
 
-@pytest.mark.parametrize("location", [0.10, 0.14])
-def test_the_object_centre_is_the_configured_distance_from_the_palm_face(tmp_path, location):
-    config = tmp_path / "seagripd.toml"
-    config.write_text(f'[sim]\nobject = "big_cylinder"\nlocation = {location}\n')
-    with deployed_daemon("--config", str(config), gripper_id="palmface") as daemon:
-        model, data = _scene(daemon)
+def _centre_from_palm_face(daemon: DaemonProcess) -> float:
+    """[m] the object's centre from the palm's inner (+y) face, in the scene the daemon
+    publishes."""
+    model, data = _scene(daemon)
     palm = model.geom("palm")
-    palm_face_y = float(data.geom_xpos[palm.id][1] + palm.size[1])  # its inner (+y) face
-    centre_y = float(data.xpos[model.body("object").id][1])
-    assert centre_y - palm_face_y == pytest.approx(location, abs=0.001)
+    palm_face_y = float(data.geom_xpos[palm.id][1] + palm.size[1])
+    return float(data.xpos[model.body("object").id][1]) - palm_face_y
+
+
+def test_the_object_centre_is_the_configured_distance_from_the_palm_face(tmp_path):
+    """One daemon: 100 mm from its config file's ``[sim] location``, then 140 mm from a
+    ``reset`` (both set the scene's location)."""
+    config = tmp_path / "seagripd.toml"
+    config.write_text('[sim]\nobject = "big_cylinder"\nlocation = 0.10\n')
+    with deployed_daemon("--config", str(config), gripper_id="palmface") as daemon:
+        assert _centre_from_palm_face(daemon) == pytest.approx(0.10, abs=0.001)
+        with daemon.gripper(timeout=5.0) as g:
+            g.reset(object="big_cylinder", location=0.14).wait(timeout=20.0)
+        assert _centre_from_palm_face(daemon) == pytest.approx(0.14, abs=0.001)
 
 
 @pytest.mark.parametrize("location", [0.10, 0.14])
