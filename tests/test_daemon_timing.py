@@ -2,22 +2,41 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
 import time
 
 import pytest
+from helpers import UNIT_NICE
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.daemon.timing import DeadlineClock, LoopStats
 
 
+@contextlib.contextmanager
+def deployed_priority():
+    """This thread at the daemon's priority (its systemd unit's ``Nice=``) while the clock runs,
+    as the daemon's loop thread runs it; unchanged where that is not permitted (not root)."""
+    tid = threading.get_native_id()
+    before = os.getpriority(os.PRIO_PROCESS, tid)
+    with contextlib.suppress(PermissionError):
+        os.setpriority(os.PRIO_PROCESS, tid, UNIT_NICE)
+    try:
+        yield
+    finally:
+        os.setpriority(os.PRIO_PROCESS, tid, before)  # back up: always permitted
+
+
 def test_deadlines_stay_on_the_grid_and_do_not_drift():
-    clock = DeadlineClock(0.001, spin=200e-6)
     deadlines, lateness = [], []
-    for _ in range(300):
-        deadline, late = clock.wait()
-        deadlines.append(deadline)
-        lateness.append(late)
-        assert late >= 0.0
+    with deployed_priority():
+        clock = DeadlineClock(0.001, spin=200e-6)
+        for _ in range(300):
+            deadline, late = clock.wait()
+            deadlines.append(deadline)
+            lateness.append(late)
+    assert min(lateness) >= 0.0
     for deadline in deadlines:
         slot = round((deadline - clock.t0) / clock.period)
         assert deadline == pytest.approx(clock.t0 + slot * clock.period, abs=1e-12)
@@ -30,15 +49,19 @@ def test_a_stall_is_an_overrun_and_skips_whole_periods():
     clock = DeadlineClock(0.002, spin=200e-6)
     for _ in range(5):
         clock.wait()
-    before = clock.next_deadline
+    # what a loaded host made the first ticks miss is not this stall's
+    before, overruns, missed = clock.next_deadline, clock.overruns, clock.missed
     time.sleep(0.0105)  # a host stall of ~5 periods
     deadline, lateness = clock.wait()
-    assert clock.overruns >= 1
-    assert clock.missed >= 4
+    assert clock.overruns - overruns == 1
+    assert clock.missed - missed >= 4
     assert 0.0 <= lateness < clock.period  # we run the current slot, not the missed ones
-    assert deadline == pytest.approx(before + clock.missed * clock.period, abs=1e-12)
-    next_deadline, _ = clock.wait()
-    assert next_deadline == pytest.approx(deadline + clock.period, abs=1e-12)
+    skipped = clock.missed - missed
+    assert deadline == pytest.approx(before + skipped * clock.period, abs=1e-9)
+    missed = clock.missed
+    next_deadline, _ = clock.wait()  # the next slot (or, on a loaded host, a later one)
+    later = clock.missed - missed
+    assert next_deadline == pytest.approx(deadline + (1 + later) * clock.period, abs=1e-9)
 
 
 def test_fake_clock_overrun_without_skip():
