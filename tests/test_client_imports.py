@@ -7,6 +7,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 BLOCK_NUMPY = """
 import sys
 class _Blocked:
@@ -20,6 +22,8 @@ sys.meta_path.insert(0, _Blocked())
 CHECK = """
 import json, sys
 baseline = set(sys.modules)
+import seagrip.clients.errors
+errors_pulls = [m for m in ("zenoh", "msgpack", "numpy") if m in sys.modules]
 from seagrip.clients import Gripper
 import seagrip.clients.client_cli
 from seagrip.clients.client import client_config
@@ -36,7 +40,8 @@ third_party = sorted(t for t in tops - set(sys.stdlib_module_names) - {"cython_r
                      if not t.startswith("_cython"))
 seagrip_modules = sorted(m for m in new if m.startswith("seagrip."))
 print(json.dumps({"third_party": third_party, "seagrip": seagrip_modules,
-                  "gripper": Gripper.__module__, "rejected": rejected}))
+                  "gripper": Gripper.__module__, "rejected": rejected,
+                  "errors_pulls": errors_pulls}))
 """
 
 DOMAIN_MODULES = {
@@ -52,8 +57,14 @@ def _run(code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def test_client_imports_only_zenoh_msgpack_and_the_vocabulary():
-    result = _run(CHECK)
+@pytest.fixture(scope="module")
+def imported() -> dict:
+    """What a fresh interpreter loads for the client (one run for the tests that read it)."""
+    return _run(CHECK)
+
+
+def test_client_imports_only_zenoh_msgpack_and_the_vocabulary(imported):
+    result = imported
     assert set(result["third_party"]) <= {"seagrip", "zenoh", "msgpack"}, result["third_party"]
     assert {"zenoh", "msgpack"} <= set(result["third_party"])
     for module in result["seagrip"]:
@@ -68,10 +79,6 @@ def test_client_works_with_numpy_blocked():
     assert result["rejected"] == "out_of_range"
 
 
-def test_errors_module_does_not_pull_in_zenoh():
-    code = (
-        "import sys; import seagrip.clients.errors; "
-        "print('zenoh' in sys.modules, 'msgpack' in sys.modules, 'numpy' in sys.modules)"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False", "False", "False"]
+def test_errors_module_does_not_pull_in_zenoh(imported):
+    """Imported first in that fresh interpreter, the errors module loads none of them."""
+    assert imported["errors_pulls"] == []
