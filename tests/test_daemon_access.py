@@ -52,6 +52,11 @@ def test_wrong_credentials_cannot_command_with_access_control_on(tmp_path):
             operator.wait_state(lambda s: s["controller"] == "sea", timeout=2.0)
 
 
+# P-256 keys: what rustls takes, made in milliseconds (an RSA key takes a good fraction of a
+# second of CPU)
+EC_KEY = ("ec", "-pkeyopt", "ec_paramgen_curve:prime256v1")
+
+
 def _openssl(*args: str, cwd: Path) -> None:
     subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True)
 
@@ -61,7 +66,7 @@ def _make_certs(d: Path) -> None:
         "req",
         "-x509",
         "-newkey",
-        "rsa:2048",
+        *EC_KEY,
         "-nodes",
         "-keyout",
         "ca-key.pem",
@@ -77,7 +82,7 @@ def _make_certs(d: Path) -> None:
         _openssl(
             "req",
             "-newkey",
-            "rsa:2048",
+            *EC_KEY,
             "-nodes",
             "-keyout",
             f"{name}-key.pem",
