@@ -214,7 +214,7 @@ def test_estop_takes_effect_on_the_next_tick(daemon, gripper, tmp_path, capsys):
     tick = reply["applied_seq"]
     assert reply["phase"] == "stopped"
     gripper.wait_state(lambda s: s["seq"] > tick + 60, timeout=3.0)
-    states = recorded_states(daemon, tmp_path / "estop.mcap", 1.0)
+    states = recorded_states(daemon, tmp_path / "estop.mcap", 3.0)  # the stop well inside
     assert states[tick - 1]["phase"] == "idle"
     assert states[tick]["phase"] == "stopped"
     hold = states[tick]["cmd"]
