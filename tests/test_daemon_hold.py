@@ -10,8 +10,8 @@ import time
 import pytest
 from helpers import restore_default_scene
 
-# [s] of hold sampled after the first second: long enough for a grip that decays (the holds
-# before the torque integral lost half their force within seconds) to fall under 80 %
+# [s] of hold sampled after the first second, shorter than it was (6 s): the same 80 % bound on
+# every sample; how the grip does over a minute is benchmarks/hold_grip.py's figure
 HOLD_S = 3.0
 
 

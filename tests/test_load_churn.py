@@ -25,7 +25,9 @@ from seagrip.clients import protocol
 from seagrip.clients.client import client_config
 
 RATE = 500.0  # [Hz] the daemon's default rate
-FLOOD_S = 1.0  # [s] of flood at 800 requests a second from each of two sessions
+# [s] of flood at 800 requests a second from each of two sessions (the rate is what the test is
+# about; the longer floods are benchmarks/load.py's)
+FLOOD_S = 1.0
 
 
 @pytest.fixture(scope="module")
