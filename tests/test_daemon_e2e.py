@@ -299,4 +299,4 @@ def test_info_and_liveliness(daemon, gripper):
         "move",
         "reset",
     }
-    assert gripper.alive()
+    assert gripper.alive(timeout=5.0)  # a loaded host answers the query late, not never

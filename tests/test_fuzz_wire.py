@@ -173,6 +173,14 @@ def test_a_request_over_the_size_limit_is_refused_before_decoding():
 
 
 # --- the daemon's path ---------------------------------------------------------------------------
+def _restored(d) -> None:
+    """Stop whatever the fuzz started (a grasp, a streamed lease up to 10 s, another scene),
+    then the default scene (restore_default_scene clears the stop)."""
+    with d.gripper(timeout=5.0) as g:
+        g.stop()
+    restore_default_scene(d)
+
+
 @pytest.fixture(scope="module")
 def daemon(sim_daemon):
     """The session's sim daemon, handed back restored (the fuzz may have left it stopped, a
@@ -183,9 +191,7 @@ def daemon(sim_daemon):
         states: queue.SimpleQueue = queue.SimpleQueue()
         session.declare_subscriber(f"seagrip/{d.gripper_id}/state", lambda s: states.put(s.payload))
         yield d, session, states
-    with d.gripper(timeout=5.0) as g:
-        g.stop()  # ends whatever the fuzz started; restore_default_scene clears it
-    restore_default_scene(d)
+    _restored(d)
 
 
 payloads = (
@@ -224,7 +230,7 @@ def test_the_daemon_still_runs_after_the_fuzzing(daemon):
 def test_a_reset_the_sim_cannot_build_is_refused_and_the_daemon_lives(daemon):
     """A scene the simulator cannot build (a cylinder of 1e-7 m) is a refused request."""
     d, session, _ = daemon
-    restore_default_scene(d)  # idle: the phase a reset is taken in
+    _restored(d)  # idle: the phase a reset is taken in
     tiny = {"v": 1, "object": {"name": "tiny", "shape": "cylinder", "diameter": 1e-7}}
     key = f"seagrip/{d.gripper_id}/cmd/reset"
     replies = list(session.get(key, payload=msgpack.packb(tiny), timeout=3.0))
