@@ -30,18 +30,16 @@ def daemon(sim_daemon):
     restore_default_scene(sim_daemon)
 
 
-def _stats(session: zenoh.Session, gid: str, after: float, timeout: float) -> dict:
-    """The first stats sample the daemon built after monotonic time ``after`` (this host's
-    clock)."""
+def _stats(session: zenoh.Session, gid: str, n: int, timeout: float) -> dict:
+    """The ``n``-th stats sample from now."""
     q: queue.SimpleQueue = queue.SimpleQueue()
     sub = session.declare_subscriber(
         f"seagrip/{gid}/stats", lambda s: q.put(msgpack.unpackb(s.payload.to_bytes()))
     )
-    deadline = time.monotonic() + timeout
     try:
-        while (stats := q.get(timeout=max(0.0, deadline - time.monotonic())))["t"] <= after:
-            pass
-        return stats
+        for _ in range(n - 1):
+            q.get(timeout=timeout)
+        return q.get(timeout=timeout)
     finally:
         sub.undeclare()
 
@@ -88,7 +86,7 @@ def test_huge_requests_are_refused_quickly_without_echo(daemon):
     gid = daemon.gripper_id
     huge = msgpack.packb({"v": 1, "aperture": 0.05, "speed": "x" * 20_000_000})
     with daemon.session() as session:
-        before = _stats(session, gid, time.monotonic(), timeout=3.0)
+        before = _stats(session, gid, 1, timeout=3.0)
         for _ in range(5):
             t = time.monotonic()
             replies = list(session.get(f"seagrip/{gid}/cmd/move", payload=huge, timeout=3.0))
@@ -99,7 +97,7 @@ def test_huge_requests_are_refused_quickly_without_echo(daemon):
             assert reply["ok"] is False and reply["error"]["code"] == "too_large", reply
             assert len(raw[0]) < 4096
             assert took < 0.5, took
-        after = _stats(session, gid, time.monotonic(), timeout=4.0)
+        after = _stats(session, gid, 2, timeout=4.0)
     assert after["rejected"] - before["rejected"] >= 5
     assert after["measured_rate_hz"] > 0.9 * RATE
     ticks = after["ticks"] - before["ticks"]

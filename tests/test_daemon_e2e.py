@@ -43,20 +43,6 @@ def collect(session, key: str, n: int, timeout: float = 5.0) -> list[dict]:
     return out
 
 
-def next_stats(session, gid: str, t: float, timeout: float = 4.0) -> dict:
-    """The first stats sample the daemon built after monotonic time ``t`` (this host's clock)."""
-    q: queue.SimpleQueue = queue.SimpleQueue()
-    key = f"seagrip/{gid}/stats"
-    sub = session.declare_subscriber(key, lambda s: q.put(msgpack.unpackb(s.payload.to_bytes())))
-    deadline = time.monotonic() + timeout
-    try:
-        while (stats := q.get(timeout=max(0.0, deadline - time.monotonic())))["t"] <= t:
-            pass
-    finally:
-        sub.undeclare()
-    return stats
-
-
 def recorded_states(daemon, path, seconds: float) -> dict[int, dict]:
     """The daemon's own record of its last ``seconds`` of ticks (``seagrip dump``: every tick,
     where a subscriber on a loaded host may miss a sample), by ``seq``."""
@@ -194,7 +180,7 @@ def test_bad_input_is_rejected_changes_nothing_and_keeps_the_rate(daemon, grippe
         replies = list(session.get(f"seagrip/{daemon.gripper_id}/cmd/grasp/now", timeout=2.0))
         decoded = [msgpack.unpackb(r.ok.payload.to_bytes()) for r in replies if r.ok]
         assert [r["error"]["code"] for r in decoded] == ["bad_key"]
-        stats_after = next_stats(session, daemon.gripper_id, time.monotonic())
+        stats_after = collect(session, f"seagrip/{daemon.gripper_id}/stats", 2, timeout=4.0)[-1]
     after = gripper.state()
     assert after["phase"] == before["phase"] == "idle"
     assert after["controller"] == "open"
