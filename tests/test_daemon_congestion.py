@@ -15,17 +15,19 @@ import time
 import msgpack
 import pytest
 import zenoh
-from helpers import deployed_daemon
+from helpers import restore_default_scene
 
 from seagrip.clients import Gripper
 
-RATE = 500.0
+RATE = 500.0  # [Hz] the daemon's default rate
 
 
 @pytest.fixture(scope="module")
-def daemon():
-    with deployed_daemon("--rate", str(RATE), gripper_id="congestion") as d:
-        yield d
+def daemon(sim_daemon):
+    assert sim_daemon.info["rate_hz"] == RATE
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)
 
 
 def _stats(session: zenoh.Session, gid: str, n: int, timeout: float) -> dict:
