@@ -136,7 +136,12 @@ def test_the_recording_plot_reads_as_a_figure(daemon, recorded):
     from seagrip.clients.recording_plot import figure, read_recording
 
     rec = read_recording(recorded.dumped)[daemon.gripper_id]
-    fig = figure(rec["state"], [e for e in rec["event"] if e["kind"] != "phase"], "a title")
+    # the shared daemon's recorder also holds what other modules asked just before: the
+    # figure's events are this module's grasp (from its request on) and release
+    done = next(e for e in rec["event"] if e["kind"] == "grasp_done")
+    start = next(e["t"] for e in rec["event"] if e.get("request") == done["request"])
+    events = [e for e in rec["event"] if e["t"] >= start and e["kind"] != "phase"]
+    fig = figure(rec["state"], events, "a title")
     strip, angles, torques, motors = fig.axes[:4]
     assert motors.get_xlabel() == "time [s] from the start of the recording"
     phases = [t.get_text() for t in torques.get_legend().get_texts()]
