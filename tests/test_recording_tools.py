@@ -136,11 +136,17 @@ def test_the_recording_plot_reads_as_a_figure(daemon, recorded):
     from seagrip.clients.recording_plot import figure, read_recording
 
     rec = read_recording(recorded.dumped)[daemon.gripper_id]
-    # the shared daemon's recorder also holds what other modules asked just before: the
-    # figure's events are this module's grasp (from its request on) and release
-    done = next(e for e in rec["event"] if e["kind"] == "grasp_done")
-    start = next(e["t"] for e in rec["event"] if e.get("request") == done["request"])
-    events = [e for e in rec["event"] if e["t"] >= start and e["kind"] != "phase"]
+    # the shared daemon's recorder also holds what other modules asked just before (their
+    # clients number their requests too): the figure's events are this module's grasp, the
+    # last one, from its request on, and the release
+    events = rec["event"]
+    done = max(i for i, e in enumerate(events) if e["kind"] == "grasp_done")
+    start = max(
+        i
+        for i, e in enumerate(events[:done])
+        if e["kind"] == "request" and e.get("request") == events[done]["request"]
+    )
+    events = [e for e in events[start:] if e["kind"] != "phase"]
     fig = figure(rec["state"], events, "a title")
     strip, angles, torques, motors = fig.axes[:4]
     assert motors.get_xlabel() == "time [s] from the start of the recording"
@@ -155,4 +161,4 @@ def test_the_recording_plot_reads_as_a_figure(daemon, recorded):
     fig.canvas.draw()
     boxes = [t.get_window_extent() for t in labels]
     overlaps = sum(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
-    assert overlaps == 0
+    assert overlaps == 0, [(e["kind"], e["t"]) for e in events]
