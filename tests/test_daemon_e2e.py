@@ -18,7 +18,7 @@ import time
 
 import msgpack
 import pytest
-from helpers import restore_default_scene
+from helpers import restore_default_scene, wait_until
 from mcap.reader import make_reader
 
 from seagrip.clients import Gripper
@@ -285,4 +285,7 @@ def test_info_and_liveliness(daemon, gripper):
         "move",
         "reset",
     }
-    assert gripper.alive(timeout=5.0)  # a loaded host answers the query late, not never
+    # a loaded host answers the query late, not never (a query can also be lost to a link the
+    # shared daemon is still giving up after an earlier module froze it: ask again)
+    assert gripper.daemon_present is True
+    assert wait_until(lambda: gripper.alive(timeout=2.0), 12.0)
