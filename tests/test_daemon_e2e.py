@@ -287,5 +287,5 @@ def test_info_and_liveliness(daemon, gripper):
     }
     # a loaded host answers the query late, not never (a query can also be lost to a link the
     # shared daemon is still giving up after an earlier module froze it: ask again)
-    assert gripper.daemon_present is True
+    assert wait_until(lambda: gripper.daemon_present is True, 12.0)
     assert wait_until(lambda: gripper.alive(timeout=2.0), 12.0)
