@@ -23,8 +23,9 @@ demo: $(STAMP)
 	PYTHONDONTWRITEBYTECODE= MUJOCO_GL=egl $(BIN)/seagrip demo
 
 test: $(STAMP)
-	# two workers; a module's tests stay on one (tests/conftest.py), so its daemons start once
-	PYTHONDONTWRITEBYTECODE= MUJOCO_GL=egl $(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	# three workers on two cores (much of a test is waiting on a real-time daemon); a module's
+	# tests stay on one worker (tests/conftest.py), so its daemons start once
+	PYTHONDONTWRITEBYTECODE= MUJOCO_GL=egl $(BIN)/python -m pytest -q -n 3 --dist loadgroup
 	$(BIN)/ruff check .
 
 lint: $(STAMP)
