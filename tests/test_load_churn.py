@@ -140,7 +140,9 @@ def test_subscriber_churn_during_a_grasp(daemon):
         stamps: list[float] = []  # the daemon's tick time of every state received
         g.on_state(lambda s: stamps.append(s.t))
         before = g.stats(timeout=3.0)
-        churners = [threading.Thread(target=churn, args=(k,)) for k in range(20)]
+        # eight sessions in a loop (about 60 a second): the churn's heavy rates (50 sessions, 150
+        # a second) are benchmarks/churn.py's; here the other test workers share the two cores
+        churners = [threading.Thread(target=churn, args=(k,)) for k in range(8)]
         for t in churners:
             t.start()
         start = time.monotonic()
