@@ -128,3 +128,14 @@ def sim_daemon():
 
     with deployed_daemon(gripper_id="shared") as daemon:
         yield daemon
+
+
+@pytest.fixture(scope="module")
+def daemon(sim_daemon):
+    """``sim_daemon`` for one test module, handed over restored and restored again after it
+    (``helpers.restore_default_scene``). A module that needs more defines its own ``daemon``."""
+    from helpers import restore_default_scene
+
+    restore_default_scene(sim_daemon)
+    yield sim_daemon
+    restore_default_scene(sim_daemon)

@@ -9,7 +9,6 @@ import threading
 import time
 
 import pytest
-from helpers import restore_default_scene
 from in_process import nothing_left_open
 
 import seagrip.controllers.errors as tree
@@ -31,13 +30,6 @@ from seagrip.clients.launch import free_port
 def no_session_left(monkeypatch):
     with nothing_left_open(monkeypatch):
         yield
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 @pytest.fixture

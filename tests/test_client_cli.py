@@ -15,7 +15,6 @@ import threading
 import time
 
 import pytest
-from helpers import restore_default_scene
 from in_process import ENTRY_POINT, Ran, nothing_left_open, seagrip
 
 from seagrip.clients.launch import free_port
@@ -40,13 +39,6 @@ def one_object(out: Ran) -> dict:
     if not data["ok"]:
         assert set(data["error"]) >= {"code", "message"}
     return data
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def common(d) -> list[str]:

@@ -8,16 +8,6 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import pytest
-from helpers import restore_default_scene
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
-
 
 def test_state_after_wait_is_the_state_of_the_finishing_tick_or_newer(daemon):
     with daemon.gripper(timeout=3.0) as g:

@@ -21,7 +21,7 @@ import time
 import msgpack
 import pytest
 import zenoh
-from helpers import deployed_daemon, restore_default_scene, wait_until
+from helpers import deployed_daemon, wait_until
 from in_process import nothing_left_open
 
 from seagrip.clients import Gripper, NotConnected, RequestRejected, RequestTimeout, State
@@ -37,13 +37,6 @@ def present(g: Gripper, timeout: float = 3.0) -> None:
 def no_session_left(monkeypatch):
     with nothing_left_open(monkeypatch):
         yield
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def test_state_says_how_old_it_is(daemon):

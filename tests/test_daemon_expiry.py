@@ -21,7 +21,7 @@ import time
 
 import msgpack
 import pytest
-from helpers import restore_default_scene, wait_until
+from helpers import wait_until
 
 from seagrip.clients import NotConnected, RequestRejected, RequestTimeout
 from seagrip.clients.cli import main as seagrip
@@ -32,13 +32,6 @@ FROZEN_S = 2.5  # [s] under the 3 s zenoh lease: the link (and the queued query)
 
 # the refusal as logged: a line of its own, or counted in the rate-limited log's summary line
 EXPIRED_GRASP = re.compile(r"refused grasp: expired|grasp expired x\d")
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def _refusals(daemon) -> int:

@@ -7,17 +7,9 @@ from __future__ import annotations
 import time
 
 import pytest
-from helpers import restore_default_scene
 
 from seagrip.clients import Gripper
 from seagrip.clients.errors import RequestRejected
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def phases(handle) -> list[str]:

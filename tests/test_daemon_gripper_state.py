@@ -15,13 +15,6 @@ from seagrip.clients.errors import RequestRejected
 from seagrip.clients.launch import DaemonProcess
 
 
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
-
-
 class Events:
     """Every event of the daemon, decoded by a raw zenoh subscriber."""
 

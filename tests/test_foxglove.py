@@ -28,7 +28,7 @@ jsonschema = pytest.importorskip("jsonschema")
 descriptor_pool = pytest.importorskip("google.protobuf.descriptor_pool")
 
 from google.protobuf import descriptor_pb2, message_factory  # noqa: E402
-from helpers import acl_config, deployed_daemon, restore_default_scene  # noqa: E402
+from helpers import acl_config, deployed_daemon  # noqa: E402
 
 from seagrip.clients import Gripper  # noqa: E402
 from seagrip.clients.launch import DaemonProcess, free_port  # noqa: E402
@@ -149,13 +149,6 @@ def stop_bridge(bridge: subprocess.Popen) -> str:
     out, _ = bridge.communicate(timeout=10)
     assert bridge.returncode == 0, out
     return out
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def test_every_channel_decodes_and_the_scene_shows_the_hand_and_the_object(daemon):

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import pytest
-from helpers import restore_default_scene, wait_until
+from helpers import wait_until
 from mcap.reader import make_reader
 
 from seagrip.clients.cli import main
@@ -40,13 +40,6 @@ def channels(path) -> dict[str, int]:
         summary = make_reader(f).get_summary()
     counts = summary.statistics.channel_message_counts
     return {c.topic: counts.get(i, 0) for i, c in summary.channels.items()}
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def client_options(d) -> list[str]:
