@@ -28,6 +28,7 @@ from seagrip.clients.client import client_config, wait_for_daemon
 from seagrip.clients.launch import free_port, seagripd_command
 
 GOAL_GROWTH_MIB = 30.0
+FLOOD_DEADLINE_S = 60.0  # [s] a count-bound flood ends here (a stalled daemon: 1 s a request)
 UNIT = Path(__file__).resolve().parents[1] / "deploy" / "seagripd.service"
 
 
@@ -38,17 +39,29 @@ def rss_mib(pid: int) -> float:
     raise RuntimeError("no VmRSS")
 
 
-def flood(endpoint: str, gripper_id: str, seconds: float, threads: int = 2) -> int:
-    """Malformed grasp requests from ``threads`` sessions for ``seconds``; how many."""
+def flood(
+    endpoint: str,
+    gripper_id: str,
+    *,
+    seconds: float | None = None,
+    requests: int | None = None,
+    threads: int = 2,
+) -> int:
+    """Malformed grasp requests from ``threads`` sessions, each waiting for its reply (or its
+    1 s timeout): ``requests`` of them (a fixed count, stopping at FLOOD_DEADLINE_S), or as many
+    as ``seconds`` [s] allow; how many were sent."""
+    end = time.monotonic() + (FLOOD_DEADLINE_S if seconds is None else seconds)
+    quota = [
+        None if requests is None else requests // threads + (k < requests % threads)
+        for k in range(threads)
+    ]
     sent = [0] * threads
-    end = time.monotonic() + seconds
 
     def sender(k: int) -> None:
         with zenoh.open(client_config(endpoint)) as session:
             key = f"seagrip/{gripper_id}/cmd/grasp"
-            while time.monotonic() < end:
-                for _ in session.get(key, payload=b"\xc1 not msgpack", timeout=1.0):
-                    pass
+            while time.monotonic() < end and (quota[k] is None or sent[k] < quota[k]):
+                list(session.get(key, payload=b"\xc1 not msgpack", timeout=1.0))
                 sent[k] += 1
 
     workers = [threading.Thread(target=sender, args=(k,)) for k in range(threads)]
@@ -69,7 +82,10 @@ def fill(fd: int) -> int:
     return written
 
 
-def run(seconds: float) -> dict:
+def run(seconds: float | None = None, requests: int | None = None) -> dict:
+    """Start the daemon on a full, unread stderr pipe; flood it for ``seconds`` [s] or with
+    ``requests`` refused requests (after a warm-up that brings the log's rate limit and queue to
+    their steady state); its figures."""
     nice = int(re.search(r"^Nice=(-?\d+)$", UNIT.read_text(), re.M)[1])
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     read_end, write_end = os.pipe()
@@ -82,24 +98,29 @@ def run(seconds: float) -> dict:
         deadline = time.monotonic() + 60
         while True:
             if time.monotonic() > deadline or proc.poll() is not None:
-                raise SystemExit("seagripd did not come up")
+                raise RuntimeError("seagripd did not come up within 60 s")
             try:
                 with Gripper("logjam", connect=endpoint, timeout=2.0) as g:
                     wait_for_daemon(g, timeout=2.0)
                     break
             except SeagripError:
                 time.sleep(0.2)
-        fill(write_end)
+        filled = fill(write_end)  # from here on, every line the daemon writes waits
         with Gripper("logjam", connect=endpoint, timeout=2.0) as g:
             g.state(timeout=5.0)
-            flood(endpoint, "logjam", 2.0)
+            flood(endpoint, "logjam", requests=300)
             before = rss_mib(proc.pid)
-            sent = flood(endpoint, "logjam", seconds)
+            start = time.monotonic()
+            sent = flood(endpoint, "logjam", seconds=seconds, requests=requests)
+            took = time.monotonic() - start
             after = rss_mib(proc.pid)
             answers = g.info(timeout=2.0)["id"] == "logjam"
             age = g.state(timeout=2.0).age_s
-            time.sleep(1.5)  # the next stats window
+            end = time.monotonic() + 5.0  # stats are published once a window
             stats = g.stats(timeout=3.0)
+            while stats["log_summarised"] <= 0.9 * sent and time.monotonic() < end:
+                time.sleep(0.2)
+                stats = g.stats(timeout=3.0)
     finally:
         proc.terminate()
         os.close(read_end)
@@ -110,9 +131,10 @@ def run(seconds: float) -> dict:
             proc.wait()
         os.close(write_end)
     return {
-        "seconds": seconds,
+        "pipe_filled_bytes": filled,
+        "seconds": took,
         "refused": sent,
-        "per_s": sent / seconds,
+        "per_s": sent / took,
         "rss_before_mib": before,
         "rss_after_mib": after,
         "growth_mib": after - before,

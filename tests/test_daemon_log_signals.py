@@ -13,122 +13,38 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import importlib.util
 import math
 import os
 import signal
-import subprocess
-import threading
 import time
 
 import pytest
-from helpers import UNIT_NICE, deployed_daemon, wait_until
+from helpers import REPO, deployed_daemon, wait_until
 
-from seagrip.clients import Gripper, SeagripError
-from seagrip.clients.client import client_config, wait_for_daemon
-from seagrip.clients.launch import free_port, seagripd_command
-
-# refused requests of the stalled-stderr flood: a fixed count (a loaded host sends them more
-# slowly, never fewer), about 1.5 s on a quiet host; the 20 s flood is benchmarks/log_stall.py
+# the stalled-stderr run is benchmarks/log_stall.py's, with a fixed count of refused requests
+# (a loaded host sends them more slowly, never fewer): about 1.5 s on a quiet host
+_spec = importlib.util.spec_from_file_location("log_stall", REPO / "benchmarks" / "log_stall.py")
+LOG_STALL = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(LOG_STALL)
 FLOOD_REQUESTS = 2000
-FLOOD_DEADLINE_S = 60.0  # [s] a daemon that stalls makes every request wait out its timeout
-MAX_GROWTH_MIB = 30.0
+MAX_GROWTH_MIB = LOG_STALL.GOAL_GROWTH_MIB
 PIPE_BYTES = 4096  # the smallest pipe Linux makes: a few dozen lines fill it
 
 
-def rss_mib(pid: int) -> float:
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise AssertionError("no VmRSS")
-
-
-def flood(endpoint: str, gripper_id: str, requests: int, threads: int = 2) -> int:
-    """``requests`` malformed grasp requests from ``threads`` sessions, each waiting for its
-    reply (or its 1 s timeout), stopping at FLOOD_DEADLINE_S; how many were sent."""
-    import zenoh
-
-    sent = [0] * threads
-    end = time.monotonic() + FLOOD_DEADLINE_S
-
-    def sender(k: int) -> None:
-        with zenoh.open(client_config(endpoint)) as session:
-            key = f"seagrip/{gripper_id}/cmd/grasp"
-            for _ in range(requests // threads + (k < requests % threads)):
-                if time.monotonic() > end:
-                    break
-                for _ in session.get(key, payload=b"\xc1 not msgpack", timeout=1.0):
-                    pass
-                sent[k] += 1
-
-    workers = [threading.Thread(target=sender, args=(k,)) for k in range(threads)]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join()
-    return sum(sent)
-
-
-def fill(fd: int) -> int:
-    """Write to the pipe ``fd`` until it is full (nothing reads it); how many bytes."""
-    os.set_blocking(fd, False)
-    written = 0
-    with contextlib.suppress(BlockingIOError):
-        while True:
-            written += os.write(fd, b"x" * 4096)
-    return written
-
-
 def test_a_stalled_stderr_costs_bounded_memory_and_the_daemon_still_answers():
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    read_end, write_end = os.pipe()  # the daemon's stderr: never read
-    proc = subprocess.Popen(
-        seagripd_command("--listen", endpoint, "--id", "logjam", "--rate", "250", nice=UNIT_NICE),
-        stdout=subprocess.DEVNULL,
-        stderr=write_end,
+    r = LOG_STALL.run(requests=FLOOD_REQUESTS)  # the benchmark's run, with a fixed count
+    print(
+        f"{r['refused']} refused in {r['seconds']:.1f} s: RSS {r['rss_before_mib']:.1f} -> "
+        f"{r['rss_after_mib']:.1f} MiB"
     )
-    try:
-        deadline = time.monotonic() + 60
-        while True:  # until it serves
-            assert time.monotonic() < deadline and proc.poll() is None
-            try:
-                with Gripper("logjam", connect=endpoint, timeout=2.0) as g:
-                    wait_for_daemon(g, timeout=2.0)
-                    break
-            except SeagripError:
-                time.sleep(0.2)
-        assert fill(write_end) > 0  # from here on, every line the daemon writes waits
-        with Gripper("logjam", connect=endpoint, timeout=2.0) as g:
-            g.state(timeout=5.0)
-            flood(endpoint, "logjam", 300)  # the log's rate limit and queue in their steady state
-            before = rss_mib(proc.pid)
-            start = time.monotonic()
-            sent = flood(endpoint, "logjam", FLOOD_REQUESTS)
-            seconds = time.monotonic() - start
-            after = rss_mib(proc.pid)
-            print(f"{sent} refused in {seconds:.1f} s: RSS {before:.1f} -> {after:.1f} MiB")
-            assert sent == FLOOD_REQUESTS, f"only {sent} sent in {FLOOD_DEADLINE_S:g} s"
-            assert after - before <= MAX_GROWTH_MIB
-            assert g.info(timeout=2.0)["id"] == "logjam"
-            assert g.state(timeout=2.0).age_s < 0.5
-            stats = {}
-
-            def summarised() -> bool:  # the stats are published once a window
-                stats.update(g.stats(timeout=3.0))
-                return stats["log_summarised"] > 0.9 * sent
-
-            assert wait_until(summarised, 5.0, step=0.2), stats
-            assert stats["log_dropped"] >= 0, stats  # counted (the summaries kept it small)
-    finally:
-        proc.terminate()
-        os.close(read_end)  # a write blocked on the full pipe gets EPIPE: the daemon can stop
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        os.close(write_end)
+    assert r["pipe_filled_bytes"] > 0
+    assert r["refused"] == FLOOD_REQUESTS, f"only {r['refused']} sent in {r['seconds']:.0f} s"
+    assert r["growth_mib"] <= MAX_GROWTH_MIB
+    assert r["answers_info"]
+    assert r["state_age_s"] < 0.5
+    assert r["log_summarised"] > 0.9 * r["refused"], r
+    assert r["log_dropped"] >= 0, r  # counted (the summaries kept it small)
 
 
 def test_the_log_queue_drops_and_counts_when_stderr_stalls(monkeypatch):
@@ -178,7 +94,7 @@ def daemon():
 def test_refused_requests_are_summarised_not_logged_one_by_one(daemon):
     before = daemon.output(1_000_000)
     start = time.monotonic()
-    sent = flood(daemon.endpoint, "signals", 600, threads=1)
+    sent = LOG_STALL.flood(daemon.endpoint, "signals", requests=600, threads=1)
     seconds = time.monotonic() - start
     summaries = before.count("not logged one by one")
     # the summary of the last window (written at most a second after it ends)
