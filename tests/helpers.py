@@ -163,6 +163,30 @@ def restore_default_scene(daemon, timeout: float = 20.0) -> None:
         g.wait_state(lambda s: s["phase"] == "idle" and s["controller"] == "open", timeout=5.0)
 
 
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """A trial's row as the summaries and figures read it (the ``TrialResult`` fields they use,
+    with a plain held fingertip grasp of the big box by default), for their tests."""
+
+    controller: str
+    object: str = "big_box"
+    location_mm: float = 120.0
+    distal_angle_deg: float | None = 0.0
+    friction: float = 1.2
+    replicate: int = 0
+    experiment: str = "fingertip"
+    success: bool = True
+    held: bool = True
+    kind: str = "fingertip"
+    pose_change_deg: float | None = 1.0
+    torque_initial: float | None = 0.2
+    torque_final: float | None = 1.0
+    gave_up: bool = False
+    gave_up_while_held: bool = False
+    held_before_transition: bool | None = None
+    disturbance: dict | None = None
+
+
 # --- the file fuzzers' strategies -------------------------------------------------------------
 REPO = Path(__file__).resolve().parents[1]
 # the example count comes from the hypothesis profile (tests/conftest.py: ci 200, dev 25)

@@ -6,10 +6,10 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from helpers import Row
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.params import DEFAULT_PARAMS
@@ -81,31 +81,14 @@ def test_the_disturbance_table_is_validated_key_by_key():
         assert info.value.field == where
 
 
-@dataclass(frozen=True)
-class Row:
-    controller: str
-    location_mm: float
-    object: str = "big_box"
-    distal_angle_deg: float | None = 0.0
-    friction: float = 1.2
-    replicate: int = 0
-    experiment: str = "fingertip"
-    success: bool = True
-    held: bool = True
-    kind: str = "fingertip"
-    pose_change_deg: float | None = 1.0
-    torque_initial: float | None = 0.2
-    torque_final: float | None = 1.0
-    disturbance: dict = field(default_factory=dict)
-
-
 def test_summary_medians_iqr_and_paired_wilcoxon():
     rows = []
     for k in range(6):
         loads = dict.fromkeys(METRICS, 1.0 + k)
-        rows.append(Row("mimo", 100.0 + k, disturbance={**loads, "lateral_5mm_N": 10.0 + k}))
-        rows.append(Row("ftr-0.4", 100.0 + k, disturbance={**loads, "lateral_5mm_N": 1.0}))
-    rows.append(Row("ftr-0.4", 99.0, success=False, kind="failed", held=False))
+        at = 100.0 + k  # [mm]
+        rows.append(Row("mimo", location_mm=at, disturbance={**loads, "lateral_5mm_N": 10.0 + k}))
+        rows.append(Row("ftr-0.4", location_mm=at, disturbance={**loads, "lateral_5mm_N": 1.0}))
+    rows.append(Row("ftr-0.4", location_mm=99.0, success=False, kind="failed", held=False))
     summary = summarize(rows, ["mimo", "ftr-0.4"])
     lateral = summary["mimo"]["disturbance"]["lateral_5mm_N"]
     assert lateral == {"median": 12.5, "iqr": [11.25, 13.75], "n": 6}

@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 import random
 import struct
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from helpers import Row
 
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.statistics import mcnemar_exact, wilson_interval
@@ -16,28 +17,6 @@ from seagrip.sim.console_summary import console_summary
 from seagrip.sim.report import paper_values, write_figures
 from seagrip.sim.scenario import resolve_scenario
 from seagrip.sim.summary import comparisons, summarize
-
-
-@dataclass(frozen=True)
-class Row:
-    """The fields of a trial result that the statistics read."""
-
-    controller: str
-    object: str = "big_box"
-    location_mm: float = 120.0
-    distal_angle_deg: float | None = 0.0
-    friction: float = 1.2
-    replicate: int = 0
-    experiment: str = "fingertip"
-    success: bool = True
-    held: bool = True
-    kind: str = "fingertip"
-    pose_change_deg: float | None = 1.0
-    torque_initial: float | None = 0.2
-    torque_final: float | None = 1.0
-    gave_up: bool = False
-    gave_up_while_held: bool = False
-    held_before_transition: bool | None = None
 
 
 def _failed(row: Row) -> Row:
