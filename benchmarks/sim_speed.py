@@ -15,8 +15,12 @@ The physics-only figure replays the run's actuator commands (``MjData.ctrl``, re
 in an untimed first run) through ``mj_step`` alone on a fresh copy of the same scene: the same
 trajectory, the same contacts, no Python control (only the copy of each tick's ``ctrl``).
 ``stack / physics`` is the share of the wall time spent in physics (1.0: the control stack is
-free). Each figure is the best of ``--repeat`` runs (the least disturbed by other load on the
-machine); the median of the runs' own stack/physics ratios is printed beside it.
+free). The driver-only figure replays the supervisor's motor commands (recorded in the same
+first run) through the sim driver's ``read`` and ``write`` alone: the stack without the
+supervisor. What the supervisor may cost for a ratio of 0.5 is then ``2 * physics - driver``
+per tick, beside what it costs (``stack - driver``). Each figure is the best of ``--repeat``
+runs (the least disturbed by other load on the machine); the median of the runs' own
+stack/physics ratios is printed beside it.
 
     .venv/bin/python benchmarks/sim_speed.py [--seconds 4] [--rate 1000] [--repeat 9]
 """
@@ -72,6 +76,7 @@ class StackRun(NamedTuple):
     in_contact: bool  # at the end
     last_ctrl: np.ndarray  # [rad] the actuator commands at the end
     ctrl: np.ndarray | None  # [rad] MjData.ctrl of every tick, if recorded
+    commands: list[list[float]] | None  # [rad] the supervisor's command of every tick, if recorded
 
 
 def run_stack(
@@ -92,12 +97,14 @@ def run_stack(
         renew_every = ticks + 1 if renew is None else max(1, int(round(renew * rate_hz)))
         ctrl = driver.mj_data.ctrl
         log = np.empty((ticks, ctrl.size)) if record else None
+        commands: list[list[float]] | None = [] if record else None
         counter = iter(range(1, ticks + 1))
 
         def after_tick(out: TickOutput, now: float) -> bool:
             k = next(counter)
-            if log is not None:
+            if log is not None and commands is not None:
                 log[k - 1] = ctrl
+                commands.append(out.command)
             if k % renew_every == 0:  # the next tick's request, at this tick boundary
                 reply = supervisor.apply(request(), now)
                 if not reply.ok:
@@ -111,7 +118,8 @@ def run_stack(
         run = run_for(supervisor, driver, sim_seconds, until=after_tick)
         wall = time.perf_counter() - start
         in_contact = bool(driver.evaluator.contacts())
-        return StackRun(wall, run.ticks, run.last.state.phase, in_contact, ctrl.copy(), log)
+        phase = run.last.state.phase
+        return StackRun(wall, run.ticks, phase, in_contact, ctrl.copy(), log, commands)
 
 
 def run_physics(rate_hz: float, ctrl: np.ndarray) -> float:
@@ -127,6 +135,18 @@ def run_physics(rate_hz: float, ctrl: np.ndarray) -> float:
         return time.perf_counter() - start
 
 
+def run_driver(rate_hz: float, commands: list[list[float]]) -> float:
+    """Wall time [s] of the sim driver's ``read`` and ``write`` alone, writing ``commands`` (one
+    per tick): the stack's trajectory without the supervisor."""
+    with SimDriver(SCENE, control_period=1.0 / rate_hz) as driver:
+        read, write = driver.read, driver.write
+        start = time.perf_counter()
+        for command in commands:
+            read()
+            write(command)
+        return time.perf_counter() - start
+
+
 def measure(
     name: str,
     rate_hz: float,
@@ -139,14 +159,15 @@ def measure(
     both. A first, untimed run records the trajectory that the physics runs replay (the sim is
     noise-free, so every run of the stack follows it exactly: checked)."""
     recorded = run_stack(rate_hz, sim_seconds, request, renew, record=True)
-    assert recorded.ctrl is not None
-    stack_walls, physics_walls = [], []
+    assert recorded.ctrl is not None and recorded.commands is not None
+    stack_walls, physics_walls, driver_walls = [], [], []
     for _ in range(repeat):
         run = run_stack(rate_hz, sim_seconds, request, renew)
         if not np.array_equal(run.last_ctrl, recorded.last_ctrl):
             raise RuntimeError("the stack is not deterministic: the physics replay would differ")
         stack_walls.append(run.wall)
         physics_walls.append(run_physics(rate_hz, recorded.ctrl))
+        driver_walls.append(run_driver(rate_hz, recorded.commands))
     stack_best, physics_best = min(stack_walls), min(physics_walls)
     pair_ratios = [p / s for s, p in zip(stack_walls, physics_walls, strict=True)]
     ticks = recorded.ticks
@@ -156,6 +177,7 @@ def measure(
         "physics_rtf": sim_seconds / physics_best,
         "stack_us": stack_best / ticks * 1e6,
         "physics_us": physics_best / ticks * 1e6,
+        "driver_us": min(driver_walls) / ticks * 1e6,
         "median_pair_ratio": float(np.median(pair_ratios)),
         "phase": recorded.phase,
         "in_contact": recorded.in_contact,
@@ -195,6 +217,18 @@ def main() -> None:
     print(
         "stack/physics: best stack over best physics; (median): of the runs' own ratios, each "
         "measured back to back"
+    )
+    print(
+        f"{'figure':<6} {'driver only':>12} {'supervisor':>11} {'supervisor at 0.5':>18}  [us/tick]"
+    )
+    for f in figures:
+        print(
+            f"{f['name']:<6} {f['driver_us']:12.1f} {f['stack_us'] - f['driver_us']:11.1f} "
+            f"{2 * f['physics_us'] - f['driver_us']:18.1f}"
+        )
+    print(
+        "driver only: the sim driver's read and write replaying the supervisor's commands; "
+        "supervisor: stack - driver only; at 0.5: what it may cost for stack/physics 0.5"
     )
     mimo = figures[1]
     if mimo["phase"] != Phase.HOLD:
