@@ -33,17 +33,6 @@ if TYPE_CHECKING:
         State,
     )
 
-_CLIENT = (
-    "Event",
-    "GraspHandle",
-    "Gripper",
-    "PoseHandle",
-    "RequestHandle",
-    "ResetHandle",
-    "Result",
-    "State",
-)
-
 __all__ = [
     "AsyncGripper",
     "ConfigError",
@@ -69,12 +58,13 @@ def __dir__() -> list[str]:
 
 
 def __getattr__(name: str) -> Any:
-    if name in _CLIENT:
-        from . import client
-
-        return getattr(client, name)
+    """An export not loaded yet: ``AsyncGripper`` from :mod:`.aio`, the rest from :mod:`.client`."""
     if name == "AsyncGripper":
         from . import aio
 
         return aio.AsyncGripper
+    if name in __all__:
+        from . import client
+
+        return getattr(client, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
