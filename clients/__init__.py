@@ -11,14 +11,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from .errors import (
-    ConfigError,
-    InvalidPhase,
-    NotConnected,
-    RequestRejected,
-    RequestTimeout,
-    SeagripError,
-)
+from . import errors
+from .errors import *  # noqa: F403 (the error tree, listed once in .errors)
 
 if TYPE_CHECKING:
     from .aio import AsyncGripper
@@ -35,21 +29,16 @@ if TYPE_CHECKING:
 
 __all__ = [
     "AsyncGripper",
-    "ConfigError",
     "Event",
     "GraspHandle",
     "Gripper",
-    "InvalidPhase",
-    "NotConnected",
     "PoseHandle",
     "RequestHandle",
-    "RequestRejected",
-    "RequestTimeout",
     "ResetHandle",
     "Result",
-    "SeagripError",
     "State",
 ]
+__all__ += errors.__all__
 
 
 def __dir__() -> list[str]:
