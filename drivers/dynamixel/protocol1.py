@@ -13,7 +13,7 @@ from enum import IntEnum
 from typing import NamedTuple
 
 from ..errors import DriverConfigError
-from .protocol2 import LengthError, ProtocolError
+from .protocol2 import LengthError, ProtocolError, sync_write_params
 
 HEADER = b"\xff\xff"
 BROADCAST_ID = 0xFE
@@ -97,12 +97,5 @@ def write(device_id: int, address: int, data: bytes) -> bytes:
 
 
 def sync_write(address: int, length: int, data: Mapping[int, bytes]) -> bytes:
-    params = bytearray([address, length])
-    for device_id, payload in data.items():
-        if len(payload) != length:
-            raise DriverConfigError(
-                f"data[{device_id}]", f"{len(payload)} bytes, expected {length}"
-            )
-        params.append(device_id)
-        params += payload
-    return encode(BROADCAST_ID, Instruction.SYNC_WRITE, bytes(params))
+    params = sync_write_params(bytes([address, length]), length, data)
+    return encode(BROADCAST_ID, Instruction.SYNC_WRITE, params)

@@ -15,8 +15,9 @@ This module is pure: bytes in, bytes out. :mod:`.bus` does the I/O.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from enum import IntEnum
+from functools import partial
 from typing import NamedTuple
 
 from ..errors import BusFault, DriverConfigError
@@ -227,16 +228,31 @@ def sync_read(address: int, length: int, ids: Sequence[int]) -> bytes:
 def sync_write(address: int, length: int, data: Mapping[int, bytes]) -> bytes:
     if not data:
         raise DriverConfigError("data", "sync write needs at least one id")
-    params = bytearray(u16(address) + u16(length))
+    unicast = partial(_check_id, broadcast_ok=False)
+    params = sync_write_params(u16(address) + u16(length), length, data, check_id=unicast)
+    return encode(BROADCAST_ID, Instruction.SYNC_WRITE, params)
+
+
+def sync_write_params(
+    head: bytes,
+    length: int,
+    data: Mapping[int, bytes],
+    check_id: Callable[[int], None] | None = None,
+) -> bytes:
+    """A sync write's parameters (both protocols): ``head`` (address and length), then each
+    id and its ``length`` bytes; each id passes ``check_id`` first, and a payload of another
+    length is refused, naming its id."""
+    params = bytearray(head)
     for device_id, payload in data.items():
-        _check_id(device_id, broadcast_ok=False)
+        if check_id is not None:
+            check_id(device_id)
         if len(payload) != length:
             raise DriverConfigError(
                 f"data[{device_id}]", f"{len(payload)} bytes, expected {length}"
             )
         params.append(device_id)
         params += payload
-    return encode(BROADCAST_ID, Instruction.SYNC_WRITE, bytes(params))
+    return bytes(params)
 
 
 # --- decoding -----------------------------------------------------------------------------------
