@@ -18,6 +18,7 @@ import numpy as np
 
 from ..mujoco.driver import SimDriver
 from .encoder_board import EncoderBoardEmulator
+from .serving import ServingThread
 from .servo_bus import ServoBusEmulator
 
 MOTOR_COUNTS = 4096
@@ -58,8 +59,10 @@ class Mounting:
         )
 
 
-class SimPlant:
+class SimPlant(ServingThread):
     """Steps ``sim`` in real time and links it to the two emulators."""
+
+    thread_name = "sim-plant"
 
     def __init__(
         self,
@@ -79,8 +82,7 @@ class SimPlant:
         self.period = sim.control_period
         self.ticks = 0
         self.overruns = 0  # periods skipped because the host stalled
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        super().__init__()
         self.lock = threading.Lock()  # held while the sim steps (for the evaluator)
 
     def start(self) -> SimPlant:
@@ -88,16 +90,9 @@ class SimPlant:
             self.sim.open()
         self._cmd = np.asarray(self.sim.open_pose_motor(), dtype=float)
         self._publish(self.sim.read())
-        self._thread = threading.Thread(target=self._run, name="sim-plant", daemon=True)
-        self._thread.start()
-        return self
+        return super().start()
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
-
-    def _run(self) -> None:
+    def _serve(self) -> None:
         next_t = time.perf_counter()
         while not self._stop.is_set():
             next_t += self.period

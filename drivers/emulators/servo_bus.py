@@ -23,6 +23,7 @@ from ..dynamixel.tables import MODELS, Item, Model
 from ..errors import DriverConfigError
 from .faults import ServoFaults
 from .pty import PtyPair
+from .serving import ServingThread
 
 MEMORY_SIZE = 256
 FIRMWARE_VERSION = 45
@@ -215,8 +216,10 @@ class EmulatedServo:
         self._set("realtime_tick", tick)
 
 
-class ServoBusEmulator:
+class ServoBusEmulator(ServingThread):
     """Servos on a pty, served by a thread. ``port`` is the path a driver opens."""
+
+    thread_name = "servo-bus-emulator"
 
     def __init__(
         self,
@@ -254,30 +257,16 @@ class ServoBusEmulator:
         self.port = self._pty.path
         self.pty_path = self._pty.pty_path
         self._reader = p2.PacketReader()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        super().__init__()
         self.received = 0  # instruction packets received (incl. dropped)
         self.log: collections.deque[bytes] = collections.deque(maxlen=256)  # raw packets in
         self.dropped = 0
         self.corrupted = 0
         self.bad_packets = 0
 
-    def start(self) -> ServoBusEmulator:
-        self._thread = threading.Thread(target=self._serve, name="servo-bus-emulator", daemon=True)
-        self._thread.start()
-        return self
-
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+        super().stop()
         self._pty.close()
-
-    def __enter__(self) -> ServoBusEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def raise_hardware_error(self, device_id: int, bits: int) -> None:
         with self.lock:
