@@ -13,15 +13,22 @@ from seagrip.controllers.vocabulary import JOINT_NAMES
 
 
 class HelpFormatter(argparse.HelpFormatter):
-    """Shows each option's default (when it has a meaningful one) at the end of its help."""
+    """Shows each option's default (when it has a meaningful one) at the end of its help.
+
+    The same rule as :class:`seagrip.clients.cli_run.HelpFormatter` (drivers may not import
+    clients): a help that says its default, and a default of None, False or [], add nothing."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
         if (
             "%(default)" in text
-            or default in (None, False, [], argparse.SUPPRESS)
-            or not action.option_strings
+            or "default:" in text
+            or default is None
+            or default is False
+            or default is argparse.SUPPRESS
+            or default == []
+            or action.option_strings == []
         ):
             return text
         return f"{text} (default: %(default)s)"
