@@ -152,6 +152,20 @@ def _color(rgba: Sequence[float]):
     return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
 
 
+def _entity(entity_id: str, timestamp: Any, metadata: Mapping[str, str], **primitives: Any):
+    """A SceneEntity of ``primitives`` in the palm frame (locked to it), with ``metadata``."""
+    from foxglove.messages import KeyValuePair, SceneEntity
+
+    return SceneEntity(
+        timestamp=timestamp,
+        frame_id=FRAME,
+        id=entity_id,
+        frame_locked=True,
+        metadata=[KeyValuePair(key=key, value=value) for key, value in metadata.items()],
+        **primitives,
+    )
+
+
 def finger_links(
     geometry: HandGeometry, q: Sequence[float]
 ) -> list[tuple[tuple[float, float], tuple[float, float], tuple[float, float]]]:
@@ -178,8 +192,6 @@ def hand_entity(geometry: HandGeometry, q: Sequence[float], timestamp: Any, labe
     from foxglove.messages import (
         CubePrimitive,
         CylinderPrimitive,
-        KeyValuePair,
-        SceneEntity,
         SpherePrimitive,
         TextPrimitive,
         Vector3,
@@ -241,12 +253,10 @@ def hand_entity(geometry: HandGeometry, q: Sequence[float], timestamp: Any, labe
                 scale_invariant=True, color=_color((1, 1, 1, 1)), text=label,
             )
         )  # fmt: skip
-    return SceneEntity(
-        timestamp=timestamp,
-        frame_id=FRAME,
-        id=HAND_ID,
-        frame_locked=True,
-        metadata=[KeyValuePair(key="source", value="measured joint angles")],
+    return _entity(
+        HAND_ID,
+        timestamp,
+        {"source": "measured joint angles"},
         cubes=cubes,
         cylinders=cylinders,
         spheres=spheres,
@@ -259,9 +269,7 @@ def object_entity(obj: SceneObject, timestamp: Any):
     from foxglove.messages import (
         CubePrimitive,
         CylinderPrimitive,
-        KeyValuePair,
         Point3,
-        SceneEntity,
         TextPrimitive,
         TriangleListPrimitive,
         Vector3,
@@ -310,16 +318,15 @@ def object_entity(obj: SceneObject, timestamp: Any):
         scale_invariant=True, color=_color((1.0, 0.8, 0.5, 1.0)),
         text=f"{obj.name} (sim ground truth)",
     )  # fmt: skip
-    return SceneEntity(
-        timestamp=timestamp,
-        frame_id=FRAME,
-        id=OBJECT_ID,
-        frame_locked=True,
-        metadata=[
-            KeyValuePair(key="ground_truth", value="true"),
-            KeyValuePair(key="source", value="simulator (the gripper does not sense it)"),
-            KeyValuePair(key="name", value=obj.name),
-        ],
+    metadata = {
+        "ground_truth": "true",
+        "source": "simulator (the gripper does not sense it)",
+        "name": obj.name,
+    }
+    return _entity(
+        OBJECT_ID,
+        timestamp,
+        metadata,
         cubes=cubes,
         cylinders=cylinders,
         triangles=triangles,
