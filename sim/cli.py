@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from seagrip.controllers.errors import ConfigError, SeagripError
+
+if TYPE_CHECKING:
+    from seagrip.controllers.sequencer import GraspConfig
 
 
 def _snapshot(args: argparse.Namespace) -> int:
@@ -119,8 +123,26 @@ def _executor_options(args: argparse.Namespace):
         raise exc.renamed(option.get(exc.field, exc.field)) from None
 
 
-def _gains_error(exc: ConfigError) -> ConfigError:
-    return exc.renamed("--gains" if exc.field == "gains" else f"--gains {exc.field}")
+def _check_trial_options(args: argparse.Namespace) -> None:
+    """``--seed`` and ``--replicates`` (None: the scenario's), checked before any trial runs."""
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
+    if args.replicates is not None and args.replicates < 1:
+        raise ConfigError("--replicates", f"must be >= 1, got {args.replicates}")
+
+
+def _with_gains(grasp: GraspConfig, path: str | None) -> GraspConfig:
+    """``grasp`` with the gains file at ``path`` applied (None: as it is); errors name
+    ``--gains``."""
+    if not path:
+        return grasp
+    from .gains import apply_gains, load_gains
+
+    try:
+        return apply_gains(grasp, load_gains(path))
+    except ConfigError as exc:
+        field = "--gains" if exc.field == "gains" else f"--gains {exc.field}"
+        raise exc.renamed(field) from None
 
 
 def _experiment_run(args: argparse.Namespace) -> int:
@@ -133,24 +155,16 @@ def _experiment_run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "disable")  # trials render nothing (figures: matplotlib)
     from .executor import ProgressBar
     from .experiment import RunnerConfig, write_outputs
-    from .gains import apply_gains, load_gains
     from .scenario import resolve_scenario
 
     if args.jobs < 1:
         raise ConfigError("--jobs", f"must be >= 1, got {args.jobs}")
-    if args.seed is not None and args.seed < 0:
-        raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
-    if args.replicates is not None and args.replicates < 1:
-        raise ConfigError("--replicates", f"must be >= 1, got {args.replicates}")
+    _check_trial_options(args)
     if not 50 <= args.rate <= 2000:
         raise ConfigError("--rate", f"must be within [50, 2000] Hz, got {args.rate}")
     scenario = resolve_scenario(args.scenario)  # validated before any trial runs
-    grasp = scenario.grasp
+    grasp = _with_gains(scenario.grasp, args.gains)
     if args.gains:
-        try:
-            grasp = apply_gains(grasp, load_gains(args.gains))
-        except ConfigError as exc:
-            raise _gains_error(exc) from None
         scenario = replace(scenario, grasp=grasp)
     seed = scenario.seed if args.seed is None else args.seed
     specs = scenario.trials(seed, replicates=args.replicates, ideal=args.ideal)
@@ -206,24 +220,15 @@ def _torque_target(text: str) -> str | float:
 def _tune(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "disable")
     from .executor import ProgressBar
-    from .gains import apply_gains, load_gains
     from .scenario import resolve_scenario
     from .tune import TuneSettings, TuneStudy, format_outcome, stderr_note
     from .tune_space import parse_bounds
 
-    if args.seed is not None and args.seed < 0:
-        raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
-    if args.replicates is not None and args.replicates < 1:
-        raise ConfigError("--replicates", f"must be >= 1, got {args.replicates}")
+    _check_trial_options(args)
     if args.budget < 1:
         raise ConfigError("--budget", f"must be >= 1, got {args.budget}")
     scenario = resolve_scenario(args.scenario)
-    base = scenario.grasp
-    if args.gains:
-        try:
-            base = apply_gains(base, load_gains(args.gains))
-        except ConfigError as exc:
-            raise _gains_error(exc) from None
+    base = _with_gains(scenario.grasp, args.gains)
     settings = TuneSettings(
         scenario=scenario,
         source=args.scenario,
