@@ -32,6 +32,7 @@ from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -291,16 +292,33 @@ def _by_label(results, labels: Sequence[str]) -> dict[str, list]:
     return table
 
 
+def _per_controller(plt, results, labels: Sequence[str], draw: Callable, paper: dict[str, float]):
+    """A figure with a column per controller: ``draw(ax, k, rows, colour)`` at each, and the
+    paper's value (``paper[label]``, in the axis' units) as a red diamond where it has one.
+    Returns the figure, its axes and the rows by label."""
+    table, colors = _by_label(results, labels), _colors(labels)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.15 * len(labels) + 2.5), 3.6))
+    for k, label in enumerate(labels):
+        draw(ax, k, table[label], colors[label])
+        if label in paper:
+            ax.plot([k], [paper[label]], **PAPER_STYLE)
+    return fig, ax, table
+
+
+def _side_legend(ax, **kwargs: Any) -> None:
+    """The legend beside the axes, on the right."""
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), **kwargs)
+
+
 def success_figure(results, labels: Sequence[str], out: Path, title: str | None = None) -> Path:
     """``success.png``: per-controller success with whiskers, n and the paper's rates."""
     plt = _pyplot()
-    table, colors = _by_label(results, labels), _colors(labels)
     paper, _ = paper_values(results, labels)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.15 * len(labels) + 2.5), 3.6))
-    for k, label in enumerate(labels):
-        _rate_bars(ax, [k], [table[label]], 0.7, colors[label])
-        if label in paper:
-            ax.plot([k], [paper[label] * 100], **PAPER_STYLE)
+    fig, ax, table = _per_controller(
+        plt, results, labels,
+        lambda ax, k, rows, colour: _rate_bars(ax, [k], [rows], 0.7, colour),
+        {label: rate * 100 for label, rate in paper.items()},
+    )  # fmt: skip
     ticks = [f"{_tick(label)}\nn={len(table[label])}" for label in labels]
     ax.set_xticks(range(len(labels)), ticks, fontsize=8)
     ax.set_ylim(0, 105)
@@ -308,7 +326,7 @@ def success_figure(results, labels: Sequence[str], out: Path, title: str | None 
     handles = _kind_handles(plt, results)
     if paper:
         handles.append(plt.Line2D([], [], label="paper", **PAPER_STYLE))
-    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _side_legend(ax, handles=handles)
     ax.set_title(_title(title, "success rate, whisker = 95 % Wilson interval"), fontsize=9)
     return _save(fig, out)
 
@@ -316,13 +334,12 @@ def success_figure(results, labels: Sequence[str], out: Path, title: str | None 
 def pose_figure(results, labels: Sequence[str], out: Path, title: str | None = None) -> Path:
     """``pose_change.png``: median, interquartile range and mean of the pose change [deg]."""
     plt = _pyplot()
-    table, colors = _by_label(results, labels), _colors(labels)
     _, paper = paper_values(results, labels)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.15 * len(labels) + 2.5), 3.6))
-    for k, label in enumerate(labels):
-        _pose_marks(ax, [k], [table[label]], 0.7, colors[label], annotate=True)
-        if label in paper:
-            ax.plot([k], [paper[label]], **PAPER_STYLE)
+    fig, ax, table = _per_controller(
+        plt, results, labels,
+        lambda ax, k, rows, colour: _pose_marks(ax, [k], [rows], 0.7, colour, annotate=True),
+        paper,
+    )  # fmt: skip
     ax.set_xticks(range(len(labels)), [_tick(label) for label in labels], fontsize=8)
     _log_pose_axis(ax, [v for rows in table.values() for v in _pose_values(rows)])
     ax.set_ylabel("pose change [deg] (log)")
@@ -333,7 +350,7 @@ def pose_figure(results, labels: Sequence[str], out: Path, title: str | None = N
     ]  # fmt: skip
     if paper:
         handles.append(plt.Line2D([], [], label="paper (mean)", **PAPER_STYLE))
-    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _side_legend(ax, handles=handles)
     ax.set_title(_title(title, "pose change of the successful trials"), fontsize=9)
     return _save(fig, out)
 
@@ -451,8 +468,7 @@ def torque_figure(results, labels: Sequence[str], out: Path, title: str | None =
     ticks = [f"{_tick(label)}\nn={n}" for label, n in zip(labels, wins, strict=True)]
     ax.set_xticks(x, ticks, fontsize=8)
     ax.set_ylabel("torque magnitude |tau| [N*m]")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-              title="mean, whisker = 95 % CI", title_fontsize=7)  # fmt: skip
+    _side_legend(ax, title="mean, whisker = 95 % CI", title_fontsize=7)
     ax.set_title(_title(title, "torque magnitude of the successful trials"), fontsize=9)
     return _save(fig, out)
 
