@@ -11,14 +11,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from .errors import (
-    ConfigError,
-    InvalidPhase,
-    NotConnected,
-    RequestRejected,
-    RequestTimeout,
-    SeagripError,
-)
+from . import errors
+from .errors import *  # noqa: F403 (the error tree, listed once in .errors)
 
 if TYPE_CHECKING:
     from .aio import AsyncGripper
@@ -33,34 +27,18 @@ if TYPE_CHECKING:
         State,
     )
 
-_CLIENT = (
-    "Event",
-    "GraspHandle",
-    "Gripper",
-    "PoseHandle",
-    "RequestHandle",
-    "ResetHandle",
-    "Result",
-    "State",
-)
-
 __all__ = [
     "AsyncGripper",
-    "ConfigError",
     "Event",
     "GraspHandle",
     "Gripper",
-    "InvalidPhase",
-    "NotConnected",
     "PoseHandle",
     "RequestHandle",
-    "RequestRejected",
-    "RequestTimeout",
     "ResetHandle",
     "Result",
-    "SeagripError",
     "State",
 ]
+__all__ += errors.__all__
 
 
 def __dir__() -> list[str]:
@@ -69,12 +47,13 @@ def __dir__() -> list[str]:
 
 
 def __getattr__(name: str) -> Any:
-    if name in _CLIENT:
-        from . import client
-
-        return getattr(client, name)
+    """An export not loaded yet: ``AsyncGripper`` from :mod:`.aio`, the rest from :mod:`.client`."""
     if name == "AsyncGripper":
         from . import aio
 
         return aio.AsyncGripper
+    if name in __all__:
+        from . import client
+
+        return getattr(client, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
