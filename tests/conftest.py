@@ -123,10 +123,12 @@ def sim_daemon():
     """One seagripd on the sim driver with the default configuration, shared by every test
     module that needs nothing else (started on first use, stopped at the end of the session).
     Modules take it through their own fixture, which hands it over restored
-    (``helpers.restore_default_scene``): idle, open, the big cylinder at 120 mm."""
-    from helpers import deployed_daemon
+    (``helpers.restore_default_scene``): idle, open, the big cylinder at 120 mm. It runs at
+    ``helpers.DEFAULT_RATE_HZ``, which the rate checks of those modules take as given."""
+    from helpers import DEFAULT_RATE_HZ, deployed_daemon
 
     with deployed_daemon(gripper_id="shared") as daemon:
+        assert daemon.info["rate_hz"] == DEFAULT_RATE_HZ
         yield daemon
 
 

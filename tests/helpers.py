@@ -29,6 +29,7 @@ from seagrip.controllers.sensing import ProprioceptionFilter
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 # the daemon's priority in its systemd unit (Nice=)
 UNIT_NICE = int(re.search(r"^Nice=(-?\d+)$", (DEPLOY / "seagripd.service").read_text(), re.M)[1])
+DEFAULT_RATE_HZ = 500.0  # [Hz] the daemon's default control rate (the session's sim_daemon's)
 
 
 def deployed_daemon(*args: str, **options) -> DaemonProcess:

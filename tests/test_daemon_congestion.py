@@ -13,21 +13,10 @@ import threading
 import time
 
 import msgpack
-import pytest
 import zenoh
-from helpers import restore_default_scene
+from helpers import DEFAULT_RATE_HZ as RATE
 
 from seagrip.clients import Gripper
-
-RATE = 500.0  # [Hz] the daemon's default rate
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    assert sim_daemon.info["rate_hz"] == RATE
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def _stats(session: zenoh.Session, gid: str, n: int, timeout: float) -> dict:

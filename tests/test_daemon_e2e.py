@@ -18,14 +18,13 @@ import time
 
 import msgpack
 import pytest
-from helpers import restore_default_scene, wait_until
+from helpers import DEFAULT_RATE_HZ as RATE
+from helpers import wait_until
 from mcap.reader import make_reader
 
 from seagrip.clients import Gripper
 from seagrip.clients.cli import main as seagrip
 from seagrip.clients.errors import RequestRejected
-
-RATE = 500.0  # [Hz] the daemon's default rate
 
 
 def collect(session, key: str, n: int, timeout: float = 5.0) -> list[dict]:
@@ -54,14 +53,6 @@ def recorded_states(daemon, path, seconds: float) -> dict[int, dict]:
             for _, channel, message in make_reader(f).iter_messages()
             if channel.topic.endswith("/state") and (state := json.loads(message.data))
         }
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    assert sim_daemon.info["rate_hz"] == RATE
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 @pytest.fixture

@@ -17,25 +17,15 @@ import threading
 import time
 
 import msgpack
-import pytest
 import zenoh
-from helpers import restore_default_scene
+from helpers import DEFAULT_RATE_HZ as RATE
 
 from seagrip.clients import protocol
 from seagrip.clients.client import client_config
 
-RATE = 500.0  # [Hz] the daemon's default rate
 # [s] of flood at 800 requests a second from each of two sessions (the rate is what the test is
 # about; the longer floods are benchmarks/load.py's)
 FLOOD_S = 1.0
-
-
-@pytest.fixture(scope="module")
-def daemon(sim_daemon):
-    assert sim_daemon.info["rate_hz"] == RATE
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
 
 
 def stats_after(session: zenoh.Session, gid: str, timeout: float = 4.0) -> dict:
