@@ -51,12 +51,13 @@ def ip(*args: str) -> None:
 
 
 @contextlib.contextmanager
-def namespace_link(tag: str) -> Iterator[tuple[str, str, str]]:
-    """A network namespace joined to this one by a veth pair: (namespace, host interface,
-    host address)."""
-    ns, host_if, ns_if = f"sgp{tag}", f"sgph{tag}", f"sgpn{tag}"
-    subnet = 16 + int(tag) % 200
-    host_ip, ns_ip = f"10.214.{subnet}.1", f"10.214.{subnet}.2"
+def namespace_link(prefix: str, block: int) -> Iterator[tuple[str, str, str]]:
+    """A network namespace joined to this one by a veth pair, named ``prefix`` and this
+    process's id, on a /24 of 10.``block``.0.0/16: (namespace, host interface, host address)."""
+    tag = str(os.getpid() % 100000)
+    ns, host_if, ns_if = f"{prefix}{tag}", f"{prefix}h{tag}", f"{prefix}n{tag}"
+    subnet = 16 + os.getpid() % 200
+    host_ip, ns_ip = f"10.{block}.{subnet}.1", f"10.{block}.{subnet}.2"
     ip("netns", "add", ns)
     try:
         ip("link", "add", host_if, "type", "veth", "peer", "name", ns_if)
@@ -74,31 +75,40 @@ def namespace_link(tag: str) -> Iterator[tuple[str, str, str]]:
             ip("netns", "del", ns)
 
 
-def grasps_and_releases(g: Gripper, seconds: float, replies: list[float], log: list[str]) -> None:
-    """Grasp, release, again for ``seconds`` [s], an ``info`` query every 20 ms in between; every
-    reply time [s] into ``replies``."""
-    end = time.monotonic() + seconds
+def timed(replies: list[float], call, *args, **kwargs):
+    """``call(*args, **kwargs)``; its reply time [s] appended to ``replies``."""
+    start = time.perf_counter()
+    out = call(*args, **kwargs)
+    replies.append(time.perf_counter() - start)
+    return out
 
-    def timed(call, *args, **kwargs):
-        start = time.perf_counter()
-        out = call(*args, **kwargs)
-        replies.append(time.perf_counter() - start)
-        return out
+
+def grasps_and_releases(
+    g: Gripper,
+    seconds: float,
+    replies: list[float],
+    outcomes: list[str],
+    reset_object: str | None = None,
+) -> None:
+    """Grasp, release, again for ``seconds`` [s], an ``info`` query every 20 ms in between;
+    every reply time [s] into ``replies``, every grasp's outcome into ``outcomes``. With
+    ``reset_object``, a ``reset`` puts that object back in place after each release."""
+    end = time.monotonic() + seconds
 
     def meanwhile(done) -> None:
         while not done() and time.monotonic() < end:
-            timed(g.info)
+            timed(replies, g.info)
             time.sleep(0.02)
 
     while time.monotonic() < end:
-        handle = timed(g.grasp, type="fingertip")
+        handle = timed(replies, g.grasp, type="fingertip")
         meanwhile(lambda h=handle: h.done)
-        log.append(handle.outcome or "unfinished at the end")
+        outcomes.append(handle.outcome or "unfinished at the end")
         if g.state().phase in ("approach", "squeeze", "hold", "transition"):
-            timed(g.release)
+            timed(replies, g.release)
         meanwhile(lambda: g.state().phase == "idle")
-        if g.state().phase == "idle" and time.monotonic() < end:
-            reset = timed(g.reset, object="big_cylinder")  # the object back in place
+        if reset_object and g.state().phase == "idle" and time.monotonic() < end:
+            reset = timed(replies, g.reset, object=reset_object)
             meanwhile(lambda r=reset: r.done)
 
 
@@ -114,8 +124,7 @@ def main() -> int:
         parser.error("needs root (ip netns, veth)")
     print(f"load average before: {os.getloadavg()}")
     priority = DeployedPriority(not args.same_priority)
-    tag = str(os.getpid() % 100000)
-    with namespace_link(tag) as (ns, host_if, host_ip):
+    with namespace_link("sgp", 214) as (ns, host_if, host_ip):
         remote_ep = f"tcp/{host_ip}:{free_port()}"
         measured = MeasuredDaemon(args.rate, args.seconds + 2.0, "--listen", remote_ep)
         with deployed(measured, priority) as run:
@@ -150,7 +159,8 @@ def main() -> int:
                     g.on_state(lambda _s: arrivals.append(time.monotonic()))
                     time.sleep(0.5)
                     work = threading.Thread(
-                        target=grasps_and_releases, args=(g, args.seconds, replies, outcomes)
+                        target=grasps_and_releases,
+                        args=(g, args.seconds, replies, outcomes, "big_cylinder"),
                     )
                     start = time.monotonic()
                     work.start()

@@ -12,9 +12,12 @@ and it can slide sideways freely. Sensing goes through the real ProprioceptionFi
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import inspect
 import re
+import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -188,8 +191,24 @@ class Row:
     disturbance: dict | None = None
 
 
-# --- the file fuzzers' strategies -------------------------------------------------------------
 REPO = Path(__file__).resolve().parents[1]
+
+
+def benchmark(name: str) -> types.ModuleType:
+    """``benchmarks/<name>.py`` as a module, its imports of the other benchmark modules (such
+    as ``loopstats``) found in that folder: for a test that runs a benchmark's own code."""
+    folder = str(REPO / "benchmarks")
+    spec = importlib.util.spec_from_file_location(name, f"{folder}/{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, folder)
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(folder)
+    return module
+
+
+# --- the file fuzzers' strategies -------------------------------------------------------------
 # the example count comes from the hypothesis profile (tests/conftest.py: ci 200, dev 25)
 FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 

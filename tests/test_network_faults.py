@@ -27,7 +27,7 @@ import threading
 import time
 
 import pytest
-from helpers import deployed_daemon, restore_default_scene, wait_until
+from helpers import benchmark, deployed_daemon, restore_default_scene, wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestTimeout
 from seagrip.clients.launch import free_port
@@ -236,6 +236,8 @@ def test_a_link_that_stops_forwarding(shared):
 
 
 # --- a namespace link taken down -----------------------------------------------------------------
+# the namespace, its veth link and the grasp loop are benchmarks/partition.py's
+PARTITION = benchmark("partition")
 SUBSCRIBER = """
 import sys, threading, time, zenoh
 from seagrip.clients.transport import zenoh_config
@@ -248,38 +250,6 @@ with zenoh.open(zenoh_config(connect=sys.argv[1])) as s:
 """
 
 
-def timed(replies: list[float], call, *args, **kwargs):
-    t = time.monotonic()
-    out = call(*args, **kwargs)
-    replies.append(time.monotonic() - t)
-    return out
-
-
-def grasps_and_releases(g: Gripper, seconds: float) -> list[float]:
-    """Grasp, hold, release, again, for ``seconds`` [s], with an ``info`` query every 20 ms in
-    between; returns every reply time [s]."""
-    replies: list[float] = []
-    end = time.monotonic() + seconds
-
-    def meanwhile(done) -> None:
-        while not done() and time.monotonic() < end:
-            timed(replies, g.info)
-            time.sleep(0.02)
-
-    while time.monotonic() < end:
-        handle = timed(replies, g.grasp, type="fingertip")
-        meanwhile(lambda h=handle: h.done)
-        if g.state().phase in ("approach", "squeeze", "hold", "transition"):
-            timed(replies, g.release)
-        meanwhile(lambda: g.state().phase == "idle")
-    g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
-    return replies
-
-
-def _ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=10)
-
-
 def _netns_possible() -> str | None:
     if shutil.which("ip") is None:
         return "needs iproute2 (ip)"
@@ -288,36 +258,11 @@ def _netns_possible() -> str | None:
     return None
 
 
-@contextlib.contextmanager
-def namespace_link():
-    """A network namespace joined to this one by a veth pair: yields (namespace, host side
-    interface, host address, namespace address)."""
-    tag = f"{os.getpid() % 100000}"
-    ns, host_if, ns_if = f"sgnf{tag}", f"sgh{tag}", f"sgn{tag}"
-    subnet = 16 + os.getpid() % 200
-    host_ip, ns_ip = f"10.213.{subnet}.1", f"10.213.{subnet}.2"
-    _ip("netns", "add", ns)
-    try:
-        _ip("link", "add", host_if, "type", "veth", "peer", "name", ns_if)
-        _ip("link", "set", ns_if, "netns", ns)
-        _ip("addr", "add", f"{host_ip}/24", "dev", host_if)
-        _ip("link", "set", host_if, "up")
-        _ip("-n", ns, "addr", "add", f"{ns_ip}/24", "dev", ns_if)
-        _ip("-n", ns, "link", "set", ns_if, "up")
-        _ip("-n", ns, "link", "set", "lo", "up")
-        yield ns, host_if, host_ip, ns_ip
-    finally:
-        with contextlib.suppress(subprocess.CalledProcessError):
-            _ip("link", "del", host_if)
-        with contextlib.suppress(subprocess.CalledProcessError):
-            _ip("netns", "del", ns)
-
-
 @pytest.mark.skipif(_netns_possible() is not None, reason=str(_netns_possible()))
 def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
     try:
-        context = namespace_link()
-        ns, host_if, host_ip, _ = context.__enter__()
+        context = PARTITION.namespace_link("sgnf", 213)
+        ns, host_if, host_ip = context.__enter__()
     except subprocess.CalledProcessError as exc:
         pytest.skip(f"ip netns refused: {exc.stderr}")
     try:
@@ -350,9 +295,12 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
                 with d.gripper(timeout=2.0) as g:
                     g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
                     arrivals = Arrivals(g)
-                    _ip("link", "set", host_if, "down")
+                    PARTITION.ip("link", "set", host_if, "down")
                     cut = time.monotonic()
-                    replies = grasps_and_releases(g, seconds=4.0)  # the lease ends at 3 s
+                    replies: list[float] = []
+                    # the zenoh lease ends at 3 s
+                    PARTITION.grasps_and_releases(g, 4.0, replies, outcomes=[])
+                    g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
                     end = time.monotonic()
                     gap = arrivals.max_gap(cut, end)
                     print(
@@ -363,7 +311,7 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
             finally:
                 # the link back first: the daemon's lingering closes of the lost peers' links
                 # (SO_LINGER 10 s) end as the peers go, rather than holding up its stop
-                _ip("link", "set", host_if, "up")
+                PARTITION.ip("link", "set", host_if, "up")
                 for sub in subs:
                     sub.kill()
                     sub.wait()
