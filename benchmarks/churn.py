@@ -26,6 +26,7 @@ import time
 from typing import Any
 
 from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, report
+from partition import timed
 
 from seagrip.clients import SeagripError
 from seagrip.controllers.statistics import format_summary, summarize
@@ -82,18 +83,11 @@ def grasps(run: MeasuredDaemon, seconds: float) -> dict[str, Any]:
     outcomes: collections.Counter = collections.Counter()
     replies: list[float] = []
     end = time.monotonic() + seconds
-
-    def timed(call, *args, **kwargs):
-        start = time.perf_counter()
-        out = call(*args, **kwargs)
-        replies.append(time.perf_counter() - start)
-        return out
-
     with run.daemon.gripper(timeout=3.0) as g:
         g.wait_state(lambda s: s.phase == "idle", timeout=10.0)
         while time.monotonic() < end - 4.0:  # room for one more grasp and its release
             try:
-                handle = timed(g.grasp, type="fingertip", controller="mimo")
+                handle = timed(replies, g.grasp, type="fingertip", controller="mimo")
                 outcome = handle.wait(timeout=15.0)
                 outcomes[outcome] += 1
                 if outcome == "holding":
@@ -101,7 +95,7 @@ def grasps(run: MeasuredDaemon, seconds: float) -> dict[str, Any]:
                     if g.state().phase != "hold":
                         outcomes["dropped while held"] += 1
                 if g.state().phase in ("approach", "squeeze", "hold", "transition"):
-                    timed(g.release).wait(timeout=15.0)
+                    timed(replies, g.release).wait(timeout=15.0)
                 g.wait_state(lambda s: s.phase == "idle", timeout=15.0)
                 g.reset(object="big_cylinder").wait(timeout=15.0)  # the object back in place
             except SeagripError as exc:  # counted and shown: the run goes on
