@@ -88,7 +88,7 @@ def grasps(run: MeasuredDaemon, seconds: float) -> dict[str, Any]:
         while time.monotonic() < end - 4.0:  # room for one more grasp and its release
             try:
                 handle = timed(replies, g.grasp, type="fingertip", controller="mimo")
-                outcome = handle.wait(timeout=15.0)
+                outcome = handle.wait(timeout=15.0).outcome
                 outcomes[outcome] += 1
                 if outcome == "holding":
                     time.sleep(1.0)
