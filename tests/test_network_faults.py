@@ -27,7 +27,7 @@ import threading
 import time
 
 import pytest
-from helpers import benchmark, deployed_daemon, restore_default_scene, wait_until
+from helpers import benchmark, deployed_daemon, wait_until
 
 from seagrip.clients import Gripper, NotConnected, RequestTimeout
 from seagrip.clients.launch import free_port
@@ -173,16 +173,8 @@ def test_daemon_and_clients_survive_a_router_restart():
         router.kill()
 
 
-@pytest.fixture
-def shared(sim_daemon):
-    """The session's sim daemon, restored before and after."""
-    restore_default_scene(sim_daemon)
-    yield sim_daemon
-    restore_default_scene(sim_daemon)
-
-
-def test_a_link_that_stops_forwarding(shared):
-    d = shared
+def test_a_link_that_stops_forwarding(daemon):
+    d = daemon
     relay = Relay(d.port)
     try:
         with (
