@@ -75,6 +75,12 @@ def namespace_link(prefix: str, block: int) -> Iterator[tuple[str, str, str]]:
             ip("netns", "del", ns)
 
 
+def python_in(ns: str, code: str, *args: str, stdin=None) -> subprocess.Popen:
+    """``python -c code args`` in the network namespace ``ns``, its stdout a text pipe."""
+    command = ["ip", "netns", "exec", ns, sys.executable, "-c", code, *args]
+    return subprocess.Popen(command, stdin=stdin, stdout=subprocess.PIPE, text=True)
+
+
 def timed(replies: list[float], call, *args, **kwargs):
     """``call(*args, **kwargs)``; its reply time [s] appended to ``replies``."""
     start = time.perf_counter()
@@ -128,25 +134,9 @@ def main() -> int:
         remote_ep = f"tcp/{host_ip}:{free_port()}"
         measured = MeasuredDaemon(args.rate, args.seconds + 2.0, "--listen", remote_ep)
         with deployed(measured, priority) as run:
+            remote = (remote_ep, run.daemon.gripper_id, str(args.seconds + 10))
             remotes = [
-                subprocess.Popen(
-                    [
-                        "ip",
-                        "netns",
-                        "exec",
-                        ns,
-                        sys.executable,
-                        "-c",
-                        REMOTE,
-                        remote_ep,
-                        run.daemon.gripper_id,
-                        str(args.seconds + 10),
-                    ],
-                    stdin=subprocess.PIPE,
-                    stdout=subprocess.PIPE,
-                    text=True,
-                )  # fmt: skip
-                for _ in range(args.remote)
+                python_in(ns, REMOTE, *remote, stdin=subprocess.PIPE) for _ in range(args.remote)
             ]
             try:
                 for r in remotes:

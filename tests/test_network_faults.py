@@ -262,25 +262,7 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
         remote_ep = f"tcp/{host_ip}:{free_port()}"
         with deployed_daemon("--listen", remote_ep, gripper_id="netns", port=port) as d:
             # three: closing links to unreachable peers blocks a zenoh receive thread each
-            subs = [
-                subprocess.Popen(
-                    [
-                        "ip",
-                        "netns",
-                        "exec",
-                        ns,
-                        sys.executable,
-                        "-c",
-                        SUBSCRIBER,
-                        remote_ep,
-                        "netns",
-                        "30",
-                    ],
-                    stdout=subprocess.PIPE,
-                    text=True,
-                )  # fmt: skip
-                for _ in range(3)
-            ]
+            subs = [PARTITION.python_in(ns, SUBSCRIBER, remote_ep, "netns", "30") for _ in range(3)]
             try:
                 for sub in subs:  # each has received from the daemon
                     assert sub.stdout.readline().strip() == "ready"
