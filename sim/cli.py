@@ -203,7 +203,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         from .console_summary import console_summary
-        from .report import paper_values
+        from .paper_results import paper_values
 
         print(console_summary(summary, paper_values(results, labels)))
         print(f"outputs in {args.out}")

@@ -16,7 +16,8 @@ def console_summary(
     """The summary for the console, at most 100 columns: rates [%] with their 95 % Wilson
     intervals, pose change [deg] and torque [N*m] of the successes, the paper's values beside
     them (``paper``: the success rates and mean pose changes of
-    :func:`seagrip.sim.report.paper_values`), then the paired comparisons and the run's cost."""
+    :func:`seagrip.sim.paper_results.paper_values`), then the paired comparisons and the run's
+    cost."""
     paper_success, paper_pose = paper
 
     def pct(value: float | None) -> str:

@@ -40,12 +40,13 @@ from seagrip.controllers.statistics import Z95, percentile, wilson_interval
 
 from .disturbance_figure import CAPTION as DISTURBANCE_CAPTION
 from .disturbance_figure import draw_disturbance, has_disturbance
+from .paper_results import angle_text, experiment_of, paper_values
 from .scoring import SUCCESS_KINDS
 
 DIMENSIONS: dict[str, tuple[str, Callable]] = {
     "object": ("object", lambda r: r.object.replace("_", "\n")),
     "location": ("object location [mm]", lambda r: f"{r.location_mm:g}"),
-    "touch_pose": ("initial distal angle [deg]", lambda r: _angle(r.distal_angle_deg)),
+    "touch_pose": ("initial distal angle [deg]", lambda r: angle_text(r.distal_angle_deg)),
     "friction": ("fingertip friction", lambda r: f"{r.friction:g}"),
     "overall": ("overall", lambda r: "all"),
 }
@@ -57,27 +58,6 @@ KIND_STYLE = {
 HELD_STYLE = {"fill": False, "linestyle": ":", "linewidth": 0.8}
 PAPER_STYLE = {"marker": "D", "color": "red", "markersize": 5, "linestyle": "none", "zorder": 5}
 MIN_POSE_DEG = 0.01  # [deg] floor of the log axis (a change below it is drawn at it)
-
-# The paper's results (section VI), each for the paper's own sweep of that experiment.
-PAPER_SUCCESS: dict[str, dict[str, float]] = {
-    "fingertip": {
-        "mimo": 0.9167,
-        "ftr-0.3": 0.7222,
-        "ftr-0.4": 0.7639,
-        "ftr-0.5": 0.6667,
-        "ua-0.3": 0.8750,
-        "ua-0.4": 0.7500,
-        "ua-0.5": 0.8750,
-    },
-    "transition": {"mimo-then-0.5": 0.8333},
-}
-PAPER_ENVELOP_SUCCESS = 1.0  # both controllers, enveloping sweep
-PAPER_POSE_CHANGE_DEG: dict[str, float] = {
-    "mimo": 9.96,
-    "ftr-0.3": 41.55,
-    "ftr-0.4": 31.93,
-    "ftr-0.5": 81.14,
-}
 
 
 def display_name(label: str) -> str:
@@ -121,10 +101,6 @@ def label_meaning(label: str) -> str:
     return "a controller of the scenario file"
 
 
-def _angle(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:g}"
-
-
 def _pyplot():
     import matplotlib
 
@@ -134,58 +110,13 @@ def _pyplot():
     return plt
 
 
-def _experiment(results) -> str | None:
-    kinds = {r.experiment for r in results}
-    return kinds.pop() if len(kinds) == 1 else None
-
-
-def _conditions(rows) -> set[tuple]:
-    return {
-        (r.object, round(float(r.location_mm), 3), _angle(r.distal_angle_deg), float(r.friction))
-        for r in rows
-    }
-
-
-def paper_values(results, labels: Sequence[str]) -> tuple[dict[str, float], dict[str, float]]:
-    """The paper's success rate and mean pose change [deg] per label, for the labels whose
-    trials cover exactly the paper's conditions of the same experiment (``paper-*.toml``);
-    empty elsewhere, since the paper's figures belong to its own sweep."""
-    from .scenario import resolve_scenario
-
-    experiment = _experiment(results)
-    if experiment is None:
-        return {}, {}
-    paper = resolve_scenario(f"paper-{experiment}")
-    paper_specs = paper.trials()
-    success, pose = {}, {}
-    for label in labels:
-        rows = [r for r in results if r.controller == label]
-        expected = {
-            (s.obj.name, round(s.location * 1000, 3),
-             _angle(None if s.distal_angle is None else round(math.degrees(s.distal_angle), 3)),
-             float(s.friction))
-            for s in paper_specs
-            if s.controller.label == label
-            or (s.controller.kind == label.split("-")[0] and experiment == "envelop")
-        }  # fmt: skip
-        if not rows or not expected or _conditions(rows) != expected:
-            continue
-        if experiment == "envelop":
-            success[label] = PAPER_ENVELOP_SUCCESS
-        elif label in PAPER_SUCCESS.get(experiment, {}):
-            success[label] = PAPER_SUCCESS[experiment][label]
-        if experiment == "fingertip" and label in PAPER_POSE_CHANGE_DEG:
-            pose[label] = PAPER_POSE_CHANGE_DEG[label]
-    return success, pose
-
-
 def _colors(labels: Sequence[str]) -> dict[str, tuple]:
     cmap = _pyplot().get_cmap("tab10")
     return {label: cmap(i % 10) for i, label in enumerate(labels)}
 
 
 def _success_kinds(rows) -> tuple[str, ...]:
-    experiment = _experiment(rows) or "fingertip"
+    experiment = experiment_of(rows) or "fingertip"
     return SUCCESS_KINDS[experiment]
 
 

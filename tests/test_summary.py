@@ -14,7 +14,8 @@ from helpers import Row
 from seagrip.controllers.errors import ConfigError
 from seagrip.controllers.statistics import mcnemar_exact, wilson_interval
 from seagrip.sim.console_summary import console_summary
-from seagrip.sim.report import paper_values, write_figures
+from seagrip.sim.paper_results import paper_values
+from seagrip.sim.report import write_figures
 from seagrip.sim.scenario import resolve_scenario
 from seagrip.sim.summary import comparisons, summarize
 
