@@ -123,8 +123,7 @@ class Emulators:
 
     def threads(self) -> list[threading.Thread]:
         """The running threads of the emulators and the plant."""
-        out = [self.servo_bus._thread, *self.encoder_board._threads, self.plant._thread]
-        return [t for t in out if t is not None]
+        return [*self.servo_bus.threads(), *self.encoder_board.threads(), *self.plant.threads()]
 
     def start(self) -> Emulators:
         # The bus threads must get the GIL within a fraction of a tick (default switch: 5 ms).

@@ -10,17 +10,17 @@ transmits are acknowledged (``z``) and otherwise ignored: the board only talks.
 from __future__ import annotations
 
 import math
-import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from ..encoders import COUNTS_PER_REV, DEFAULT_BASE_ID, EncoderFrame, pack_frame
 from ..errors import DriverConfigError
 from .faults import EncoderFaults
 from .pty import PtyPair
+from .serving import ServingThread
 
 
-class EncoderBoardEmulator:
+class EncoderBoardEmulator(ServingThread):
     """Encoders ``encoder_ids`` on an slcan pty; ``channel`` is the path python-can opens."""
 
     def __init__(
@@ -48,8 +48,7 @@ class EncoderBoardEmulator:
         self.channel = self._pty.path
         self.pty_path = self._pty.pty_path
         self._open = False
-        self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
+        super().__init__()
         self._cmd = bytearray()
         self.frames_sent = 0
         self.frames_dropped = 0
@@ -65,24 +64,12 @@ class EncoderBoardEmulator:
         self.set_counts(encoder_id, round(zero + sign * angle * COUNTS_PER_REV / (2 * math.pi)))
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def start(self) -> EncoderBoardEmulator:
-        for target, name in ((self._serve_commands, "slcan-cmd"), (self._stream, "slcan-tx")):
-            t = threading.Thread(target=target, name=name, daemon=True)
-            t.start()
-            self._threads.append(t)
-        return self
+    def _loops(self) -> list[tuple[Callable[[], None], str]]:
+        return [(self._serve_commands, "slcan-cmd"), (self._stream, "slcan-tx")]
 
     def stop(self) -> None:
-        self._stop.set()
-        for t in self._threads:
-            t.join(timeout=2)
+        super().stop()
         self._pty.close()
-
-    def __enter__(self) -> EncoderBoardEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     # --- adapter commands ---------------------------------------------------------------------
     def _serve_commands(self) -> None:

@@ -1,33 +1,45 @@
-"""The lifecycle the emulated buses and the plant share: a daemon thread from start to stop."""
+"""The lifecycle the emulated buses and the plant share: daemon threads from start to stop."""
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from typing import Self
 
 
 class ServingThread:
-    """Runs :meth:`_serve` on a daemon thread named ``thread_name`` from :meth:`start` on;
-    :meth:`stop` sets ``_stop`` (which ``_serve`` polls) and waits up to 2 s for the thread."""
+    """Runs each of :meth:`_loops` (by default :meth:`_serve`, named ``thread_name``) on a daemon
+    thread from :meth:`start` on; :meth:`stop` sets ``_stop`` (which the loops poll) and waits up
+    to 2 s for each thread."""
 
     thread_name = "emulator"
 
     def __init__(self) -> None:
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []
 
     def _serve(self) -> None:
         raise NotImplementedError
 
+    def _loops(self) -> list[tuple[Callable[[], None], str]]:
+        """The (loop, thread name) pairs :meth:`start` runs."""
+        return [(self._serve, self.thread_name)]
+
+    def threads(self) -> list[threading.Thread]:
+        """The threads :meth:`start` started (none before it)."""
+        return list(self._threads)
+
     def start(self) -> Self:
-        self._thread = threading.Thread(target=self._serve, name=self.thread_name, daemon=True)
-        self._thread.start()
+        for target, name in self._loops():
+            thread = threading.Thread(target=target, name=name, daemon=True)
+            thread.start()
+            self._threads.append(thread)
         return self
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+        for thread in self._threads:
+            thread.join(timeout=2)
 
     def __enter__(self) -> Self:
         return self.start()
