@@ -21,13 +21,15 @@ import functools
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
-from .client import Event, Gripper, RequestHandle, Result, State
+from .client import Gripper
+from .handles import RequestHandle, Result
+from .messages import Event, State
 
 __all__ = ["AsyncGripper", "AsyncHandle"]
 
 
 class AsyncHandle:
-    """An awaitable view of a :class:`~seagrip.clients.client.RequestHandle`: ``request``,
+    """An awaitable view of a :class:`~seagrip.clients.handles.RequestHandle`: ``request``,
     ``reply`` and ``sync`` (the handle itself); ``await wait(timeout)`` as its ``wait``."""
 
     def __init__(self, handle: RequestHandle):

@@ -11,9 +11,9 @@
         g.transition(ratio=0.5).wait(timeout=10.0)
         g.release().wait(timeout=10.0)                # returns once the hand is open
 
-Every handle's ``wait()`` returns a :class:`Result`: its ``outcome`` (``holding``, ``reached``,
-``stalled``, ...), ``ok``, and ``code`` when not ok (``not_holding``; ``stalled`` for a move or
-release an object stopped short, with the ``joints`` named).
+Every handle's ``wait()`` returns a :class:`~.handles.Result`: its ``outcome`` (``holding``,
+``reached``, ``stalled``, ...), ``ok``, and ``code`` when not ok (``not_holding``; ``stalled`` for
+a move or release an object stopped short, with the ``joints`` named).
 
 Imports only zenoh, msgpack and the domain's stdlib vocabulary. Requests are checked here by the
 vocabulary's typed requests (the daemon's own validators); an ``ok: false`` reply raises
@@ -48,20 +48,13 @@ from seagrip.controllers.vocabulary import (
 
 from . import protocol
 from .errors import NotConnected, RequestRejected, RequestTimeout, SeagripError
-from .handles import GraspHandle, PoseHandle, RequestHandle, ResetHandle, Result
+from .handles import GraspHandle, PoseHandle, RequestHandle, ResetHandle
 from .link import GripperLink, client_config, find_grippers
 from .messages import Event, State
 from .protocol import EventKind, F, Key, Verb
 
 __all__ = [
-    "Event",
-    "GraspHandle",
     "Gripper",
-    "PoseHandle",
-    "RequestHandle",
-    "ResetHandle",
-    "Result",
-    "State",
     "client_config",
     "find_grippers",
     "wait_for_daemon",

@@ -44,8 +44,10 @@ from .cli_run import (
     result_line,
     run_main,
 )
-from .client import Event, Gripper, RequestHandle, Result, State
+from .client import Gripper
 from .errors import ConfigError, RequestRejected, SeagripError
+from .handles import RequestHandle, Result
+from .messages import Event, State
 from .protocol import Code, F
 
 

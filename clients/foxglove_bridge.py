@@ -43,7 +43,7 @@ from .cli_run import (
     result_line,
     run_main,
 )
-from .client import Event, Gripper, State
+from .client import Gripper
 from .errors import SeagripError
 from .foxglove_scene import (
     HandGeometry,
@@ -53,6 +53,7 @@ from .foxglove_scene import (
     object_from_scene,
     scene_update,
 )
+from .messages import Event, State
 from .protocol import Code, EventKind
 from .recording import SCHEMAS, topic
 
