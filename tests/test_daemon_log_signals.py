@@ -13,20 +13,17 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import importlib.util
 import math
 import os
 import signal
 import time
 
 import pytest
-from helpers import REPO, deployed_daemon, wait_until
+from helpers import benchmark, deployed_daemon, wait_until
 
 # the stalled-stderr run is benchmarks/log_stall.py's, with a fixed count of refused requests
 # (a loaded host sends them more slowly, never fewer): about 1.5 s on a quiet host
-_spec = importlib.util.spec_from_file_location("log_stall", REPO / "benchmarks" / "log_stall.py")
-LOG_STALL = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(LOG_STALL)
+LOG_STALL = benchmark("log_stall")
 FLOOD_REQUESTS = 2000
 MAX_GROWTH_MIB = LOG_STALL.GOAL_GROWTH_MIB
 PIPE_BYTES = 4096  # the smallest pipe Linux makes: a few dozen lines fill it
