@@ -25,8 +25,14 @@ import threading
 import time
 from typing import Any
 
-from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, report
-from partition import timed
+from loopstats import (
+    DeployedPriority,
+    MeasuredDaemon,
+    add_deployed_options,
+    deployed,
+    report,
+    timed,
+)
 
 from seagrip.clients import SeagripError
 from seagrip.controllers.statistics import format_summary, summarize

@@ -1,11 +1,13 @@
 """Shared by the loop benchmarks: the table of a daemon's own loop statistics (one
-``seagrip/<id>/stats`` window per run), printed the same way by every script."""
+``seagrip/<id>/stats`` window per run), printed the same way by every script, and the timing of
+a client's requests."""
 
 from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterable, Iterator, Mapping
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
 
 
@@ -179,3 +181,11 @@ def deployed(run: MeasuredDaemon, priority: DeployedPriority) -> Iterator[Measur
             yield run
     finally:
         run.daemon.close()
+
+
+def timed(replies: list[float], call: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``call(*args, **kwargs)``; its reply time [s] appended to ``replies``."""
+    start = time.perf_counter()
+    out = call(*args, **kwargs)
+    replies.append(time.perf_counter() - start)
+    return out

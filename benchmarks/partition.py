@@ -23,7 +23,7 @@ import threading
 import time
 from collections.abc import Iterator
 
-from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed
+from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, timed
 
 from seagrip.clients import Gripper
 from seagrip.clients.launch import free_port
@@ -79,14 +79,6 @@ def python_in(ns: str, code: str, *args: str, stdin=None) -> subprocess.Popen:
     """``python -c code args`` in the network namespace ``ns``, its stdout a text pipe."""
     command = ["ip", "netns", "exec", ns, sys.executable, "-c", code, *args]
     return subprocess.Popen(command, stdin=stdin, stdout=subprocess.PIPE, text=True)
-
-
-def timed(replies: list[float], call, *args, **kwargs):
-    """``call(*args, **kwargs)``; its reply time [s] appended to ``replies``."""
-    start = time.perf_counter()
-    out = call(*args, **kwargs)
-    replies.append(time.perf_counter() - start)
-    return out
 
 
 def grasps_and_releases(
