@@ -30,6 +30,7 @@ from loopstats import (
     MeasuredDaemon,
     add_deployed_options,
     deployed,
+    max_gap,
     report,
     timed,
 )
@@ -138,7 +139,6 @@ def main() -> int:
         churned = json.loads(worker.communicate(timeout=args.seconds + 60)[0])
         end = time.monotonic()
         window = run.window()
-    edges = [start, *(t for t in arrivals if start <= t <= end), end]
     row = {
         "run": f"{args.subscribers} subs",
         **window,
@@ -148,7 +148,7 @@ def main() -> int:
         "silent_sessions": churned.get("silent_sessions", 0),
         "open_failed": churned.get("open_failed", 0),
         "session_open_ms": summarize(churned["open_times"] or [0.0], scale=1e3),
-        "max_state_gap_ms": 1e3 * max(b - a for a, b in zip(edges, edges[1:], strict=False)),
+        "max_state_gap_ms": 1e3 * max_gap(arrivals, start, end),
     }
 
     def notes(r: dict) -> str:

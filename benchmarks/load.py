@@ -24,7 +24,14 @@ import threading
 import time
 from typing import Any
 
-from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, report
+from loopstats import (
+    DeployedPriority,
+    MeasuredDaemon,
+    add_deployed_options,
+    deployed,
+    max_gap,
+    report,
+)
 
 from seagrip.controllers.statistics import format_summary, summarize
 
@@ -131,10 +138,6 @@ class Watch:
         self._stop.set()
         self._thread.join()
 
-    def max_gap(self, start: float, end: float) -> float:
-        window = [start, *(t for t in self.arrivals if start <= t <= end), end]
-        return max(b - a for a, b in zip(window, window[1:], strict=False))
-
 
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
@@ -194,7 +197,7 @@ def main() -> int:
         "requests_per_s": sent / seconds,
         "codes": dict(sorted(counts.items())),
         "reply_ms": times,
-        "max_state_gap_ms": 1e3 * watch.max_gap(start, end),
+        "max_state_gap_ms": 1e3 * max_gap(watch.arrivals, start, end),
         "probe_ms": summarize(watch.probes, scale=1e3),
         "probe_failures": watch.probe_failures,
     }

@@ -1,6 +1,6 @@
 """Shared by the loop benchmarks: the table of a daemon's own loop statistics (one
 ``seagrip/<id>/stats`` window per run), printed the same way by every script, and the timing of
-a client's requests."""
+a client's requests and of the states it receives."""
 
 from __future__ import annotations
 
@@ -189,3 +189,10 @@ def timed(replies: list[float], call: Callable[..., Any], *args: Any, **kwargs: 
     out = call(*args, **kwargs)
     replies.append(time.perf_counter() - start)
     return out
+
+
+def max_gap(times: Iterable[float], start: float, end: float) -> float:
+    """The largest gap [s] between arrival ``times`` [s] in [``start``, ``end``], the window's
+    two ends counted as arrivals (no arrival in it: ``end - start``)."""
+    edges = [start, *sorted(t for t in times if start <= t <= end), end]
+    return max(b - a for a, b in zip(edges, edges[1:], strict=False))

@@ -23,7 +23,14 @@ import threading
 import time
 from collections.abc import Iterator
 
-from loopstats import DeployedPriority, MeasuredDaemon, add_deployed_options, deployed, timed
+from loopstats import (
+    DeployedPriority,
+    MeasuredDaemon,
+    add_deployed_options,
+    deployed,
+    max_gap,
+    timed,
+)
 
 from seagrip.clients import Gripper
 from seagrip.clients.launch import free_port
@@ -161,14 +168,12 @@ def main() -> int:
                 for r in remotes:
                     r.kill()
                     r.wait()
-    edges = [cut, *(t for t in arrivals if cut <= t <= end), end]
-    gaps = [b - a for a, b in zip(edges, edges[1:], strict=False)]
     result = {
         "seconds": end - start,
         "remote_subscribers": args.remote,
         "remote_received_before_cut": received,
-        "states_after_cut": len(edges) - 2,
-        "max_state_gap_ms": 1e3 * max(gaps),
+        "states_after_cut": sum(cut <= t <= end for t in arrivals),
+        "max_state_gap_ms": 1e3 * max_gap(arrivals, cut, end),
         "reply_ms": summarize(replies, scale=1e3),
         "replies": len(replies),
         "grasp_outcomes": outcomes,

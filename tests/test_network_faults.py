@@ -124,6 +124,9 @@ class Relay:
                 s.close()
 
 
+LOOPSTATS = benchmark("loopstats")  # the benchmarks' largest gap between arrivals
+
+
 class Arrivals:
     """Arrival times of a gripper's states: the largest gap in a window."""
 
@@ -132,10 +135,8 @@ class Arrivals:
         g.on_state(lambda _s: self.times.append(time.monotonic()))
 
     def max_gap(self, start: float, end: float) -> float:
-        window = [t for t in self.times if start <= t <= end]
-        assert len(window) >= 2, "no state in the window"
-        edges = [start, *window, end]
-        return max(b - a for a, b in zip(edges, edges[1:], strict=False))
+        assert sum(start <= t <= end for t in self.times) >= 2, "no state in the window"
+        return LOOPSTATS.max_gap(self.times, start, end)
 
 
 def test_daemon_and_clients_survive_a_router_restart():
