@@ -10,6 +10,12 @@
   bounded (a full telemetry outbox drops its oldest entry; the newest state replaces the unsent
   one), and every put and reply uses congestion control *drop*: zenoh queues per peer, so a
   peer that does not read loses its own samples once its queue is full and nobody waits for it.
+* State and stats have a zenoh priority of their own (:data:`TELEMETRY`, below the queries'
+  default; events are above both), so the publisher thread never puts into a peer's queue that
+  carries that peer's query traffic: zenoh's messages that may not be dropped wait for room in
+  a full queue up to 5 s, holding it, and a drop put into the same queue waits behind them
+  (measured with state at the default priority: a slow client's replies filling its link
+  stopped the state of every client for 5.0 s).
 * A request payload over :data:`MAX_REQUEST_BYTES` is refused (``too_large``) on the zenoh
   thread before it is copied or decoded; decoding runs with msgpack's size limits.
 * zenoh's receive runtime gets :data:`~seagrip.clients.transport.RECEIVE_WORKERS` threads, so
@@ -49,6 +55,7 @@ MAX_PENDING = 64  # queued requests beyond this are refused with `busy`
 MAX_TELEMETRY = 256  # events and stats waiting for the publisher thread; beyond: oldest dropped
 MAX_REPLIES = 4 * MAX_PENDING  # replies waiting for the reply thread; beyond: oldest dropped
 DROP = zenoh.CongestionControl.DROP
+TELEMETRY = zenoh.Priority.DATA_LOW  # state and stats; below queries' default (DATA)
 __all__ = [
     "MAX_PENDING",
     "MAX_REQUEST_BYTES",
@@ -235,7 +242,10 @@ class ZenohService:
         # every publication uses congestion control drop: a peer whose queue is full loses
         # samples, nobody waits for it (docs/protocol.md, "Delivery")
         self._pub_state = s.declare_publisher(
-            protocol.key(gid, Key.STATE), congestion_control=DROP, express=True
+            protocol.key(gid, Key.STATE),
+            congestion_control=DROP,
+            priority=TELEMETRY,
+            express=True,
         )
         self._pub_event = s.declare_publisher(
             protocol.key(gid, Key.EVENT),
@@ -243,7 +253,9 @@ class ZenohService:
             reliability=zenoh.Reliability.RELIABLE,
             priority=zenoh.Priority.INTERACTIVE_HIGH,  # ahead of state in each peer's queue
         )
-        self._pub_stats = s.declare_publisher(protocol.key(gid, Key.STATS), congestion_control=DROP)
+        self._pub_stats = s.declare_publisher(
+            protocol.key(gid, Key.STATS), congestion_control=DROP, priority=TELEMETRY
+        )
         self._cmd_prefix = protocol.key(gid, Key.CMD) + "/"
         self._q_cmd = s.declare_queryable(self._cmd_prefix + "**", self._on_command)
         self._q_info = s.declare_queryable(protocol.key(gid, Key.INFO), self._on_info)
