@@ -30,8 +30,9 @@ SUMMARY = re.compile(r"^=*\s*(\d+ (passed|failed).*) in ([\d.]+)s", re.M)
 
 
 def spin() -> None:
+    """Keep one core busy (the process that does this is killed at the end of the run)."""
     while True:
-        pass
+        continue
 
 
 def run_once(keep: bool) -> dict:

@@ -19,7 +19,8 @@ class ServingThread:
         self._threads: list[threading.Thread] = []
 
     def _serve(self) -> None:
-        raise NotImplementedError
+        """The one loop of a single-threaded emulator (a subclass's): serve until ``_stop``."""
+        raise NotImplementedError(f"{type(self).__name__} serves no loop of its own")
 
     def _loops(self) -> list[tuple[Callable[[], None], str]]:
         """The (loop, thread name) pairs :meth:`start` runs."""
