@@ -84,13 +84,16 @@ def zenoh_config(
     user: str | None = None,
     password: str | None = None,
     open_timeout: float | None = None,
+    link_settings: Sequence[tuple[str, str]] = LINK_SETTINGS,
 ) -> zenoh.Config:
     """A zenoh config: ``mode`` (client | peer | router), ``listen`` and ``connect`` endpoints
     (one string or several), multicast scouting off, shared memory on or off, and user/password
     authentication if ``user`` or ``password`` is given. ``open_timeout`` [s]: the longest wait
     for a peer to complete the session handshake (``transport/unicast/open_timeout``; zenoh's
     default 10 s), so that opening a session to a peer that accepts TCP connections but does not
-    answer (a frozen daemon) fails within the caller's own timeout.
+    answer (a frozen daemon) fails within the caller's own timeout. ``link_settings``: the
+    (zenoh key, JSON5 value) pairs used unless the config file sets that key
+    (:data:`LINK_SETTINGS`, the daemon adds its own).
 
     Raises :class:`ConfigError` naming the argument (``mode``, ``listen``, ``connect``,
     ``config_file``, ``user``) when zenoh refuses it.
@@ -125,7 +128,7 @@ def zenoh_config(
             shown = "(credentials)" if field == "user" else value  # never echo a password
             raise ConfigError(field, f"{shown}: {first_line(exc)}") from None
     defaults = zenoh.Config()
-    for key, value in LINK_SETTINGS:
+    for key, value in link_settings:
         if conf.get_json(key) == defaults.get_json(key):  # the file does not set it
             conf.insert_json5(key, value)
     return conf

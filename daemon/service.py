@@ -16,6 +16,12 @@
   a full queue up to 5 s, holding it, and a drop put into the same queue waits behind them
   (measured with state at the default priority: a slow client's replies filling its link
   stopped the state of every client for 5.0 s).
+* The end of a reply (zenoh's final message of a query) cannot be dropped: it waits for room in
+  its peer's full queue on the reply thread, which serves every client in turn. The daemon's
+  session lets it wait :data:`CLOSE_UNREAD_MS` (zenoh's default, 5 s, stalled every other
+  client's replies that long for each reply to a client that stopped reading), then zenoh
+  closes that peer's link; it reconnects by itself once it reads again. A queue is full only
+  after the kernel's send buffer to that peer filled: a peer that has not read for seconds.
 * A request payload over :data:`MAX_REQUEST_BYTES` is refused (``too_large``) on the zenoh
   thread before it is copied or decoded; decoding runs with msgpack's size limits.
 * zenoh's receive runtime gets :data:`~seagrip.clients.transport.RECEIVE_WORKERS` threads, so
@@ -25,6 +31,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import queue
 import struct
@@ -39,7 +46,7 @@ import zenoh
 
 from seagrip.clients import protocol
 from seagrip.clients.protocol import MAX_REQUEST_BYTES, Code, Key
-from seagrip.clients.transport import first_line, use_receive_workers, zenoh_config
+from seagrip.clients.transport import LINK_SETTINGS, first_line, use_receive_workers, zenoh_config
 from seagrip.controllers.errors import ConfigError, RequestRejected, SeagripError
 from seagrip.controllers.vocabulary import Request, Verb
 
@@ -56,6 +63,18 @@ MAX_TELEMETRY = 256  # events and stats waiting for the publisher thread; beyond
 MAX_REPLIES = 4 * MAX_PENDING  # replies waiting for the reply thread; beyond: oldest dropped
 DROP = zenoh.CongestionControl.DROP
 TELEMETRY = zenoh.Priority.DATA_LOW  # state and stats; below queries' default (DATA)
+# a non-droppable message (the end of a reply) that finds a peer's queue full waits this long,
+# holding the sending thread, then zenoh closes that peer's link (zenoh's default: 5 s)
+CLOSE_UNREAD_MS = 50  # [ms]
+DAEMON_LINK_SETTINGS = (
+    *LINK_SETTINGS,
+    (
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        json.dumps(CLOSE_UNREAD_MS * 1000),  # [us]
+    ),
+)
+"""The daemon's :data:`~seagrip.clients.transport.LINK_SETTINGS`, and a peer whose link stays
+full is closed after :data:`CLOSE_UNREAD_MS`."""
 __all__ = [
     "MAX_PENDING",
     "MAX_REQUEST_BYTES",
@@ -143,6 +162,7 @@ def session_config(cfg: ZenohConfig, *, mode: str = "peer") -> zenoh.Config:
             connect=cfg.connect,
             config_file=cfg.config_file or None,
             shared_memory=cfg.shared_memory,
+            link_settings=DAEMON_LINK_SETTINGS,
         )
     except ConfigError as exc:
         raise exc.renamed(f"zenoh.{exc.field}") from None

@@ -1,9 +1,11 @@
 """No client stalls the others, and requests are bounded: a real seagripd, real sessions.
 
-* A subscriber whose callback blocks (its session stops reading), with its link to the daemon
-  full, does not delay the state other clients receive, nor the replies to their commands. The
-  other clients run in a process of their own at the daemon's priority, which records when the
-  host did not run it: that time is not counted against the daemon.
+* A client whose subscriber callback blocks (its session stops reading) and that keeps sending
+  commands, with its link to the daemon full and the replies to those commands finding no
+  room, does not delay the state other clients receive, nor the replies to their commands,
+  while its link fills, when the daemon closes it, and after. The other clients run in a process
+  of their own at the daemon's priority, which records when the host did not run it: that time
+  is not counted against the daemon.
 * 20 MB requests are refused (``too_large``) quickly with a short reply, before being decoded,
   while the loop keeps its rate.
 """
@@ -41,10 +43,10 @@ def _stats(session: zenoh.Session, gid: str, n: int, timeout: float) -> dict:
 
 # The clients a blocked subscriber must not delay, in a process of their own at the daemon's
 # priority (a slow client is another program): a state watcher and an operator commanding every
-# 20 ms, for argv[3] seconds. A thread waking every millisecond records when this process could
-# not run (the host's stalls, which no daemon can prevent). Prints one JSON map: "states"
-# [(arrival, publish time, tick time, seq)], "replies" [(sent, answered)], "stalls"
-# [(from, to)], "window" (from, to), all CLOCK_MONOTONIC [s], the daemon's clock too.
+# 20 ms, from "go" on stdin until "stop". A thread waking every millisecond records when this
+# process could not run (the host's stalls, which no daemon can prevent). Prints one JSON map:
+# "states" [(arrival, publish time, tick time, seq)], "replies" [(sent, answered, ok)], "stalls"
+# [(from, to)], "window" (from, to), all CLOCK_MONOTONIC [s], the daemon's and the test's too.
 OTHER_CLIENTS = """
 import json, struct, sys, threading, time
 import zenoh
@@ -52,9 +54,9 @@ from seagrip.clients import Gripper
 from seagrip.clients.protocol import Key, decode, key
 from seagrip.clients.transport import zenoh_config
 
-endpoint, gid, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+endpoint, gid, longest = sys.argv[1], sys.argv[2], float(sys.argv[3])
 states, replies, stalls = [], [], []
-done = threading.Event()
+done, stop = threading.Event(), threading.Event()
 
 def beat():
     last = time.monotonic()
@@ -71,6 +73,10 @@ def arrived(sample):
     published = struct.unpack("<d", sample.attachment.to_bytes())[0]
     states.append((now, published, state["t"], state["seq"]))
 
+def stopped():
+    sys.stdin.readline()
+    stop.set()
+
 beater = threading.Thread(target=beat, daemon=True)
 beater.start()
 with zenoh.open(zenoh_config(connect=endpoint)) as session:
@@ -78,12 +84,16 @@ with zenoh.open(zenoh_config(connect=endpoint)) as session:
     with Gripper(gid, connect=endpoint, timeout=2.0) as operator:
         operator.state(timeout=5.0)
         print("ready", flush=True)
-        sys.stdin.readline()  # the slow client's link is full now
+        sys.stdin.readline()  # the slow client stopped reading
+        threading.Thread(target=stopped, daemon=True).start()
         start = time.monotonic()
-        while time.monotonic() - start < seconds:
+        while not stop.is_set() and time.monotonic() - start < longest:
             sent = time.monotonic()
-            assert operator.set_sea(["torque"] * 4, [0.02] * 4, lease=0.05)["ok"] is True
-            replies.append((sent, time.monotonic()))
+            try:
+                ok = operator.set_sea(["torque"] * 4, [0.02] * 4, lease=0.05)["ok"]
+            except Exception as exc:  # a timeout: the reply took at least that long
+                ok = repr(exc)
+            replies.append((sent, time.monotonic(), ok))
             time.sleep(0.02)
         end = time.monotonic()
 done.set()
@@ -91,6 +101,7 @@ beater.join()
 window = [s for s in states if start <= s[0] <= end]
 print(json.dumps({"states": window, "replies": replies, "stalls": stalls, "window": (start, end)}))
 """
+SEA = msgpack.packb({"v": 1, "modes": ["torque"] * 4, "setpoints": [0.02] * 4, "lease": 0.05})
 
 
 def _stalled(stalls: list[list[float]], a: float, b: float) -> float:
@@ -99,42 +110,45 @@ def _stalled(stalls: list[list[float]], a: float, b: float) -> float:
     return sum(max(0.0, min(b, e) - max(a, s)) for s, e in stalls)
 
 
-def _most_unsent(port: int) -> int:
-    """The most bytes one TCP socket on local ``port`` holds that its peer has not taken
-    (``/proc/net/tcp``'s tx_queue)."""
-    most = 0
+def _daemon_sockets(port: int) -> dict[tuple[str, str], tuple[int, int]]:
+    """The TCP sockets on local ``port``: (local, remote address) -> (state, bytes its peer has
+    not taken), from ``/proc/net/tcp`` (state 1: established; tx_queue)."""
+    sockets = {}
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
         with open(table) as rows:
             next(rows)
             for row in rows:
                 fields = row.split()
                 if int(fields[1].rsplit(":", 1)[1], 16) == port:
-                    most = max(most, int(fields[4].split(":")[0], 16))
-    return most
+                    unsent = int(fields[4].split(":")[0], 16)
+                    sockets[fields[1], fields[2]] = (int(fields[3], 16), unsent)
+    return sockets
 
 
-def _congest(session: zenoh.Session, daemon, timeout: float = 10.0) -> int:
+def _congest(session: zenoh.Session, daemon, timeout: float = 10.0) -> tuple[tuple, int]:
     """Fill the daemon's link to ``session`` (which no longer reads) with ``info`` replies,
     until the daemon's socket to it is full (the kernel's send buffer, up to ``tcp_wmem``'s
-    maximum, would absorb some 15 s of state first); then as many again as one socket buffer
-    of zenoh's own queue. Returns the bytes the socket holds."""
+    maximum, would absorb some 15 s of state first). Returns that socket and the bytes it held."""
     full = 0.95 * int(Path("/proc/sys/net/ipv4/tcp_wmem").read_text().split()[2])
     key = f"seagrip/{daemon.gripper_id}/info"
     deadline = time.monotonic() + timeout
-    while (unsent := _most_unsent(daemon.port)) < full:
+    while True:
+        sock, (_, unsent) = max(_daemon_sockets(daemon.port).items(), key=lambda s: s[1][1])
+        if unsent >= full:
+            return sock, unsent
         assert time.monotonic() < deadline, f"the slow client's link holds only {unsent} bytes"
         for _ in range(100):
             session.get(key, lambda _reply: None)
-    for _ in range(100):  # zenoh's queue for that link, behind the full socket
-        session.get(key, lambda _reply: None)
-    return unsent
 
 
-def test_a_blocked_subscriber_does_not_delay_other_clients(daemon):
-    """While a session in this process has stopped reading, the other clients (a process at the
-    daemon's priority) get the state of >= 80 % of the loop's ticks, with no gap of 100 ms and no
-    reply slower than 200 ms, counting neither of them the time the host did not run that
-    process (the daemon cannot cause it); and the loop ran >= 80 % of its ticks meanwhile."""
+def test_a_blocked_client_does_not_delay_other_clients(daemon):
+    """A session in this process stops reading; once its link to the daemon is full it sends 20
+    commands every 5 ms for 1.5 s, whose replies find no room. From before the link fills until
+    1 s after, the other clients (a process at the daemon's priority) get the state of >= 80 % of
+    the loop's ticks, with no gap of 100 ms, and every reply to their commands within 200 ms,
+    counting neither the time the host did not run that process (the daemon cannot cause it);
+    the loop ran >= 80 % of its ticks. The daemon closed the slow client's link, or it stayed
+    full."""
     gid = daemon.gripper_id
     release = threading.Event()
     blocked = threading.Event()
@@ -150,49 +164,76 @@ def test_a_blocked_subscriber_does_not_delay_other_clients(daemon):
             assert blocked.wait(2.0)
             others = subprocess.Popen(
                 ["nice", "-n", str(UNIT_NICE), sys.executable, "-c", OTHER_CLIENTS]
-                + [daemon.endpoint, gid, "3.0"],
+                + [daemon.endpoint, gid, "20.0"],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
                 text=True,
             )
-            try:  # connected and receiving before the slow client's link is full
+            try:  # connected and receiving before the slow client stops reading
                 assert others.stdout.readline().strip() == "ready", others.communicate()[1]
-                unsent = _congest(slow, daemon)
-                out, err = others.communicate("go\n", timeout=30.0)
-                still = _most_unsent(daemon.port)
+                others.stdin.write("go\n")
+                others.stdin.flush()
+                sock, unsent = _congest(slow, daemon)
+                filled = time.monotonic()
+                commands = 0
+                while time.monotonic() - filled < 1.5:  # replies to these have no room
+                    for _ in range(20):
+                        slow.get(f"seagrip/{gid}/cmd/sea", lambda _reply: None, payload=SEA)
+                    commands += 20
+                    time.sleep(0.005)
+                time.sleep(1.0)
+                after = _daemon_sockets(daemon.port).get(sock)
+                out, err = others.communicate("stop\n", timeout=30.0)
             finally:
                 others.kill()
                 others.wait()
         finally:
             release.set()
+        fresh: queue.SimpleQueue = queue.SimpleQueue()
+        slow.declare_subscriber(f"seagrip/{gid}/state", fresh.put)
+        reading = time.monotonic()
+        try:  # reading again, the slow client gets the state again (reconnected if closed)
+            fresh.get(timeout=5.0)
+            resumed = time.monotonic() - reading
+        except queue.Empty:
+            resumed = None
     assert others.returncode == 0, err[-2000:]
-    assert still > 0.9 * unsent, (still, unsent)  # the slow client's link stayed full
+    closed = after is None or after[0] != 1
+    assert closed or after[1] > 0.9 * unsent, (after, unsent)  # closed, or it stayed full
+    assert resumed is not None, "the slow client got no state within 5 s of reading again"
     measured = json.loads(out)
     states, stalls = measured["states"], measured["stalls"]
     start, end = measured["window"]
-    assert len(states) > 1, f"{len(states)} states reached the other clients in 3 s"
+    assert len(states) > 1, f"{len(states)} states reached the other clients"
     ran = states[-1][3] - states[0][3] + 1  # ticks of the loop between the first and the last
     host = _stalled(stalls, start, end)
     assert ran > 0.8 * RATE * (end - start - host), (ran, host)
     assert len(states) > 0.8 * ran, (len(states), ran)
     delays = [(b[0] - a[0]) - _stalled(stalls, a[0], b[0]) for a, b in pairwise(states)]
     worst = max(range(len(delays)), key=delays.__getitem__)
-    (arrived, published, tick, seq), after = states[worst], states[worst + 1]
+    (arrived, published, tick, seq), later = states[worst], states[worst + 1]
     where = (
-        f"after seq {seq}: ticks {seq} and {after[3]} {(after[2] - tick) * 1e3:.1f} ms apart, "
-        f"published {(after[1] - published) * 1e3:.1f} ms apart, arrived "
-        f"{(after[0] - arrived) * 1e3:.1f} ms apart, of which the host stalled this process "
-        f"{_stalled(stalls, arrived, after[0]) * 1e3:.1f} ms"
+        f"after seq {seq} ({arrived - filled:+.3f} s from the full link): ticks {seq} and "
+        f"{later[3]} {(later[2] - tick) * 1e3:.1f} ms apart, published "
+        f"{(later[1] - published) * 1e3:.1f} ms apart, arrived "
+        f"{(later[0] - arrived) * 1e3:.1f} ms apart, of which the host stalled this process "
+        f"{_stalled(stalls, arrived, later[0]) * 1e3:.1f} ms"
     )
-    replies = [(b - a) - _stalled(stalls, a, b) for a, b in measured["replies"]]
+    replies = [(b - a) - _stalled(stalls, a, b) for a, b, _ in measured["replies"]]
+    slowest = max(range(len(replies)), key=replies.__getitem__)
     print(
+        f"{end - start:.1f} s, link full after {filled - start:.1f} s, "
+        f"{'closed' if closed else 'still full'} 2.5 s later ({commands} commands), state again "
+        f"{resumed:.2f} s after reading again; "
         f"states {len(states)} of {ran} ticks, largest delay {delays[worst] * 1e3:.1f} ms "
         f"({where}); host stalls {host * 1e3:.0f} ms; {len(replies)} replies, largest "
-        f"{max(replies) * 1e3:.1f} ms; {unsent} bytes unsent to the slow client"
+        f"{replies[slowest] * 1e3:.1f} ms ({measured['replies'][slowest][0] - filled:+.3f} s); "
+        f"{unsent} bytes unsent to the slow client"
     )
     assert delays[worst] < 0.1, where
     assert max(replies) < 0.2, max(replies)
+    assert all(ok is True for _, _, ok in measured["replies"]), measured["replies"]
 
 
 def test_huge_requests_are_refused_quickly_without_echo(daemon):
