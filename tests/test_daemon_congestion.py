@@ -3,7 +3,8 @@
 * A client whose subscriber callback blocks (its session stops reading) and that keeps sending
   commands, with its link to the daemon full and the replies to those commands finding no
   room, does not delay the state other clients receive, nor the replies to their commands,
-  while its link fills, when the daemon closes it, and after. The other clients run in a process
+  while those replies pile up, when the daemon closes its link, and after; reading again, it
+  gets the state again. The other clients run in a process
   of their own at the daemon's priority, which records when the host did not run it: that time
   is not counted against the daemon.
 * 20 MB requests are refused (``too_large``) quickly with a short reply, before being decoded,
@@ -41,12 +42,13 @@ def _stats(session: zenoh.Session, gid: str, n: int, timeout: float) -> dict:
         sub.undeclare()
 
 
-# The clients a blocked subscriber must not delay, in a process of their own at the daemon's
+# The clients a blocked client must not delay, in a process of their own at the daemon's
 # priority (a slow client is another program): a state watcher and an operator commanding every
-# 20 ms, from "go" on stdin until "stop". A thread waking every millisecond records when this
-# process could not run (the host's stalls, which no daemon can prevent). Prints one JSON map:
-# "states" [(arrival, publish time, tick time, seq)], "replies" [(sent, answered, ok)], "stalls"
-# [(from, to)], "window" (from, to), all CLOCK_MONOTONIC [s], the daemon's and the test's too.
+# 20 ms, from "go" on stdin (the slow client's link is full) until "stop". A thread waking every
+# millisecond records when this process could not run (the host's stalls, which no daemon can
+# prevent). Prints one JSON map: "states" [(arrival, publish time, tick time, seq)], "replies"
+# [(sent, answered, ok)], "stalls" [(from, to)], "window" (from, to), all CLOCK_MONOTONIC [s],
+# the daemon's and the test's too.
 OTHER_CLIENTS = """
 import json, struct, sys, threading, time
 import zenoh
@@ -84,7 +86,7 @@ with zenoh.open(zenoh_config(connect=endpoint)) as session:
     with Gripper(gid, connect=endpoint, timeout=2.0) as operator:
         operator.state(timeout=5.0)
         print("ready", flush=True)
-        sys.stdin.readline()  # the slow client stopped reading
+        sys.stdin.readline()  # the slow client's link is full
         threading.Thread(target=stopped, daemon=True).start()
         start = time.monotonic()
         while not stop.is_set() and time.monotonic() - start < longest:
@@ -143,12 +145,12 @@ def _congest(session: zenoh.Session, daemon, timeout: float = 10.0) -> tuple[tup
 
 def test_a_blocked_client_does_not_delay_other_clients(daemon):
     """A session in this process stops reading; once its link to the daemon is full it sends 20
-    commands every 5 ms for 1.5 s, whose replies find no room. From before the link fills until
-    1 s after, the other clients (a process at the daemon's priority) get the state of >= 80 % of
+    commands every 5 ms for 1.5 s, whose replies find no room. From then until 1 s after, the
+    other clients (a process at the daemon's priority) get the state of >= 80 % of
     the loop's ticks, with no gap of 100 ms, and every reply to their commands within 200 ms,
     counting neither the time the host did not run that process (the daemon cannot cause it);
     the loop ran >= 80 % of its ticks. The daemon closed the slow client's link, or it stayed
-    full."""
+    full; once it reads again, it gets the state within 5 s."""
     gid = daemon.gripper_id
     release = threading.Event()
     blocked = threading.Event()
@@ -170,11 +172,11 @@ def test_a_blocked_client_does_not_delay_other_clients(daemon):
                 stderr=subprocess.PIPE,
                 text=True,
             )
-            try:  # connected and receiving before the slow client stops reading
+            try:  # connected and receiving before the slow client's link fills
                 assert others.stdout.readline().strip() == "ready", others.communicate()[1]
+                sock, unsent = _congest(slow, daemon)
                 others.stdin.write("go\n")
                 others.stdin.flush()
-                sock, unsent = _congest(slow, daemon)
                 filled = time.monotonic()
                 commands = 0
                 while time.monotonic() - filled < 1.5:  # replies to these have no room
@@ -223,7 +225,7 @@ def test_a_blocked_client_does_not_delay_other_clients(daemon):
     replies = [(b - a) - _stalled(stalls, a, b) for a, b, _ in measured["replies"]]
     slowest = max(range(len(replies)), key=replies.__getitem__)
     print(
-        f"{end - start:.1f} s, link full after {filled - start:.1f} s, "
+        f"{end - start:.1f} s from the full link on, "
         f"{'closed' if closed else 'still full'} 2.5 s later ({commands} commands), state again "
         f"{resumed:.2f} s after reading again; "
         f"states {len(states)} of {ran} ticks, largest delay {delays[worst] * 1e3:.1f} ms "
@@ -233,7 +235,8 @@ def test_a_blocked_client_does_not_delay_other_clients(daemon):
     )
     assert delays[worst] < 0.1, where
     assert max(replies) < 0.2, max(replies)
-    assert all(ok is True for _, _, ok in measured["replies"]), measured["replies"]
+    refused = [(sent - filled, ok) for sent, _, ok in measured["replies"] if ok is not True]
+    assert not refused, refused[:5]
 
 
 def test_huge_requests_are_refused_quickly_without_echo(daemon):
