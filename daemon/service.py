@@ -65,7 +65,7 @@ DROP = zenoh.CongestionControl.DROP
 TELEMETRY = zenoh.Priority.DATA_LOW  # state and stats; below queries' default (DATA)
 # a non-droppable message (the end of a reply) that finds a peer's queue full waits this long,
 # holding the sending thread, then zenoh closes that peer's link (zenoh's default: 5 s)
-CLOSE_UNREAD_MS = 50  # [ms]
+CLOSE_UNREAD_MS = 20  # [ms]
 DAEMON_LINK_SETTINGS = (
     *LINK_SETTINGS,
     (

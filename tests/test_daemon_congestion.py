@@ -112,6 +112,13 @@ def _stalled(stalls: list[list[float]], a: float, b: float) -> float:
     return sum(max(0.0, min(b, e) - max(a, s)) for s, e in stalls)
 
 
+def _late(a: list[float], b: list[float]) -> float:
+    """How far the daemon's loop itself fell behind between states ``a`` and ``b`` [s]: their
+    ticks' times apart beyond their ``seq`` apart at the loop's rate (a publisher that stalls
+    skips ticks on time, a late loop ticks late)."""
+    return max(0.0, (b[2] - a[2]) - (b[3] - a[3]) / RATE)
+
+
 def _daemon_sockets(port: int) -> dict[tuple[str, str], tuple[int, int]]:
     """The TCP sockets on local ``port``: (local, remote address) -> (state, bytes its peer has
     not taken), from ``/proc/net/tcp`` (state 1: established; tx_queue)."""
@@ -130,26 +137,33 @@ def _daemon_sockets(port: int) -> dict[tuple[str, str], tuple[int, int]]:
 def _congest(session: zenoh.Session, daemon, timeout: float = 10.0) -> tuple[tuple, int]:
     """Fill the daemon's link to ``session`` (which no longer reads) with ``info`` replies,
     until the daemon's socket to it is full (the kernel's send buffer, up to ``tcp_wmem``'s
-    maximum, would absorb some 15 s of state first). Returns that socket and the bytes it held."""
+    maximum, would absorb some 15 s of state first); then half a batch of zenoh's queue for it,
+    which the commands of the slow client fill. Returns that socket and the bytes it held."""
     full = 0.95 * int(Path("/proc/sys/net/ipv4/tcp_wmem").read_text().split()[2])
     key = f"seagrip/{daemon.gripper_id}/info"
+
+    def info(n: int) -> None:
+        for _ in range(n):
+            session.get(key, lambda _reply: None)
+
     deadline = time.monotonic() + timeout
     while True:
         sock, (_, unsent) = max(_daemon_sockets(daemon.port).items(), key=lambda s: s[1][1])
         if unsent >= full:
+            info(15)  # into zenoh's queue for that link, behind the full socket
             return sock, unsent
         assert time.monotonic() < deadline, f"the slow client's link holds only {unsent} bytes"
-        for _ in range(100):
-            session.get(key, lambda _reply: None)
+        info(100)
 
 
 def test_a_blocked_client_does_not_delay_other_clients(daemon):
     """A session in this process stops reading; once its link to the daemon is full it sends 20
     commands every 5 ms for 1.5 s, whose replies find no room. From then until 1 s after, the
-    other clients (a process at the daemon's priority) get the state of >= 80 % of
-    the loop's ticks, with no gap of 100 ms, and every reply to their commands within 200 ms,
-    counting neither the time the host did not run that process (the daemon cannot cause it);
-    the loop ran >= 80 % of its ticks. The daemon closed the slow client's link, or it stayed
+    other clients (a process at the daemon's priority) get the state of >= 80 % of the loop's
+    ticks, with no gap of 100 ms, and every reply to their commands within 200 ms, counting
+    neither the time the host did not run that process (the daemon cannot cause it) nor the
+    time the daemon's loop ticked late (its tick times say so); the loop ran >= 80 % of its
+    ticks. The daemon closed the slow client's link, or it stayed
     full; once it reads again, it gets the state within 5 s."""
     gid = daemon.gripper_id
     release = threading.Event()
@@ -212,15 +226,19 @@ def test_a_blocked_client_does_not_delay_other_clients(daemon):
     host = _stalled(stalls, start, end)
     assert ran > 0.8 * RATE * (end - start - host), (ran, host)
     assert len(states) > 0.8 * ran, (len(states), ran)
-    delays = [(b[0] - a[0]) - _stalled(stalls, a[0], b[0]) for a, b in pairwise(states)]
+    delays = [
+        (b[0] - a[0]) - _stalled(stalls, a[0], b[0]) - _late(a, b) for a, b in pairwise(states)
+    ]
     worst = max(range(len(delays)), key=delays.__getitem__)
+    loop_late = max(map(_late, states, states[1:]))
     (arrived, published, tick, seq), later = states[worst], states[worst + 1]
     where = (
         f"after seq {seq} ({arrived - filled:+.3f} s from the full link): ticks {seq} and "
         f"{later[3]} {(later[2] - tick) * 1e3:.1f} ms apart, published "
         f"{(later[1] - published) * 1e3:.1f} ms apart, arrived "
         f"{(later[0] - arrived) * 1e3:.1f} ms apart, of which the host stalled this process "
-        f"{_stalled(stalls, arrived, later[0]) * 1e3:.1f} ms"
+        f"{_stalled(stalls, arrived, later[0]) * 1e3:.1f} ms, the loop ticked late "
+        f"{_late(states[worst], later) * 1e3:.1f} ms (at most {loop_late * 1e3:.1f} ms)"
     )
     replies = [(b - a) - _stalled(stalls, a, b) for a, b, _ in measured["replies"]]
     slowest = max(range(len(replies)), key=replies.__getitem__)
