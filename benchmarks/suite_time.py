@@ -65,6 +65,7 @@ def run_once(keep: bool) -> dict:
         "pytest": found[-1][0] if found else None,
         "pytest_s": float(found[-1][2]) if found else None,
         "tail": "" if status == 0 else output[-3000:],
+        "failures": [ln.rstrip() for ln in lines if ln.startswith(("FAILED ", "ERROR "))],
         "where": str(clone) if keep else None,
     }
 
@@ -93,6 +94,8 @@ def main() -> int:
             )
             if r["status"] != 0:
                 failed += 1
+                for line in r["failures"]:
+                    print(f"  {line}")
                 print(r["tail"], file=sys.stderr)
                 if r["where"]:
                     print(f"the clone is at {r['where']}", file=sys.stderr)
