@@ -10,8 +10,8 @@
   which a loopback client sees (``lease_expired``) without a state gap; when the link forwards
   again the same client reconnects and commands.
 * A subscriber in a network namespace whose veth link is taken down costs the loopback clients
-  no state gap of 250 ms and no reply of 500 ms (short run here; ``benchmarks/partition.py`` is
-  the 15 s figure).
+  no state gap of :data:`MAX_GAP_S` and no reply of :data:`MAX_REPLY_S` (short run here;
+  ``benchmarks/partition.py`` is the 15 s figure, with its goal of 250 and 500 ms).
 """
 
 from __future__ import annotations
@@ -32,6 +32,13 @@ from helpers import benchmark, deployed_daemon, wait_until
 from seagrip.clients import Gripper, NotConnected, RequestTimeout
 from seagrip.clients.launch import free_port
 from seagrip.clients.transport import LEASE_MS
+
+# What a lost peer, router or link may cost the clients that still reach the daemon. The faults
+# guarded against stall them for seconds (a lost link's close blocking zenoh's receive threads
+# for 10 s; a lease of 10 s); this 2-core host itself sometimes stalls a process for 100-330 ms
+# when it is busy, so the bounds stay above that.
+MAX_GAP_S = 0.5  # [s] between two states
+MAX_REPLY_S = 1.0  # [s] for a reply to a command
 
 ROUTER = """
 import signal, sys, threading, zenoh
@@ -168,7 +175,7 @@ def test_daemon_and_clients_survive_a_router_restart():
             assert remote.state(max_age=0.2, timeout=2.0).age_s <= 0.2
             assert remote.stop()["ok"] is True  # commands reach the daemon again
             assert remote.clear_fault()["ok"] is True
-            assert arrivals.max_gap(down, time.monotonic()) < 0.25
+            assert arrivals.max_gap(down, time.monotonic()) < MAX_GAP_S
             print(f"reconnected {reconnect:.2f} s after the router was started again")
     finally:
         router.kill()
@@ -212,7 +219,7 @@ def test_a_link_that_stops_forwarding(daemon):
             gone = time.monotonic() - cut
             with pytest.raises(NotConnected, match="liveliness token went away"):
                 far.state()
-            assert arrivals.max_gap(cut, time.monotonic()) < 0.25
+            assert arrivals.max_gap(cut, time.monotonic()) < MAX_GAP_S
 
             relay.resume()
             resumed = time.monotonic()
@@ -281,8 +288,8 @@ def test_a_namespace_subscriber_whose_link_goes_down_costs_the_others_nothing():
                     print(
                         f"max state gap {gap * 1e3:.0f} ms, max reply {max(replies) * 1e3:.0f} ms"
                     )
-                    assert gap < 0.25
-                    assert max(replies) < 0.5
+                    assert gap < MAX_GAP_S
+                    assert max(replies) < MAX_REPLY_S
             finally:
                 # the link back first: the daemon's lingering closes of the lost peers' links
                 # (SO_LINGER 10 s) end as the peers go, rather than holding up its stop
