@@ -70,12 +70,7 @@ class StepRecorder:
         rec.ctrl.append(d.ctrl.copy())
         rec.nstep.append(nstep)
         self._step(m, d, nstep)
-        rec.last_qpos = d.qpos
-
-    def close(self) -> None:
-        for rec in self.recordings:
-            if rec.last_qpos is not None:
-                rec.last_qpos = rec.last_qpos.copy()
+        rec.last_qpos = d.qpos.copy()
 
 
 def replay(rec: Recording) -> tuple[float, bool]:
@@ -124,7 +119,6 @@ def main() -> None:
             run_trial(spec, config)
     finally:
         mujoco.mj_step = recorder._step
-        recorder.close()
     physics = 0.0
     matched = 0
     for rec in recorder.recordings:
